@@ -1,0 +1,31 @@
+# bemdem: the two commands of the README.
+#   make demo  - the paper's cavity example end to end (assemble, run, plots)
+#   make test  - installs what a fresh Debian machine lacks, then runs the whole test suite
+# Tests run optimised (--release): numerics tests are far too slow unoptimised.
+
+CARGO ?= cargo
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+.PHONY: test demo deps bench
+
+deps:
+	@if ! command -v pkg-config >/dev/null 2>&1 || ! pkg-config --exists hdf5; then \
+	  echo "bemdem needs the HDF5 C library and pkg-config: installing libhdf5-dev pkg-config"; \
+	  if command -v apt-get >/dev/null 2>&1; then \
+	    $(SUDO) apt-get update -qq && \
+	    DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq libhdf5-dev pkg-config >/dev/null || { \
+	      echo "could not install; run: sudo apt-get install -y libhdf5-dev pkg-config"; exit 1; }; \
+	  else \
+	    echo "no apt-get here; install HDF5 >= 1.10 development files and pkg-config, e.g."; \
+	    echo "  sudo apt-get install -y libhdf5-dev pkg-config   (Debian/Ubuntu)"; exit 1; \
+	  fi; \
+	fi
+
+test: deps
+	$(CARGO) test --workspace --release
+
+demo: deps
+	$(CARGO) run --release -p dem-runner -- demo cavity --out out/demo-cavity
+
+bench: deps
+	$(CARGO) bench --workspace

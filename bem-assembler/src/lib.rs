@@ -1,0 +1,12 @@
+//! CQ-BEM operators for 2D plane-strain elastodynamics, assembled once per geometry.
+//!
+//! The crate holds the far-field half of bemdem (paper §2.2, DESIGN §4-6): Laplace-domain
+//! kernels, boundary meshes, quadrature, convolution-quadrature weights, the coupled interface
+//! condensation and the HDF5 operator store. Everything numerical is pure: functions take
+//! slices or matrices and return `Result`; files are touched only in [`store`].
+
+pub mod error;
+pub mod linalg;
+pub mod store;
+
+pub use error::{Error, Result};

@@ -1,0 +1,195 @@
+//! Contiguous f64 datasets, written unfiltered and read back through a memory map.
+//!
+//! Large operator stacks (N+1 matrices of 2m x 2m) are streamed by the runner: it maps the file
+//! and views the dataset's bytes in place at the address HDF5 reports (`H5Dget_offset`), so
+//! the pages are read on demand and shared between runs, never copied into the heap.
+
+use super::DATA_ALIGNMENT;
+use crate::{Error, Result};
+use hdf5::Location;
+use hdf5::dataset::Layout;
+use memmap2::Mmap;
+use std::path::{Path, PathBuf};
+
+/// Writes `data` (row-major, of `shape`) as a contiguous, unfiltered f64 dataset `name` under
+/// `parent`. The file must have been created with [`DATA_ALIGNMENT`] so that it maps aligned.
+pub fn write_contiguous_f64(
+    parent: &Location,
+    path: &Path,
+    name: &str,
+    shape: &[usize],
+    data: &[f64],
+) -> Result<()> {
+    let expected: usize = shape.iter().product();
+    if expected != data.len() {
+        return Err(Error::Dataset {
+            path: path.to_path_buf(),
+            dataset: name.to_owned(),
+            problem: format!("shape {shape:?} holds {expected} values, data has {}", data.len()),
+        });
+    }
+    let h5 = |what: &str| {
+        let what = format!("{what} dataset {name}");
+        move |source| Error::Hdf5 { path: path.to_path_buf(), what, source }
+    };
+    let ds = parent
+        .as_group()
+        .map_err(h5("opening parent of"))?
+        .new_dataset::<f64>()
+        .shape(shape)
+        .create(name)
+        .map_err(h5("creating"))?;
+    ds.write_raw(data).map_err(h5("writing"))?;
+    Ok(())
+}
+
+/// An f64 dataset viewed in place through a read-only memory map of its file.
+#[derive(Debug)]
+pub struct MappedF64 {
+    map: Mmap,
+    /// Byte offset of the first value in the file.
+    offset: usize,
+    len: usize,
+    shape: Vec<usize>,
+}
+
+impl MappedF64 {
+    /// Maps dataset `name` (e.g. `"/cq/H"`) of the HDF5 file at `path`.
+    ///
+    /// Fails with a message naming the file and dataset when the dataset is chunked, filtered,
+    /// not native f64, misaligned, or extends past the end of a (truncated) file.
+    pub fn open(path: &Path, name: &str) -> Result<Self> {
+        let bad =
+            |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: name.to_owned(), problem };
+        let (offset, shape) = {
+            let file = hdf5::File::open(path).map_err(|source| Error::Hdf5 {
+                path: path.to_path_buf(),
+                what: "opening file".into(),
+                source,
+            })?;
+            let ds = file.dataset(name).map_err(|source| Error::Hdf5 {
+                path: path.to_path_buf(),
+                what: format!("opening dataset {name}"),
+                source,
+            })?;
+            if ds.layout() != Layout::Contiguous {
+                return Err(bad(format!("layout is {:?}, the store needs contiguous", ds.layout())));
+            }
+            if !ds.filters().is_empty() {
+                return Err(bad("is filtered (compressed); the store needs raw values".into()));
+            }
+            let is_f64 = ds.dtype().map(|t| t.is::<f64>()).unwrap_or(false);
+            if !is_f64 {
+                return Err(bad("is not native-endian f64".into()));
+            }
+            let shape = ds.shape();
+            let offset = if shape.iter().product::<usize>() == 0 {
+                0
+            } else {
+                ds.offset().ok_or_else(|| bad("has no storage address (never written?)".into()))?
+            };
+            (offset, shape)
+        };
+        let len: usize = shape.iter().product();
+        let io = |what: &str| {
+            let what = what.to_owned();
+            move |source| Error::Io { path: path.to_path_buf(), what, source }
+        };
+        let file = std::fs::File::open(path).map_err(io("opening for mapping"))?;
+        // SAFETY: the map is read-only; the store writes files under a temporary name and renames
+        // them when complete, so a mapped file is never modified in place by bemdem.
+        let map = unsafe { Mmap::map(&file) }.map_err(io("memory-mapping"))?;
+        let offset = usize::try_from(offset).map_err(|_| bad(format!("offset {offset} overflows")))?;
+        let end = len.checked_mul(8).and_then(|b| b.checked_add(offset));
+        if end.is_none_or(|end| end > map.len()) {
+            return Err(bad(format!(
+                "{len} values at byte {offset} run past the end of the file ({} bytes): truncated file",
+                map.len()
+            )));
+        }
+        if len > 0 && !(map.as_ptr() as usize + offset).is_multiple_of(std::mem::align_of::<f64>()) {
+            return Err(bad(format!(
+                "data at byte {offset} is not 8-byte aligned (write with alignment {DATA_ALIGNMENT})"
+            )));
+        }
+        Ok(Self { map, offset, len, shape })
+    }
+
+    /// Shape of the dataset, row-major.
+    pub fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+
+    /// The values, row-major, straight from the mapped pages.
+    pub fn as_slice(&self) -> &[f64] {
+        if self.len == 0 {
+            return &[];
+        }
+        let bytes = &self.map[self.offset..self.offset + 8 * self.len];
+        // SAFETY: `open` checked bounds and 8-byte alignment; any bit pattern is a valid f64.
+        unsafe { std::slice::from_raw_parts(bytes.as_ptr().cast::<f64>(), self.len) }
+    }
+}
+
+/// Creates a new HDF5 file whose datasets are aligned to [`DATA_ALIGNMENT`] bytes.
+pub fn create_aligned(path: &Path) -> Result<hdf5::File> {
+    hdf5::File::with_options()
+        .with_fapl(|fapl| fapl.alignment(0, DATA_ALIGNMENT))
+        .create(path)
+        .map_err(|source| Error::Hdf5 { path: PathBuf::from(path), what: "creating file".into(), source })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn contiguous_dataset_reads_back_bitwise_through_the_memory_map() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ops.h5");
+        let shape = [3, 4, 5];
+        let data: Vec<f64> = (0..60).map(|i| (i as f64).sin() * 1e-3 + f64::from(i) * 1e10).collect();
+        {
+            let file = create_aligned(&path).unwrap();
+            file.create_group("cq").unwrap();
+            write_contiguous_f64(&file.group("cq").unwrap(), &path, "H", &shape, &data).unwrap();
+        }
+        let mapped = MappedF64::open(&path, "/cq/H").unwrap();
+        assert_eq!(mapped.shape(), &shape);
+        let back = mapped.as_slice();
+        assert_eq!(back.len(), data.len());
+        assert!(back.iter().zip(&data).all(|(a, b)| a.to_bits() == b.to_bits()));
+        // The same values through HDF5's own reader: the offset is where HDF5 put them.
+        let via_hdf5: Vec<f64> =
+            hdf5::File::open(&path).unwrap().dataset("/cq/H").unwrap().read_raw().unwrap();
+        assert_eq!(via_hdf5, data);
+    }
+
+    #[test]
+    fn truncated_file_is_refused_with_the_dataset_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ops.h5");
+        let data = vec![1.0; 100_000];
+        {
+            let file = create_aligned(&path).unwrap();
+            write_contiguous_f64(&file, &path, "big", &[data.len()], &data).unwrap();
+        }
+        // Cut the file in the middle of the data block; the superblock stays readable.
+        let full = std::fs::metadata(&path).unwrap().len();
+        let f = std::fs::OpenOptions::new().write(true).open(&path).unwrap();
+        f.set_len(full / 2).unwrap();
+        let err = MappedF64::open(&path, "big").unwrap_err().to_string();
+        assert!(err.contains("ops.h5"), "{err}");
+        // HDF5 itself notices at open that the file ends before its stored end of file.
+        assert!(err.contains("truncated file"), "{err}");
+    }
+
+    #[test]
+    fn mismatched_shape_and_data_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("ops.h5");
+        let file = create_aligned(&path).unwrap();
+        let err = write_contiguous_f64(&file, &path, "x", &[2, 2], &[1.0; 3]).unwrap_err().to_string();
+        assert!(err.contains("holds 4 values, data has 3"), "{err}");
+    }
+}

@@ -1,0 +1,12 @@
+//! The HDF5 operator store (DESIGN §6): writer and memory-mapped reader.
+
+mod mapped;
+
+pub use mapped::{MappedF64, create_aligned, write_contiguous_f64};
+
+/// Byte alignment of every dataset written by bemdem, so that a memory map can view the
+/// data as `&[f64]` in place (HDF5's default is no alignment at all).
+pub const DATA_ALIGNMENT: u64 = 64;
+
+/// Schema version of the operator store; bumped whenever the layout of a file changes.
+pub const SCHEMA_VERSION: u32 = 1;

@@ -1,0 +1,10 @@
+//! The bemdem runner: a 2D DEM near field stepped against cached CQ-BEM operators.
+//!
+//! Data flows one way: a case file and an operator store (written by `bem-assembler`) go in;
+//! probe histories, HDF5 results, ParaView frames and plots come out (DESIGN §2, §7).
+
+pub mod error;
+#[cfg(feature = "server")]
+pub mod server;
+
+pub use error::{Error, Result};

@@ -1,0 +1,10 @@
+//! What a bemdem case is: case files, geometry, packings and load histories.
+//!
+//! Shared by `bem-assembler` (which needs the geometry, and for coupled cases the packing whose
+//! interface particles are the BEM nodes) and `dem-runner`. Pure data and geometry: no numerics
+//! of either method, no files but the case file itself.
+
+pub mod error;
+pub mod history;
+
+pub use error::{Error, Result};
