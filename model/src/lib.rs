@@ -4,7 +4,11 @@
 //! interface particles are the BEM nodes) and `dem-runner`. Pure data and geometry: no numerics
 //! of either method, no files but the case file itself.
 
+pub mod case;
 pub mod error;
+pub mod geometry;
 pub mod history;
+pub mod packing;
+pub mod rng;
 
 pub use error::{Error, Result};

@@ -1,0 +1,817 @@
+//! Case files (DESIGN §8): TOML, SI units, every section documented with its defaults.
+//!
+//! Reading a case is three steps, each failing with the file and the key at fault:
+//! parse the TOML, apply `--set key=value` overrides to the parsed tree, deserialise into
+//! [`Case`] (unknown keys refused) and [`Case::validate`] the values.
+
+use crate::geometry::{Curve, P2, Region};
+use crate::history::History;
+use crate::packing::{PackingKind, PackingSpec};
+use crate::{Error, Result};
+use serde::{Deserialize, Deserializer, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A whole case.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Case {
+    /// `[model]`.
+    pub model: ModelSection,
+    /// `[material]`: the macroscopic continuum.
+    pub material: Material,
+    /// `[geometry]`.
+    pub geometry: Geometry,
+    /// `[packing]`: absent for BEM-only cases.
+    #[serde(default)]
+    pub packing: Option<PackingSection>,
+    /// `[contact]`: micro-parameters of the DEM (required with `[packing]`).
+    #[serde(default)]
+    pub contact: Option<ContactSection>,
+    /// `[time]`.
+    pub time: TimeSection,
+    /// `[bem]`: options of the CQ-BEM.
+    #[serde(default)]
+    pub bem: BemSection,
+    /// `[load]`.
+    pub load: LoadSection,
+    /// `[[probe]]`: what to record.
+    #[serde(default, rename = "probe")]
+    pub probes: Vec<ProbeSection>,
+    /// `[output]`.
+    #[serde(default)]
+    pub output: OutputSection,
+}
+
+/// `[model]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSection {
+    /// Name of the case, used in output metadata.
+    pub name: String,
+    /// Out-of-plane thickness t_h, m. Default 1.
+    #[serde(default = "one")]
+    pub thickness: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// `[material]`: the continuum that the DEM represents and the BEM models.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Material {
+    /// Young's modulus E, Pa.
+    pub young: f64,
+    /// Poisson's ratio nu, in [0, 0.5).
+    pub poisson: f64,
+    /// Mass density rho, kg/m^3.
+    pub density: f64,
+}
+
+impl Material {
+    /// Shear modulus mu.
+    pub fn shear_modulus(&self) -> f64 {
+        self.young / (2.0 * (1.0 + self.poisson))
+    }
+
+    /// Plane-strain P-wave modulus lambda + 2 mu.
+    pub fn p_modulus(&self) -> f64 {
+        let nu = self.poisson;
+        self.young * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
+    }
+
+    /// P-wave speed c_p (plane strain).
+    pub fn c_p(&self) -> f64 {
+        (self.p_modulus() / self.density).sqrt()
+    }
+
+    /// S-wave speed c_s.
+    pub fn c_s(&self) -> f64 {
+        (self.shear_modulus() / self.density).sqrt()
+    }
+}
+
+/// `[geometry]`: what the domain is, by `kind`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Geometry {
+    /// A rectangular rod [0, length] x [0, height], fixed at x = 0, loaded at x = length.
+    Rod {
+        /// Length L, m.
+        length: f64,
+        /// Height h, m.
+        height: f64,
+        /// Length of the DEM part at the loaded end, x in [length - dem_length, length].
+        /// Equal to `length`: DEM only, x = 0 fixed. Absent: BEM only.
+        #[serde(default)]
+        dem_length: Option<f64>,
+        /// Target BEM element length, m (BEM boundaries not lined by particles).
+        #[serde(default)]
+        element_length: Option<f64>,
+    },
+    /// A circular cavity of radius inner_radius in an infinite plane. With `[packing]`, the
+    /// DEM fills the annulus up to outer_radius and the BEM models the rest.
+    Cavity {
+        /// Cavity radius R1, m.
+        inner_radius: f64,
+        /// Outer radius of the DEM annulus R2, m (coupled and DEM-only cases).
+        #[serde(default)]
+        outer_radius: Option<f64>,
+        /// Target BEM element length, m.
+        #[serde(default)]
+        element_length: Option<f64>,
+    },
+    /// A polygon with polygonal holes (DEM only): boundaries are named `outer` and `hole1`,
+    /// `hole2`, ... for loads and fixities.
+    Polygon {
+        /// Outer vertices [[x, y], ...].
+        outer: Vec<[f64; 2]>,
+        /// Holes, each a list of vertices.
+        #[serde(default)]
+        holes: Vec<Vec<[f64; 2]>>,
+        /// Boundaries whose particles are held fixed.
+        #[serde(default)]
+        fixed: Vec<String>,
+    },
+}
+
+/// `[packing]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PackingSection {
+    /// "regular" or "irregular".
+    pub kind: PackingKindName,
+    /// Reference diameter D_ref, m.
+    pub d_ref: f64,
+    /// Relative half-width of the diameter distribution. Default 0.25 (paper §4.1).
+    #[serde(default = "default_spread")]
+    pub spread: f64,
+    /// Seed of the irregular fill. Default 1.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Target solid fraction of the irregular fill. Default 0.84.
+    #[serde(default = "default_solid_fraction")]
+    pub solid_fraction: f64,
+}
+
+fn default_spread() -> f64 {
+    0.25
+}
+fn default_seed() -> u64 {
+    1
+}
+fn default_solid_fraction() -> f64 {
+    0.84
+}
+
+/// Packing kinds as written in case files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PackingKindName {
+    /// Square lattice.
+    Regular,
+    /// Random polydisperse.
+    Irregular,
+}
+
+/// A force limit that may be infinite: a number (N) or the string "inf".
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct Strength(pub f64);
+
+impl<'de> Deserialize<'de> for Strength {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Num(f64),
+            Text(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::Num(x) => Ok(Self(x)),
+            Raw::Text(s) if matches!(s.as_str(), "inf" | "infinity" | "unbreakable") => {
+                Ok(Self(f64::INFINITY))
+            }
+            Raw::Text(s) => {
+                Err(serde::de::Error::custom(format!("expected a force in N or \"inf\", got \"{s}\"")))
+            }
+        }
+    }
+}
+
+/// Prefactor c of the contact stiffness k_n = c E_p r_p E_i r_i / (E_p r_p + E_i r_i).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum StiffnessPrefactor {
+    /// c = 2, as YADE computes it; consistent with the calibrated f_E of the paper's tables.
+    #[default]
+    Yade,
+    /// c = 4, the paper's eq. (23) as printed.
+    Paper,
+}
+
+impl StiffnessPrefactor {
+    /// The factor c.
+    pub fn value(self) -> f64 {
+        match self {
+            Self::Yade => 2.0,
+            Self::Paper => 4.0,
+        }
+    }
+}
+
+/// How stiffness is reduced where particles straddle a boundary (DESIGN §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum StiffnessScaling {
+    /// Per bond: k scaled by max(alpha_p, alpha_i), E_p = E f_E for all particles (default).
+    #[default]
+    Bond,
+    /// Per particle, the paper's eq. (51): E_p = E f_E alpha_p.
+    Particle,
+}
+
+/// `[contact]`: micro-parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContactSection {
+    /// Micro Young's modulus factor f_E (dimensionless): E_p = E f_E. A regular square lattice
+    /// with the YADE prefactor is exact for f_E = 2 t_h / D.
+    pub f_e: f64,
+    /// Micro Poisson ratio eta = k_s / k_n. Default 1.
+    #[serde(default = "one")]
+    pub eta: f64,
+    /// Normal (tensile) cohesion phi_n, N, or "inf".
+    pub normal_cohesion: Strength,
+    /// Shear cohesion phi_s, N, or "inf".
+    pub shear_cohesion: Strength,
+    /// Friction angle theta_s, degrees, in [0, 90).
+    pub friction_angle: f64,
+    /// Stiffness prefactor: "yade" (default) or "paper".
+    #[serde(default)]
+    pub stiffness_prefactor: StiffnessPrefactor,
+    /// Boundary scaling: "bond" (default) or "particle".
+    #[serde(default)]
+    pub stiffness_scaling: StiffnessScaling,
+    /// Bonds are made at t = 0 between particles whose gap is below this fraction of the
+    /// smaller radius. Default 0.05.
+    #[serde(default = "default_bond_gap")]
+    pub bond_gap: f64,
+}
+
+fn default_bond_gap() -> f64 {
+    0.05
+}
+
+/// `[time]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimeSection {
+    /// Time step, s.
+    pub dt: f64,
+    /// Simulated time, s; rounded to a whole number of steps (the rounding is reported).
+    pub duration: f64,
+}
+
+impl TimeSection {
+    /// Number of steps N = round(duration / dt).
+    pub fn steps(&self) -> usize {
+        (self.duration / self.dt).round() as usize
+    }
+}
+
+/// `[bem]`: options of the convolution quadrature and the boundary integrals.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BemSection {
+    /// Linear multistep method of the CQ: "bdf2" (default) or "bdf1".
+    #[serde(default = "default_cq")]
+    pub cq: String,
+    /// Target accuracy eps of the CQ contour: R^L = sqrt(eps). Default 1e-10.
+    #[serde(default = "default_cq_eps")]
+    pub cq_eps: f64,
+}
+
+impl Default for BemSection {
+    fn default() -> Self {
+        Self { cq: default_cq(), cq_eps: default_cq_eps() }
+    }
+}
+
+fn default_cq() -> String {
+    "bdf2".into()
+}
+fn default_cq_eps() -> f64 {
+    1e-10
+}
+
+/// `[load]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoadSection {
+    /// "pressure" (Pa, pushing into the domain) or "force" (N, total, along the outward normal
+    /// of the boundary: positive pulls, shared by tributary length).
+    pub kind: LoadKind,
+    /// Name of the loaded boundary.
+    pub boundary: String,
+    /// Magnitude, Pa or N.
+    pub magnitude: f64,
+    /// "step", "pulse" or "table".
+    pub history: HistoryName,
+    /// Pulse duration, s ("pulse").
+    #[serde(default)]
+    pub duration: Option<f64>,
+    /// Table points [[t, factor], ...] ("table").
+    #[serde(default)]
+    pub points: Option<Vec<[f64; 2]>>,
+}
+
+/// Load kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LoadKind {
+    /// Pressure, Pa.
+    Pressure,
+    /// Total force, N.
+    Force,
+}
+
+/// History kinds as written in case files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HistoryName {
+    /// Heaviside.
+    Step,
+    /// Rectangular pulse.
+    Pulse,
+    /// Piecewise-linear table.
+    Table,
+}
+
+impl LoadSection {
+    /// The checked time factor.
+    pub fn history(&self) -> Result<History> {
+        match self.history {
+            HistoryName::Step => Ok(History::Step),
+            HistoryName::Pulse => {
+                let d = self
+                    .duration
+                    .ok_or_else(|| Error::invalid("load.duration", "a pulse needs a duration"))?;
+                History::pulse(d, "load.duration")
+            }
+            HistoryName::Table => {
+                let p = self
+                    .points
+                    .as_ref()
+                    .ok_or_else(|| Error::invalid("load.points", "a table needs points"))?;
+                History::table(p.iter().map(|&[t, g]| (t, g)).collect(), "load.points")
+            }
+        }
+    }
+}
+
+/// `[[probe]]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProbeSection {
+    /// Column prefix in probes.csv.
+    pub name: String,
+    /// "point", "ring" or "section".
+    pub kind: ProbeKind,
+    /// Point probes: [x, y]; section probes: x of the section.
+    #[serde(default)]
+    pub at: Option<At>,
+    /// Ring probes: radius of the circle about the origin.
+    #[serde(default)]
+    pub radius: Option<f64>,
+}
+
+/// Probe kinds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ProbeKind {
+    /// Displacement (ux, uy) at a point: nearest particle, or an internal BEM point.
+    Point,
+    /// Mean radial displacement ur of the particles or nodes centred on a circle.
+    Ring,
+    /// Mean x-displacement ux of the particles or nodes centred on the line x = at.
+    Section,
+}
+
+/// A probe position: a point or a coordinate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum At {
+    /// x of a section.
+    X(f64),
+    /// A point.
+    Point([f64; 2]),
+}
+
+/// `[output]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSection {
+    /// Number of ParaView frames written over the run (0: none). Default 20.
+    #[serde(default = "default_frames")]
+    pub frames: usize,
+}
+
+impl Default for OutputSection {
+    fn default() -> Self {
+        Self { frames: default_frames() }
+    }
+}
+
+fn default_frames() -> usize {
+    20
+}
+
+/// A case-file error with the file it came from.
+#[derive(Debug, thiserror::Error)]
+#[error("{}: {source}", path.display())]
+pub struct CaseFileError {
+    /// The case file.
+    pub path: PathBuf,
+    /// What is wrong.
+    #[source]
+    pub source: Error,
+}
+
+impl Case {
+    /// Reads, overrides, parses and validates a case file.
+    pub fn load(path: &Path, overrides: &[String]) -> std::result::Result<Self, CaseFileError> {
+        let wrap = |source| CaseFileError { path: path.to_path_buf(), source };
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| wrap(Error::invalid("(file)", format!("cannot read: {e}"))))?;
+        Self::from_toml(&text, overrides).map_err(wrap)
+    }
+
+    /// Parses and validates case text with `key=value` overrides.
+    pub fn from_toml(text: &str, overrides: &[String]) -> Result<Self> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| Error::invalid("(syntax)", e.to_string().trim_end().to_owned()))?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        let case: Case = Case::deserialize(toml::Value::Table(table))
+            .map_err(|e| Error::invalid("(schema)", e.to_string().trim_end().to_owned()))?;
+        case.validate()?;
+        Ok(case)
+    }
+
+    /// The case as TOML text, fully resolved (defaults filled in): written into every output.
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# could not serialise the case: {e}"))
+    }
+
+    /// Whether the case has a DEM part.
+    pub fn has_dem(&self) -> bool {
+        self.packing.is_some()
+    }
+
+    /// Checks every value; errors name the key.
+    pub fn validate(&self) -> Result<()> {
+        positive("model.thickness", self.model.thickness)?;
+        positive("material.young", self.material.young)?;
+        positive("material.density", self.material.density)?;
+        let nu = self.material.poisson;
+        if !(0.0..0.5).contains(&nu) {
+            return Err(Error::invalid("material.poisson", format!("must be in [0, 0.5), got {nu}")));
+        }
+        positive("time.dt", self.time.dt)?;
+        positive("time.duration", self.time.duration)?;
+        if self.time.steps() == 0 {
+            return Err(Error::invalid("time.duration", "shorter than half a time step"));
+        }
+        match &self.geometry {
+            Geometry::Rod { length, height, dem_length, element_length } => {
+                positive("geometry.length", *length)?;
+                positive("geometry.height", *height)?;
+                if let Some(d) = dem_length {
+                    positive("geometry.dem_length", *d)?;
+                    if *d > *length * (1.0 + 1e-12) {
+                        return Err(Error::invalid(
+                            "geometry.dem_length",
+                            format!("{d} exceeds length {length}"),
+                        ));
+                    }
+                }
+                if let Some(e) = element_length {
+                    positive("geometry.element_length", *e)?;
+                }
+            }
+            Geometry::Cavity { inner_radius, outer_radius, element_length } => {
+                positive("geometry.inner_radius", *inner_radius)?;
+                if let Some(r2) = outer_radius
+                    && *r2 <= *inner_radius
+                {
+                    return Err(Error::invalid(
+                        "geometry.outer_radius",
+                        format!("{r2} is not above inner_radius"),
+                    ));
+                }
+                if let Some(e) = element_length {
+                    positive("geometry.element_length", *e)?;
+                }
+            }
+            Geometry::Polygon { .. } => {
+                self.region()?;
+            }
+        }
+        if let Some(p) = &self.packing {
+            positive("packing.d_ref", p.d_ref)?;
+            if self.contact.is_none() {
+                return Err(Error::invalid("contact", "a case with [packing] needs a [contact] section"));
+            }
+            if self.region_opt().is_none() {
+                return Err(Error::invalid(
+                    "geometry",
+                    "this geometry has no DEM region: give dem_length (rod) or outer_radius (cavity)",
+                ));
+            }
+        }
+        if let Some(c) = &self.contact {
+            positive("contact.f_e", c.f_e)?;
+            positive("contact.eta", c.eta)?;
+            if c.normal_cohesion.0.is_nan() || c.normal_cohesion.0 <= 0.0 {
+                return Err(Error::invalid("contact.normal_cohesion", "must be > 0 N or \"inf\""));
+            }
+            if c.shear_cohesion.0.is_nan() || c.shear_cohesion.0 <= 0.0 {
+                return Err(Error::invalid("contact.shear_cohesion", "must be > 0 N or \"inf\""));
+            }
+            if !(0.0..90.0).contains(&c.friction_angle) {
+                return Err(Error::invalid(
+                    "contact.friction_angle",
+                    format!("must be in [0, 90) degrees, got {}", c.friction_angle),
+                ));
+            }
+            if !(0.0..=0.5).contains(&c.bond_gap) {
+                return Err(Error::invalid(
+                    "contact.bond_gap",
+                    format!("must be in [0, 0.5], got {}", c.bond_gap),
+                ));
+            }
+        }
+        if !self.load.magnitude.is_finite() {
+            return Err(Error::invalid("load.magnitude", "must be finite"));
+        }
+        self.load.history()?;
+        let mut names = std::collections::BTreeSet::new();
+        for (i, p) in self.probes.iter().enumerate() {
+            let key = |k: &str| format!("probe[{i}].{k}");
+            if p.name.is_empty() || p.name.contains([',', '"', '\n']) {
+                return Err(Error::invalid(
+                    key("name"),
+                    format!("\"{}\" is not a usable column name", p.name),
+                ));
+            }
+            if !names.insert(p.name.clone()) {
+                return Err(Error::invalid(key("name"), format!("\"{}\" is used twice", p.name)));
+            }
+            match (p.kind, &p.at, p.radius) {
+                (ProbeKind::Point, Some(At::Point(_)), None) | (ProbeKind::Section, Some(At::X(_)), None) => {
+                }
+                (ProbeKind::Ring, None, Some(r)) => positive(&key("radius"), r)?,
+                (ProbeKind::Point, ..) => {
+                    return Err(Error::invalid(key("at"), "a point probe needs at = [x, y]"));
+                }
+                (ProbeKind::Section, ..) => {
+                    return Err(Error::invalid(key("at"), "a section probe needs at = x"));
+                }
+                (ProbeKind::Ring, ..) => {
+                    return Err(Error::invalid(key("radius"), "a ring probe needs radius"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The packing spec of `[packing]`.
+    pub fn packing_spec(&self) -> Option<PackingSpec> {
+        self.packing.as_ref().map(|p| PackingSpec {
+            kind: match p.kind {
+                PackingKindName::Regular => PackingKind::Regular,
+                PackingKindName::Irregular => PackingKind::Irregular,
+            },
+            d_ref: p.d_ref,
+            spread: p.spread,
+            seed: p.seed,
+            solid_fraction: p.solid_fraction,
+        })
+    }
+
+    fn region_opt(&self) -> Option<Region> {
+        self.region().ok().flatten()
+    }
+
+    /// The DEM region, when the geometry has one.
+    ///
+    /// Boundary names: rod: `bottom`, `end` (x = length), `top`, and `fixed` (x = 0, DEM only)
+    /// or `interface`; cavity: `inner` and `interface` (the ring at outer_radius); polygon:
+    /// `outer`, `hole1`, `hole2`, ...
+    pub fn region(&self) -> Result<Option<Region>> {
+        Ok(match &self.geometry {
+            Geometry::Rod { length, height, dem_length: Some(d), .. } => {
+                let x0 = length - d;
+                let start = if x0.abs() <= 1e-12 * length { "fixed" } else { "interface" };
+                let v = vec![
+                    P2::new(x0, 0.0),
+                    P2::new(*length, 0.0),
+                    P2::new(*length, *height),
+                    P2::new(x0, *height),
+                ];
+                let names = ["bottom", "end", "top", start].map(String::from).to_vec();
+                Some(Region { outer: Curve::polygon(v, names, "geometry")?, holes: vec![] })
+            }
+            Geometry::Cavity { inner_radius, outer_radius: Some(r2), .. } => {
+                let o = P2::zeros();
+                Some(Region {
+                    outer: Curve::circle(o, *r2, "interface", "geometry.outer_radius")?,
+                    holes: vec![Curve::circle(o, *inner_radius, "inner", "geometry.inner_radius")?],
+                })
+            }
+            Geometry::Polygon { outer, holes, .. } => {
+                let pts = |v: &[[f64; 2]]| v.iter().map(|&[x, y]| P2::new(x, y)).collect::<Vec<_>>();
+                let outer = Curve::polygon(pts(outer), vec!["outer".into(); outer.len()], "geometry.outer")?;
+                let holes = holes
+                    .iter()
+                    .enumerate()
+                    .map(|(k, h)| {
+                        Curve::polygon(
+                            pts(h),
+                            vec![format!("hole{}", k + 1); h.len()],
+                            &format!("geometry.holes[{k}]"),
+                        )
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                for (k, h) in holes.iter().enumerate() {
+                    let Curve::Polygon { vertices, .. } = h else { unreachable!() };
+                    if !vertices.iter().all(|&v| outer.contains(v)) {
+                        return Err(Error::invalid(
+                            format!("geometry.holes[{k}]"),
+                            "hole is not inside the outer polygon",
+                        ));
+                    }
+                }
+                Some(Region { outer, holes })
+            }
+            _ => None,
+        })
+    }
+
+    /// Names of the boundaries whose particles are held fixed (DEM): the rod's x = 0 end in a
+    /// DEM-only rod, the polygon's `fixed` list.
+    pub fn fixed_boundaries(&self) -> Vec<String> {
+        match &self.geometry {
+            Geometry::Polygon { fixed, .. } => fixed.clone(),
+            Geometry::Rod { .. } => vec!["fixed".into()],
+            Geometry::Cavity { .. } => vec![],
+        }
+    }
+}
+
+fn positive(key: &str, x: f64) -> Result<()> {
+    if x.is_finite() && x > 0.0 { Ok(()) } else { Err(Error::invalid(key, format!("must be > 0, got {x}"))) }
+}
+
+/// Applies `a.b.c=value` to a parsed case. The value is read as TOML (`2.5`, `"irregular"`,
+/// `[1, 2]`), or as a bare string when it does not parse. `probe.0.at=...` indexes arrays.
+pub fn apply_override(table: &mut toml::Table, assignment: &str) -> Result<()> {
+    let (key, raw) = assignment
+        .split_once('=')
+        .ok_or_else(|| Error::invalid(assignment, "an override is key=value, e.g. contact.f_e=75"))?;
+    let key = key.trim();
+    let value = parse_value(raw.trim());
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(Error::invalid(key, "empty part in a dotted key"));
+    }
+    let mut root = toml::Value::Table(std::mem::take(table));
+    let result = set_path(&mut root, key, &parts, value);
+    if let toml::Value::Table(t) = root {
+        *table = t;
+    }
+    result
+}
+
+fn set_path(root: &mut toml::Value, key: &str, parts: &[&str], value: toml::Value) -> Result<()> {
+    let mut node = root;
+    for (depth, part) in parts.iter().enumerate() {
+        let last = depth + 1 == parts.len();
+        node = match node {
+            toml::Value::Table(t) => {
+                if last {
+                    t.insert((*part).to_owned(), value);
+                    return Ok(());
+                }
+                t.entry((*part).to_owned()).or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            }
+            toml::Value::Array(a) => {
+                let i: usize = part
+                    .parse()
+                    .map_err(|_| Error::invalid(key, format!("\"{part}\" is not an index into an array")))?;
+                let len = a.len();
+                let slot = a
+                    .get_mut(i)
+                    .ok_or_else(|| Error::invalid(key, format!("index {i} past the {len} entries")))?;
+                if last {
+                    *slot = value;
+                    return Ok(());
+                }
+                slot
+            }
+            _ => return Err(Error::invalid(key, format!("\"{part}\" is below a value, not a section"))),
+        };
+    }
+    Ok(())
+}
+
+fn parse_value(raw: &str) -> toml::Value {
+    let doc = format!("v = {raw}");
+    match doc.parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(raw.to_owned())),
+        Err(_) => toml::Value::String(raw.to_owned()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ROD: &str = include_str!("../../data/cases/rod-dem.toml");
+
+    fn err(text: &str, overrides: &[&str]) -> String {
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        Case::from_toml(text, &o).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn the_rod_case_reads_with_its_defaults() {
+        let case = Case::from_toml(ROD, &[]).unwrap();
+        assert_eq!(case.time.steps(), 5000);
+        let c = case.contact.as_ref().unwrap();
+        assert_eq!(c.normal_cohesion.0, f64::INFINITY);
+        assert_eq!(c.stiffness_prefactor, StiffnessPrefactor::Yade);
+        assert_eq!(c.stiffness_scaling, StiffnessScaling::Bond);
+        assert_eq!(case.packing.as_ref().unwrap().spread, 0.25);
+        let region = case.region().unwrap().unwrap();
+        assert!((region.area() - 0.5).abs() < 1e-15);
+        assert_eq!(case.fixed_boundaries(), vec!["fixed".to_string()]);
+        // The resolved text reads back to the same case.
+        assert_eq!(Case::from_toml(&case.to_toml(), &[]).unwrap(), case);
+    }
+
+    #[test]
+    fn overrides_set_numbers_strings_and_array_entries() {
+        let o = [
+            "contact.f_e=75",
+            "packing.kind=irregular",
+            "probe.0.at=1.5",
+            "load.history=\"pulse\"",
+            "load.duration=1e-3",
+        ]
+        .map(String::from);
+        let case = Case::from_toml(ROD, &o).unwrap();
+        assert_eq!(case.contact.unwrap().f_e, 75.0);
+        assert_eq!(case.packing.unwrap().kind, PackingKindName::Irregular);
+        assert_eq!(case.probes[0].at, Some(At::X(1.5)));
+        assert_eq!(case.load.history().unwrap(), History::Pulse { duration: 1e-3 });
+    }
+
+    #[test]
+    fn bad_values_name_their_key() {
+        assert!(err(ROD, &["material.poisson=0.5"]).starts_with("material.poisson:"));
+        assert!(err(ROD, &["material.poisson=-0.1"]).starts_with("material.poisson:"));
+        assert!(err(ROD, &["contact.friction_angle=90"]).starts_with("contact.friction_angle:"));
+        assert!(err(ROD, &["geometry.height=0"]).starts_with("geometry.height:"));
+        assert!(err(ROD, &["packing.d_ref=-1"]).starts_with("packing.d_ref:"));
+        assert!(err(ROD, &["time.dt=0"]).starts_with("time.dt:"));
+        assert!(err(ROD, &["load.history=pulse"]).starts_with("load.duration:"));
+        assert!(err(ROD, &["contact.normal_cohesion=\"strong\""]).contains("\"inf\""));
+        assert!(err(ROD, &["geometry.dem_length=3"]).starts_with("geometry.dem_length:"));
+        assert!(err(ROD, &["probe.0.kind=point"]).starts_with("probe[0].at:"));
+        assert!(err(ROD, &["contact.f_e"]).contains("key=value"));
+    }
+
+    #[test]
+    fn unknown_keys_and_missing_sections_are_refused() {
+        let e = err(ROD, &["contact.f_E=75"]);
+        assert!(e.contains("unknown field `f_E`"), "{e}");
+        let no_time = ROD.replace("[time]\ndt = 1.0e-6\nduration = 5.0e-3\n", "");
+        let e = err(&no_time, &[]);
+        assert!(e.contains("missing field `time`"), "{e}");
+        let no_contact: String = ROD.split("[contact]").next().unwrap().to_owned()
+            + "[time]\ndt = 1e-6\nduration = 1e-3\n[load]\nkind = \"force\"\nboundary = \"end\"\nmagnitude = 1.0\nhistory = \"step\"\n";
+        assert!(err(&no_contact, &[]).starts_with("contact:"));
+        assert!(err("[model\nname=1", &[]).starts_with("(syntax):"));
+    }
+
+    #[test]
+    fn unreadable_files_are_named() {
+        let e = Case::load(Path::new("/nonexistent/case.toml"), &[]).unwrap_err().to_string();
+        assert!(e.starts_with("/nonexistent/case.toml:") && e.contains("cannot read"), "{e}");
+    }
+}

@@ -1,0 +1,566 @@
+//! Packing generator (paper §4.1-4.2, DESIGN §3): disks that line every boundary with their
+//! centres on it, and a dense interior fill, regular (square lattice) or irregular.
+//!
+//! Lining: each polygon edge is cut into round(length / d_ref) equal segments, each circle into
+//! round(2 pi R / d_ref) equal chords; a node sits at every cut (and every vertex), and its disk's
+//! diameter is the shorter adjacent segment, so neighbouring lining disks touch. On the DEM-BEM
+//! interface these nodes are the BEM nodes.
+//!
+//! Irregular interior: diameters uniform in [(1 - spread) d_ref, (1 + spread) d_ref], random
+//! centres, then overlaps are relaxed while the radii grow from half size to full size (a
+//! position-based Lubachevsky-Stillinger-like compaction). Particles that still overlap after
+//! the relaxation budget are removed one at a time, so the result never overlaps by more than
+//! [`OVERLAP_TOLERANCE`] of the smaller radius. Interior disks lie wholly inside the region.
+
+use crate::geometry::{Curve, P2, Region};
+use crate::rng::SplitMix64;
+use crate::{Error, Result};
+use std::f64::consts::PI;
+
+/// Largest overlap left between two disks of a generated packing, as a fraction of the smaller
+/// radius.
+pub const OVERLAP_TOLERANCE: f64 = 1e-3;
+
+/// How the interior is filled.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PackingKind {
+    /// Square lattice of spacing d_ref, aligned with the region's bounding box.
+    Regular,
+    /// Random polydisperse disks, compacted.
+    Irregular,
+}
+
+/// What to generate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PackingSpec {
+    /// Regular or irregular.
+    pub kind: PackingKind,
+    /// Reference diameter D_ref, m.
+    pub d_ref: f64,
+    /// Relative half-width of the diameter distribution (irregular only). Default 0.25.
+    pub spread: f64,
+    /// Seed of the irregular fill.
+    pub seed: u64,
+    /// Target area fraction of the whole region covered by disks (irregular only). Default
+    /// 0.84; the relaxation removes what does not fit, so the result may be a little lower.
+    pub solid_fraction: f64,
+}
+
+/// One boundary segment next to a lining node: half of it is the node's tributary share.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tributary {
+    /// Name of the boundary the segment belongs to.
+    pub boundary: String,
+    /// Half the segment's length, m.
+    pub half_length: f64,
+    /// Unit normal of the segment pointing into the region.
+    pub inward_normal: P2,
+}
+
+/// A lining node: a particle centred on a boundary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LiningNode {
+    /// Index of the particle.
+    pub particle: usize,
+    /// The (one or two) adjacent boundary segments.
+    pub tributaries: Vec<Tributary>,
+}
+
+impl LiningNode {
+    /// Whether the node lies on the boundary called `name`.
+    pub fn on(&self, name: &str) -> bool {
+        self.tributaries.iter().any(|t| t.boundary == name)
+    }
+}
+
+/// A generated packing. Particles 0..lining.len() line the boundaries, in order along each
+/// curve (outer first, counter-clockwise); the interior fill follows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Packing {
+    /// Centres, m.
+    pub centre: Vec<P2>,
+    /// Radii, m.
+    pub radius: Vec<f64>,
+    /// Exact fraction of each disk's area inside the region (alpha_p).
+    pub alpha: Vec<f64>,
+    /// The lining nodes, one per boundary particle.
+    pub lining: Vec<LiningNode>,
+}
+
+impl Packing {
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.centre.len()
+    }
+
+    /// Whether there are no particles.
+    pub fn is_empty(&self) -> bool {
+        self.centre.is_empty()
+    }
+
+    /// Sum of alpha_p * pi r_p^2: the disk area counted inside the region (eqs. 50, 52).
+    pub fn counted_area(&self) -> f64 {
+        self.radius.iter().zip(&self.alpha).map(|(r, a)| a * PI * r * r).sum()
+    }
+
+    /// Particles lining the boundary called `name`, in order along it.
+    pub fn lining_on<'a>(&'a self, name: &'a str) -> impl Iterator<Item = &'a LiningNode> + 'a {
+        self.lining.iter().filter(move |n| n.on(name))
+    }
+}
+
+/// Generates the packing of `region` described by `spec`.
+pub fn generate(region: &Region, spec: &PackingSpec) -> Result<Packing> {
+    if !(spec.d_ref.is_finite() && spec.d_ref > 0.0) {
+        return Err(Error::invalid("packing.d_ref", format!("must be > 0, got {}", spec.d_ref)));
+    }
+    let (lo, hi) = region.bounding_box();
+    let extent = (hi - lo).min();
+    if spec.d_ref > extent / 2.0 {
+        return Err(Error::invalid(
+            "packing.d_ref",
+            format!("{} m is larger than half the domain's smallest extent ({} m)", spec.d_ref, extent),
+        ));
+    }
+    if !(0.0..1.0).contains(&spec.spread) {
+        return Err(Error::invalid("packing.spread", format!("must be in [0, 1), got {}", spec.spread)));
+    }
+    let (mut centre, mut radius, lining) = line_boundaries(region, spec.d_ref);
+    let (ic, ir) = match spec.kind {
+        PackingKind::Regular => fill_regular(region, spec.d_ref, &centre, &radius),
+        PackingKind::Irregular => fill_irregular(region, spec, &centre, &radius)?,
+    };
+    centre.extend(ic);
+    radius.extend(ir);
+    let alpha = centre.iter().zip(&radius).map(|(&c, &r)| region.disk_fraction_inside(c, r)).collect();
+    Ok(Packing { centre, radius, alpha, lining })
+}
+
+fn segments(len: f64, d_ref: f64) -> usize {
+    ((len / d_ref).round() as usize).max(1)
+}
+
+/// Lining particles of every curve (outer first), with their tributary segments.
+fn line_boundaries(region: &Region, d_ref: f64) -> (Vec<P2>, Vec<f64>, Vec<LiningNode>) {
+    let (mut centre, mut radius, mut lining) = (Vec::new(), Vec::new(), Vec::new());
+    for (ci, curve) in region.curves().enumerate() {
+        let is_hole = ci > 0;
+        // Points along the curve with, for each, the segment that starts there.
+        let mut pts: Vec<(P2, String)> = Vec::new();
+        match curve {
+            Curve::Polygon { vertices, edge_names } => {
+                let n = vertices.len();
+                for k in 0..n {
+                    let (a, b) = (vertices[k], vertices[(k + 1) % n]);
+                    let m = segments((b - a).norm(), d_ref);
+                    for j in 0..m {
+                        pts.push((a + (b - a) * (j as f64 / m as f64), edge_names[k].clone()));
+                    }
+                }
+            }
+            Curve::Circle { centre: c0, radius: r0, name } => {
+                let m = segments(2.0 * PI * r0, d_ref).max(8);
+                for j in 0..m {
+                    let t = 2.0 * PI * j as f64 / m as f64;
+                    pts.push((c0 + P2::new(t.cos(), t.sin()) * *r0, name.clone()));
+                }
+            }
+        }
+        let n = pts.len();
+        // Curves are counter-clockwise: the region lies left of an outer curve, right of a hole.
+        let inward = |a: P2, b: P2| {
+            let t = (b - a).normalize();
+            let left = P2::new(-t.y, t.x);
+            if is_hole { -left } else { left }
+        };
+        for j in 0..n {
+            let (prev, here, next) = (&pts[(j + n - 1) % n], &pts[j], &pts[(j + 1) % n]);
+            let (s_in, s_out) = ((here.0 - prev.0).norm(), (next.0 - here.0).norm());
+            let tributaries = vec![
+                Tributary {
+                    boundary: prev.1.clone(),
+                    half_length: s_in / 2.0,
+                    inward_normal: inward(prev.0, here.0),
+                },
+                Tributary {
+                    boundary: here.1.clone(),
+                    half_length: s_out / 2.0,
+                    inward_normal: inward(here.0, next.0),
+                },
+            ];
+            lining.push(LiningNode { particle: centre.len(), tributaries });
+            centre.push(here.0);
+            radius.push(s_in.min(s_out) / 2.0);
+        }
+    }
+    (centre, radius, lining)
+}
+
+/// A uniform grid of cells over a box, for neighbour queries among disks.
+struct Grid {
+    lo: P2,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    start: Vec<usize>,
+    items: Vec<usize>,
+}
+
+impl Grid {
+    fn new(lo: P2, hi: P2, cell: f64, points: &[P2]) -> Self {
+        let nx = (((hi.x - lo.x) / cell).ceil() as usize).max(1);
+        let ny = (((hi.y - lo.y) / cell).ceil() as usize).max(1);
+        let mut grid = Self { lo, cell, nx, ny, start: vec![], items: vec![] };
+        let keys: Vec<usize> = points.iter().map(|&p| grid.key(p)).collect();
+        let mut count = vec![0usize; nx * ny + 1];
+        for &k in &keys {
+            count[k + 1] += 1;
+        }
+        for k in 0..nx * ny {
+            count[k + 1] += count[k];
+        }
+        let mut fill = count.clone();
+        let mut items = vec![0; points.len()];
+        for (i, &k) in keys.iter().enumerate() {
+            items[fill[k]] = i;
+            fill[k] += 1;
+        }
+        grid.start = count;
+        grid.items = items;
+        grid
+    }
+
+    fn cell_of(&self, p: P2) -> (usize, usize) {
+        let ix = ((p.x - self.lo.x) / self.cell).floor().clamp(0.0, (self.nx - 1) as f64) as usize;
+        let iy = ((p.y - self.lo.y) / self.cell).floor().clamp(0.0, (self.ny - 1) as f64) as usize;
+        (ix, iy)
+    }
+
+    fn key(&self, p: P2) -> usize {
+        let (ix, iy) = self.cell_of(p);
+        iy * self.nx + ix
+    }
+
+    /// Indices of points in the 3x3 cells around `p`.
+    fn near(&self, p: P2, mut f: impl FnMut(usize)) {
+        let (ix, iy) = self.cell_of(p);
+        for y in iy.saturating_sub(1)..=(iy + 1).min(self.ny - 1) {
+            for x in ix.saturating_sub(1)..=(ix + 1).min(self.nx - 1) {
+                let k = y * self.nx + x;
+                for &i in &self.items[self.start[k]..self.start[k + 1]] {
+                    f(i);
+                }
+            }
+        }
+    }
+}
+
+fn fill_regular(region: &Region, d: f64, lc: &[P2], lr: &[f64]) -> (Vec<P2>, Vec<f64>) {
+    let (lo, hi) = region.bounding_box();
+    let r = d / 2.0;
+    let rmax = lr.iter().copied().fold(r, f64::max);
+    let grid = Grid::new(lo, hi, 2.0 * rmax, lc);
+    let slack = 1e-9 * d;
+    let (nx, ny) = (((hi.x - lo.x) / d).floor() as usize, ((hi.y - lo.y) / d).floor() as usize);
+    let mut out = Vec::new();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let p = lo + P2::new(i as f64 * d, j as f64 * d);
+            if !region.contains(p) || region.nearest_boundary(p).0 < r - slack {
+                continue;
+            }
+            let mut clear = true;
+            grid.near(p, |q| clear &= (p - lc[q]).norm() >= r + lr[q] - slack);
+            if clear {
+                out.push(p);
+            }
+        }
+    }
+    let radii = vec![r; out.len()];
+    (out, radii)
+}
+
+/// Moves `p` inside the region so that a disk of radius `r` there lies wholly inside.
+fn project_inside(region: &Region, p: P2, r: f64) -> P2 {
+    let mut p = p;
+    for _ in 0..4 {
+        let inside = region.contains(p);
+        let (dist, b) = region.nearest_boundary(p);
+        if inside && dist >= r {
+            return p;
+        }
+        let away = p - b;
+        let dir = if away.norm() > 0.0 { away / away.norm() } else { P2::new(0.0, 0.0) };
+        let dir = if inside { dir } else { -dir };
+        p = b + dir * r * (1.0 + 1e-9);
+    }
+    p
+}
+
+/// Sweeps over which the radii grow from 70 % to full size.
+const GROW_SWEEPS: usize = 1500;
+/// Sweeps at full size before jammed particles start being removed.
+const SETTLE_SWEEPS: usize = 4000;
+
+fn fill_irregular(region: &Region, spec: &PackingSpec, lc: &[P2], lr: &[f64]) -> Result<(Vec<P2>, Vec<f64>)> {
+    if !(0.3..=0.9).contains(&spec.solid_fraction) {
+        return Err(Error::invalid(
+            "packing.solid_fraction",
+            format!("must be in [0.3, 0.9], got {}", spec.solid_fraction),
+        ));
+    }
+    let mut rng = SplitMix64::new(spec.seed);
+    let lining_area: f64 =
+        lc.iter().zip(lr).map(|(&c, &r)| region.disk_fraction_inside(c, r) * PI * r * r).sum();
+    let target = spec.solid_fraction * region.area() - lining_area;
+    let (rmin, rmax) = ((1.0 - spec.spread) * spec.d_ref / 2.0, (1.0 + spec.spread) * spec.d_ref / 2.0);
+    let mut radius = Vec::new();
+    let mut area = 0.0;
+    while area < target {
+        let r = rng.range(rmin, rmax);
+        area += PI * r * r;
+        radius.push(r);
+    }
+    // Larger disks first: they are the hardest to place late.
+    radius.sort_by(|a, b| b.total_cmp(a));
+    let (lo, hi) = region.bounding_box();
+    let mut centre: Vec<P2> = Vec::with_capacity(radius.len());
+    for &r in &radius {
+        let mut p;
+        loop {
+            p = P2::new(rng.range(lo.x, hi.x), rng.range(lo.y, hi.y));
+            if region.contains(p) && region.nearest_boundary(p).0 >= r * 0.5 {
+                break;
+            }
+        }
+        centre.push(project_inside(region, p, 0.5 * r));
+    }
+    let cell = 2.0 * lr.iter().copied().fold(rmax, f64::max);
+    let lining_grid = Grid::new(lo, hi, cell, lc);
+    let (grow, settle) = (GROW_SWEEPS, SETTLE_SWEEPS);
+    let mut alive = vec![true; radius.len()];
+    let mut worst = vec![0.0f64; radius.len()];
+    let mut sweep = 0usize;
+    let mut grid = Grid::new(lo, hi, cell, &centre);
+    loop {
+        let lambda = (0.7 + 0.3 * sweep as f64 / grow as f64).min(1.0);
+        if sweep.is_multiple_of(8) {
+            grid = Grid::new(lo, hi, cell, &centre);
+        }
+        let mut max_rel = 0.0f64;
+        // Gauss-Seidel sweep: each particle moves at once out of its overlaps, in index order
+        // (deterministic), then back inside the region.
+        for p in 0..centre.len() {
+            worst[p] = 0.0;
+            if !alive[p] {
+                continue;
+            }
+            let (cp, rp) = (centre[p], lambda * radius[p]);
+            let mut disp = P2::zeros();
+            let push = |d: P2, o: f64, share: f64, rq: f64, disp: &mut P2, w: &mut f64| {
+                let dist = d.norm();
+                let dir = if dist > 0.0 { d / dist } else { P2::new(1.0, 0.0) };
+                *disp += dir * (share * o);
+                *w = w.max(o / rp.min(rq));
+            };
+            let mut w = 0.0f64;
+            grid.near(cp, |q| {
+                if q != p && alive[q] {
+                    let d = cp - centre[q];
+                    let o = rp + lambda * radius[q] - d.norm();
+                    if o > 0.0 {
+                        push(d, o, 0.5, lambda * radius[q], &mut disp, &mut w);
+                    }
+                }
+            });
+            lining_grid.near(cp, |q| {
+                let d = cp - lc[q];
+                let o = rp + lr[q] - d.norm();
+                if o > 0.0 {
+                    push(d, o, 1.0, lr[q], &mut disp, &mut w);
+                }
+            });
+            worst[p] = w;
+            max_rel = max_rel.max(w);
+            if w > 0.0 {
+                centre[p] = project_inside(region, cp + disp, rp);
+            }
+        }
+        if lambda >= 1.0 && max_rel <= OVERLAP_TOLERANCE {
+            break;
+        }
+        sweep += 1;
+        if sweep >= grow + settle && (sweep - grow - settle).is_multiple_of(100) {
+            // Jammed: drop the worst offender and let the others settle.
+            let bad = (0..centre.len()).filter(|&i| alive[i]).max_by(|&a, &b| worst[a].total_cmp(&worst[b]));
+            match bad {
+                Some(bad) => alive[bad] = false,
+                None => break,
+            }
+            if sweep > grow + settle + 100 * radius.len() {
+                return Err(Error::invalid("packing", "irregular fill did not converge"));
+            }
+        }
+    }
+    let kept: Vec<usize> = (0..centre.len()).filter(|&i| alive[i]).collect();
+    if std::env::var_os("BEMDEM_PACKING_DEBUG").is_some() {
+        eprintln!("fill: {} sweeps, {} of {} kept", sweep, kept.len(), radius.len());
+    }
+    Ok((kept.iter().map(|&i| centre[i]).collect(), kept.iter().map(|&i| radius[i]).collect()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rod(length: f64, height: f64) -> Region {
+        let v = vec![P2::new(0.0, 0.0), P2::new(length, 0.0), P2::new(length, height), P2::new(0.0, height)];
+        let names = ["bottom", "end", "top", "fixed"].map(String::from).to_vec();
+        Region { outer: Curve::polygon(v, names, "geometry").unwrap(), holes: vec![] }
+    }
+
+    fn annulus(r1: f64, r2: f64) -> Region {
+        let o = P2::zeros();
+        Region {
+            outer: Curve::circle(o, r2, "interface", "g").unwrap(),
+            holes: vec![Curve::circle(o, r1, "inner", "g").unwrap()],
+        }
+    }
+
+    fn spec(kind: PackingKind, d_ref: f64, seed: u64) -> PackingSpec {
+        PackingSpec { kind, d_ref, spread: 0.25, seed, solid_fraction: 0.84 }
+    }
+
+    /// Largest overlap between any two disks, relative to the smaller radius (brute force).
+    fn worst_overlap(p: &Packing) -> f64 {
+        let mut worst = 0.0f64;
+        for i in 0..p.len() {
+            for j in i + 1..p.len() {
+                let o = p.radius[i] + p.radius[j] - (p.centre[i] - p.centre[j]).norm();
+                worst = worst.max(o / p.radius[i].min(p.radius[j]));
+            }
+        }
+        worst
+    }
+
+    /// Exact area fraction covered by disks inside `window` (a polygon region).
+    fn fraction_in(p: &Packing, window: &Region) -> f64 {
+        let covered: f64 = p
+            .centre
+            .iter()
+            .zip(&p.radius)
+            .map(|(&c, &r)| window.disk_fraction_inside(c, r) * PI * r * r)
+            .sum();
+        covered / window.area()
+    }
+
+    #[test]
+    fn regular_rod_is_a_full_square_lattice_lined_on_its_edges() {
+        let region = rod(2.0, 0.25);
+        let p = generate(&region, &spec(PackingKind::Regular, 0.025, 1)).unwrap();
+        assert_eq!(p.lining.len(), 2 * (80 + 10));
+        assert_eq!(p.len(), 81 * 11);
+        assert!(p.radius.iter().all(|&r| (r - 0.0125).abs() < 1e-15));
+        let corners = p.alpha.iter().filter(|&&a| (a - 0.25).abs() < 1e-12).count();
+        let edges = p.alpha.iter().filter(|&&a| (a - 0.5).abs() < 1e-12).count();
+        let inner = p.alpha.iter().filter(|&&a| (a - 1.0).abs() < 1e-12).count();
+        assert_eq!((corners, edges, inner), (4, 180 - 4, 79 * 9));
+        // Sum of alpha-weighted disk areas is pi/4 of the rod: total mass = continuum mass.
+        assert!((p.counted_area() - PI / 4.0 * 0.5).abs() < 1e-12);
+        assert!(worst_overlap(&p) < 1e-9);
+    }
+
+    #[test]
+    fn irregular_rod_is_dense_sized_and_free_of_overlaps() {
+        let region = rod(1.0, 0.25);
+        let d = 0.025;
+        let p = generate(&region, &spec(PackingKind::Irregular, d, 3)).unwrap();
+        let interior = &p.radius[p.lining.len()..];
+        assert!(interior.iter().all(|&r| r >= 0.75 * d / 2.0 && r <= 1.25 * d / 2.0));
+        assert!(worst_overlap(&p) <= OVERLAP_TOLERANCE * 1.0001, "overlap {}", worst_overlap(&p));
+        for node in &p.lining {
+            let c = p.centre[node.particle];
+            assert!(region.nearest_boundary(c).0 < 1e-12, "lining particle off the boundary at {c:?}");
+        }
+        for &c in &p.centre[p.lining.len()..] {
+            assert!(region.contains(c));
+        }
+        let inset = 2.0 * d;
+        let window = rod_window(inset, 1.0 - inset, inset, 0.25 - inset);
+        let phi = fraction_in(&p, &window);
+        eprintln!(
+            "irregular rod: {} particles, interior solid fraction {phi:.4}, whole {:.4}",
+            p.len(),
+            p.counted_area() / region.area()
+        );
+        assert!(phi >= 0.80, "interior solid fraction {phi}");
+    }
+
+    fn rod_window(x0: f64, x1: f64, y0: f64, y1: f64) -> Region {
+        let v = vec![P2::new(x0, y0), P2::new(x1, y0), P2::new(x1, y1), P2::new(x0, y1)];
+        Region { outer: Curve::polygon(v, vec!["w".into(); 4], "w").unwrap(), holes: vec![] }
+    }
+
+    #[test]
+    fn irregular_annulus_is_dense_and_its_rings_are_lined() {
+        let region = annulus(1.0, 2.0);
+        let d = 0.1;
+        let p = generate(&region, &spec(PackingKind::Irregular, d, 1)).unwrap();
+        assert!(worst_overlap(&p) <= OVERLAP_TOLERANCE * 1.0001);
+        let outer = p.lining_on("interface").count();
+        let inner = p.lining_on("inner").count();
+        assert_eq!(outer, (2.0 * PI * 2.0 / d).round() as usize);
+        assert_eq!(inner, (2.0 * PI * 1.0 / d).round() as usize);
+        // The first node of each ring sits at angle 0: probes A (1,0) and B (2,0) are nodes.
+        assert!((p.centre[0] - P2::new(2.0, 0.0)).norm() < 1e-15);
+        assert!((p.centre[outer] - P2::new(1.0, 0.0)).norm() < 1e-15);
+        // Exact alpha on the rings: a little under and over one half by curvature.
+        assert!(p.alpha[0] < 0.5 && p.alpha[0] > 0.49);
+        assert!(p.alpha[outer] > 0.5 && p.alpha[outer] < 0.5 + p.radius[outer] / 1.0);
+        let o = P2::zeros();
+        let band = Region {
+            outer: Curve::circle(o, 2.0 - 2.0 * d, "w", "w").unwrap(),
+            holes: vec![Curve::circle(o, 1.0 + 2.0 * d, "w", "w").unwrap()],
+        };
+        let phi = fraction_in(&p, &band);
+        eprintln!("irregular annulus: {} particles, interior solid fraction {phi:.4}", p.len());
+        assert!(phi >= 0.80, "interior solid fraction {phi}");
+    }
+
+    #[test]
+    fn same_seed_same_packing_other_seed_other_packing() {
+        let region = rod(0.5, 0.25);
+        let a = generate(&region, &spec(PackingKind::Irregular, 0.025, 9)).unwrap();
+        let b = generate(&region, &spec(PackingKind::Irregular, 0.025, 9)).unwrap();
+        let c = generate(&region, &spec(PackingKind::Irregular, 0.025, 10)).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a.centre, c.centre);
+        // The lining does not depend on the seed: the interface (BEM nodes) stays put.
+        assert_eq!(a.centre[..a.lining.len()], c.centre[..c.lining.len()]);
+    }
+
+    #[test]
+    fn tributary_lengths_add_up_to_each_boundary() {
+        let region = rod(2.0, 0.25);
+        let p = generate(&region, &spec(PackingKind::Irregular, 0.03, 2)).unwrap();
+        for (name, want) in [("end", 0.25), ("bottom", 2.0), ("top", 2.0), ("fixed", 0.25)] {
+            let total: f64 = p
+                .lining
+                .iter()
+                .flat_map(|n| &n.tributaries)
+                .filter(|t| t.boundary == name)
+                .map(|t| t.half_length)
+                .sum();
+            assert!((total - want).abs() < 1e-12, "{name}: {total}");
+        }
+        let end = p.lining_on("end").next().unwrap();
+        let t = end.tributaries.iter().find(|t| t.boundary == "end").unwrap();
+        assert!((t.inward_normal - P2::new(-1.0, 0.0)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn oversized_d_ref_is_refused() {
+        let e = generate(&rod(2.0, 0.25), &spec(PackingKind::Regular, 0.2, 1)).unwrap_err().to_string();
+        assert!(e.starts_with("packing.d_ref:"), "{e}");
+    }
+}
