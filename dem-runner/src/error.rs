@@ -9,6 +9,29 @@ pub enum Error {
     /// An error of the operator store or of the BEM numerics.
     #[error(transparent)]
     Assembler(#[from] bem_assembler::Error),
+    /// A case-file value that the runner cannot use, with its key.
+    #[error("{key}: {problem}")]
+    Case {
+        /// Dotted case key.
+        key: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// An invalid case value found by the model crate.
+    #[error(transparent)]
+    Model(#[from] bemdem_model::Error),
+    /// A time step above the explicit stability limit.
+    #[error(
+        "time.dt = {dt:e} s exceeds the critical time step {dt_cr:e} s (ratio {ratio:.3}); lower dt or pass --allow-unstable"
+    )]
+    Unstable {
+        /// Requested step.
+        dt: f64,
+        /// Critical step, eq. (13).
+        dt_cr: f64,
+        /// dt / dt_cr.
+        ratio: f64,
+    },
     /// An I/O error on a named file or directory.
     #[error("{path}: {what}: {source}")]
     Io {
@@ -20,4 +43,11 @@ pub enum Error {
         #[source]
         source: std::io::Error,
     },
+}
+
+impl Error {
+    /// Shorthand for [`Error::Case`].
+    pub fn case(key: impl Into<String>, problem: impl Into<String>) -> Self {
+        Self::Case { key: key.into(), problem: problem.into() }
+    }
 }

@@ -3,7 +3,12 @@
 //! Data flows one way: a case file and an operator store (written by `bem-assembler`) go in;
 //! probe histories, HDF5 results, ParaView frames and plots come out (DESIGN §2, §7).
 
+pub mod analytic;
+pub mod dem;
 pub mod error;
+pub mod output;
+pub mod probe;
+pub mod run;
 #[cfg(feature = "server")]
 pub mod server;
 

@@ -236,8 +236,9 @@ pub enum StiffnessScaling {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ContactSection {
-    /// Micro Young's modulus factor f_E (dimensionless): E_p = E f_E. A regular square lattice
-    /// with the YADE prefactor is exact for f_E = 2 t_h / D.
+    /// Micro Young's modulus factor f_E, 1/m: E_p = E f_E (eq. 51), and eq. (23) then gives a
+    /// stiffness per unit thickness, multiplied by t_h. A regular square lattice with the YADE
+    /// prefactor is exact for f_E = 2 / D (the values of the paper's Tables 1-2 are of this kind).
     pub f_e: f64,
     /// Micro Poisson ratio eta = k_s / k_n. Default 1.
     #[serde(default = "one")]

@@ -1,0 +1,16 @@
+//! The DEM near field (paper §2.1, §3.2; DESIGN §3): rigid disks, leapfrog integration and a
+//! cohesive-frictional contact law. Data sets ([`Particles`], [`Contacts`]) are kept apart
+//! from the pipeline that steps them ([`DemSystem`]).
+
+pub mod contact;
+pub mod detect;
+pub mod particles;
+pub mod setup;
+pub mod system;
+
+pub use contact::{ContactLaw, ContactProps, ContactState, Contacts};
+pub use particles::{Kinematics, Particles};
+pub use system::DemSystem;
+
+/// A 2-vector (m, m/s, N).
+pub type V2 = nalgebra::Vector2<f64>;

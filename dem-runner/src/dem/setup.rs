@@ -1,0 +1,119 @@
+//! From a case and its packing to a DEM model at t = 0 (paper §4.1-4.2, DESIGN §3):
+//! effective density (eqs. 50, 52), masses, micro moduli (eq. 51 or per-bond scaling),
+//! bonds, fixities and loads.
+
+use super::V2;
+use super::contact::{ContactLaw, ContactProps, ContactState, Contacts};
+use super::detect::near_pairs;
+use super::particles::{Kinematics, Particles};
+use super::system::{DemSystem, ExternalLoad, StiffnessRule};
+use crate::{Error, Result};
+use bemdem_model::case::{Case, LoadKind, StiffnessScaling};
+use bemdem_model::packing::Packing;
+use std::f64::consts::PI;
+
+/// Name of the boundary whose particles are coupled to the BEM.
+pub const INTERFACE: &str = "interface";
+
+/// Verlet skin as a fraction of the smallest radius.
+const SKIN_FRACTION: f64 = 0.2;
+
+/// Builds the DEM model of `case` on `packing`.
+pub fn build_system(case: &Case, packing: &Packing) -> Result<DemSystem> {
+    let contact =
+        case.contact.as_ref().ok_or_else(|| Error::case("contact", "the DEM needs a [contact] section"))?;
+    let region = case.region()?.ok_or_else(|| Error::case("geometry", "this geometry has no DEM region"))?;
+    let th = case.model.thickness;
+    let mat = &case.material;
+    // Eqs. (50), (52): the particles carry the continuum's mass.
+    let rho_bar = mat.density * region.area() / packing.counted_area();
+    let mut particles = Particles::default();
+    for q in 0..packing.len() {
+        let (c, r, a) = (packing.centre[q], packing.radius[q], packing.alpha[q]);
+        particles.push(c, r, rho_bar * a * PI * r * r * th, a);
+    }
+    let fixed = case.fixed_boundaries();
+    for node in &packing.lining {
+        let q = node.particle;
+        if fixed.iter().any(|b| node.on(b)) {
+            particles.kinematics[q] = Kinematics::Fixed;
+            particles.rotation_fixed[q] = true;
+        } else if node.on(INTERFACE) {
+            // Paper §4.1: interface translations are coupled, rotations fixed.
+            particles.kinematics[q] = Kinematics::Coupled;
+            particles.rotation_fixed[q] = true;
+        }
+    }
+    let e_micro: Vec<f64> = match contact.stiffness_scaling {
+        StiffnessScaling::Bond => vec![mat.young * contact.f_e; packing.len()],
+        StiffnessScaling::Particle => packing.alpha.iter().map(|a| mat.young * contact.f_e * a).collect(),
+    };
+    let stiffness = StiffnessRule {
+        prefactor: contact.stiffness_prefactor.value(),
+        e_micro,
+        eta: contact.eta,
+        scale_by_alpha: contact.stiffness_scaling == StiffnessScaling::Bond,
+        thickness: th,
+    };
+    let rmin = packing.radius.iter().copied().fold(f64::INFINITY, f64::min);
+    let mut contacts = Contacts::default();
+    for (i, j) in near_pairs(
+        &particles.x,
+        &particles.radius,
+        contact.bond_gap * packing.radius.iter().copied().fold(0.0, f64::max),
+    ) {
+        let (a, b) = (i as usize, j as usize);
+        let gap = (particles.x[a] - particles.x[b]).norm() - particles.radius[a] - particles.radius[b];
+        if gap < contact.bond_gap * particles.radius[a].min(particles.radius[b]) {
+            let (kn, ks) = stiffness.pair(&particles, a, b);
+            contacts.push(
+                ContactProps { i, j, kn, ks },
+                ContactState { bonded: true, alive: true, ..Default::default() },
+            );
+            particles.initial_bonds[a] += 1;
+            particles.initial_bonds[b] += 1;
+        }
+    }
+    let law = ContactLaw {
+        phi_n: contact.normal_cohesion.0,
+        phi_s: contact.shear_cohesion.0,
+        tan_friction: contact.friction_angle.to_radians().tan(),
+    };
+    let load = external_load(case, packing)?;
+    Ok(DemSystem::new(particles, contacts, law, stiffness, load, case.time.dt, SKIN_FRACTION * rmin))
+}
+
+/// Per-particle force of a unit load magnitude on the case's loaded boundary: a pressure acts
+/// on tributary lengths along the inward normal (p * l * t_h); a force is shared by tributary
+/// length along the outward normal (positive pulls).
+fn external_load(case: &Case, packing: &Packing) -> Result<ExternalLoad> {
+    let load = &case.load;
+    let name = load.boundary.as_str();
+    let mut unit_force = vec![V2::zeros(); packing.len()];
+    let total: f64 = packing
+        .lining
+        .iter()
+        .flat_map(|n| &n.tributaries)
+        .filter(|t| t.boundary == name)
+        .map(|t| t.half_length)
+        .sum();
+    if total == 0.0 {
+        let mut names: Vec<&str> =
+            packing.lining.iter().flat_map(|n| &n.tributaries).map(|t| t.boundary.as_str()).collect();
+        names.sort_unstable();
+        names.dedup();
+        return Err(Error::case(
+            "load.boundary",
+            format!("no boundary called \"{name}\"; this geometry has {}", names.join(", ")),
+        ));
+    }
+    for node in &packing.lining {
+        for t in node.tributaries.iter().filter(|t| t.boundary == name) {
+            unit_force[node.particle] += match load.kind {
+                LoadKind::Pressure => t.inward_normal * (t.half_length * case.model.thickness),
+                LoadKind::Force => -t.inward_normal * (t.half_length / total),
+            };
+        }
+    }
+    Ok(ExternalLoad { unit_force, magnitude: load.magnitude, history: load.history()? })
+}

@@ -1,0 +1,323 @@
+//! The DEM pipeline: one explicit step n -> n+1 (eqs. 5-11, 17-22).
+//!
+//! A step evaluates every contact from x^(n) and the velocities at n - 1/2 (in parallel, each
+//! contact writing only its own slot), then gathers the forces per particle in a fixed order
+//! (no atomics: bitwise identical results for any thread count) and advances the free
+//! particles by leapfrog in the same pass. Coupled particles get their forces f_D^(n) only:
+//! the interface solve advances them (DESIGN §5).
+
+use super::V2;
+use super::contact::{
+    ContactLaw, ContactOut, ContactProps, ContactState, Contacts, PairKinematics, contact_disc_disc,
+};
+use super::detect::VerletList;
+use super::particles::{Kinematics, Particles};
+use bemdem_model::history::History;
+use rayon::prelude::{
+    IndexedParallelIterator, IntoParallelRefIterator, IntoParallelRefMutIterator, ParallelIterator,
+};
+
+/// Items per rayon task: below this, splitting costs more than it saves.
+const MIN_CHUNK: usize = 2048;
+
+/// How the stiffness of a contact formed during the run is computed (bonds at t = 0 use the
+/// same rule, see `setup`).
+#[derive(Debug, Clone)]
+pub struct StiffnessRule {
+    /// Prefactor c of eq. (23).
+    pub prefactor: f64,
+    /// Micro Young's modulus of each particle E_p, Pa.
+    pub e_micro: Vec<f64>,
+    /// eta = k_s / k_n.
+    pub eta: f64,
+    /// Scale each pair's stiffness by max(alpha_i, alpha_j) (per-bond boundary scaling).
+    pub scale_by_alpha: bool,
+    /// Thickness t_h: eq. (23) gives a stiffness per unit thickness times t_h.
+    pub thickness: f64,
+}
+
+impl StiffnessRule {
+    /// (k_n, k_s) of the pair (i, j).
+    pub fn pair(&self, p: &Particles, i: usize, j: usize) -> (f64, f64) {
+        use super::contact::pair_stiffness;
+        let (ei, ej) = (self.e_micro[i], self.e_micro[j]);
+        let (ri, rj) = (p.radius[i], p.radius[j]);
+        let scale = if self.scale_by_alpha { p.alpha[i].max(p.alpha[j]) } else { 1.0 } * self.thickness;
+        let kn = pair_stiffness(self.prefactor, ei, ri, ej, rj) * scale;
+        let ks = pair_stiffness(self.prefactor, ei * self.eta, ri, ej * self.eta, rj) * scale;
+        (kn, ks)
+    }
+}
+
+/// An external load: per particle, the force vector for a unit magnitude, times
+/// `magnitude * history.factor(t)`.
+#[derive(Debug, Clone)]
+pub struct ExternalLoad {
+    /// Force per unit magnitude on each particle (zero for most).
+    pub unit_force: Vec<V2>,
+    /// Magnitude (Pa or N, as the case says).
+    pub magnitude: f64,
+    /// Time factor.
+    pub history: History,
+}
+
+/// Contacts of each particle, as (contact index << 1 | role), role 0 = i, 1 = j.
+#[derive(Debug, Clone, Default)]
+struct Adjacency {
+    start: Vec<u32>,
+    entries: Vec<u32>,
+}
+
+impl Adjacency {
+    fn build(n: usize, props: &[ContactProps]) -> Self {
+        let mut start = vec![0u32; n + 1];
+        for c in props {
+            start[c.i as usize + 1] += 1;
+            start[c.j as usize + 1] += 1;
+        }
+        for p in 0..n {
+            start[p + 1] += start[p];
+        }
+        let mut fill = start.clone();
+        let mut entries = vec![0u32; start[n] as usize];
+        // Contacts are sorted by (i, j), so each particle's list comes out in contact order.
+        for (k, c) in props.iter().enumerate() {
+            let k = k as u32;
+            entries[fill[c.i as usize] as usize] = k << 1;
+            fill[c.i as usize] += 1;
+            entries[fill[c.j as usize] as usize] = (k << 1) | 1;
+            fill[c.j as usize] += 1;
+        }
+        Self { start, entries }
+    }
+}
+
+/// A DEM model and its stepping.
+#[derive(Debug, Clone)]
+pub struct DemSystem {
+    /// The particles.
+    pub particles: Particles,
+    /// The contacts.
+    pub contacts: Contacts,
+    /// Strengths and friction.
+    pub law: ContactLaw,
+    /// Stiffness of contacts formed during the run.
+    pub stiffness: StiffnessRule,
+    /// External load.
+    pub load: ExternalLoad,
+    /// Time step, s.
+    pub dt: f64,
+    /// Steps taken.
+    pub step: usize,
+    verlet: VerletList,
+    /// Verlet pairs not in contact at the last build: where new contacts can appear.
+    candidates: Vec<(u32, u32)>,
+    adjacency: Adjacency,
+    rebuild: bool,
+}
+
+impl DemSystem {
+    /// A system at rest at t = 0 with `contacts` (bonds) in place. `skin` is the Verlet skin.
+    pub fn new(
+        particles: Particles,
+        mut contacts: Contacts,
+        law: ContactLaw,
+        stiffness: StiffnessRule,
+        load: ExternalLoad,
+        dt: f64,
+        skin: f64,
+    ) -> Self {
+        contacts.compact_and_sort();
+        let adjacency = Adjacency::build(particles.len(), &contacts.props);
+        let verlet = VerletList::empty(skin);
+        let mut sys = Self {
+            particles,
+            contacts,
+            law,
+            stiffness,
+            load,
+            dt,
+            step: 0,
+            verlet,
+            candidates: vec![],
+            adjacency,
+            rebuild: true,
+        };
+        sys.refresh_neighbours();
+        sys
+    }
+
+    /// Current time t_n.
+    pub fn time(&self) -> f64 {
+        self.step as f64 * self.dt
+    }
+
+    fn refresh_neighbours(&mut self) {
+        let p = &self.particles;
+        self.verlet = VerletList::build(&p.x, &p.radius, self.verlet.skin);
+        let mut live = self.contacts.props.iter().map(|c| (c.i, c.j)).peekable();
+        let mut cand = Vec::new();
+        for &pair in &self.verlet.pairs {
+            while live.peek().is_some_and(|&l| l < pair) {
+                live.next();
+            }
+            if live.peek() != Some(&pair) {
+                cand.push(pair);
+            }
+        }
+        self.candidates = cand;
+        self.rebuild = false;
+    }
+
+    /// New frictional contacts where near pairs now touch; drops ended contacts.
+    fn update_contacts(&mut self) {
+        if self.rebuild || self.verlet.stale(&self.particles.x) {
+            self.contacts.compact_and_sort();
+            self.refresh_neighbours();
+            self.adjacency = Adjacency::build(self.particles.len(), &self.contacts.props);
+        }
+        let p = &self.particles;
+        let mut added = false;
+        let mut keep = Vec::with_capacity(self.candidates.len());
+        for &(i, j) in &self.candidates {
+            let (a, b) = (i as usize, j as usize);
+            if (p.x[a] - p.x[b]).norm() < p.radius[a] + p.radius[b] {
+                let (kn, ks) = self.stiffness.pair(p, a, b);
+                self.contacts
+                    .push(ContactProps { i, j, kn, ks }, ContactState { alive: true, ..Default::default() });
+                added = true;
+            } else {
+                keep.push((i, j));
+            }
+        }
+        if added {
+            self.candidates = keep;
+            self.contacts.compact_and_sort();
+            self.adjacency = Adjacency::build(self.particles.len(), &self.contacts.props);
+        }
+    }
+
+    /// Evaluates every contact at step n (positions x^(n), velocities at n - 1/2).
+    fn evaluate_contacts(&mut self) {
+        let (law, dt) = (self.law, self.dt);
+        let p = &self.particles;
+        let c = &mut self.contacts;
+        c.state
+            .par_iter_mut()
+            .zip(c.out.par_iter_mut())
+            .zip(c.props.par_iter())
+            .with_min_len(MIN_CHUNK)
+            .for_each(|((state, out), props)| {
+                let (i, j) = (props.i as usize, props.j as usize);
+                let k = PairKinematics {
+                    branch: p.x[j] - p.x[i],
+                    rel_velocity: p.v[i] - p.v[j],
+                    omega: (p.omega[i], p.omega[j]),
+                    radius: (p.radius[i], p.radius[j]),
+                };
+                *out = contact_disc_disc(&law, props, state, &k, dt);
+            });
+        if c.state.iter().any(|s| !s.alive) {
+            self.rebuild = true;
+        }
+    }
+
+    /// One step n -> n+1 for every non-coupled particle. After it, `particles.force` holds
+    /// f^(n) (contacts + external at t_n), which the coupled solve needs.
+    pub fn step(&mut self) {
+        self.update_contacts();
+        self.evaluate_contacts();
+        let dt = self.dt;
+        let g = self.load.magnitude * self.load.history.factor(self.time());
+        let out: &[ContactOut] = &self.contacts.out;
+        let adj = &self.adjacency;
+        let unit = &self.load.unit_force;
+        let p = &mut self.particles;
+        let (mass, inertia, kin, rot_fixed) = (&p.mass, &p.inertia, &p.kinematics, &p.rotation_fixed);
+        p.x.par_iter_mut()
+            .zip(p.v.par_iter_mut())
+            .zip(p.omega.par_iter_mut())
+            .zip(p.force.par_iter_mut())
+            .zip(p.moment.par_iter_mut())
+            .enumerate()
+            .with_min_len(MIN_CHUNK)
+            .for_each(|(q, ((((x, v), omega), force), moment))| {
+                let mut f = unit[q] * g;
+                let mut m = 0.0;
+                for &e in &adj.entries[adj.start[q] as usize..adj.start[q + 1] as usize] {
+                    let o = &out[(e >> 1) as usize];
+                    if e & 1 == 0 {
+                        f += o.force_i;
+                        m += o.moment_i;
+                    } else {
+                        f -= o.force_i;
+                        m += o.moment_j;
+                    }
+                }
+                *force = f;
+                *moment = m;
+                match kin[q] {
+                    Kinematics::Free => {
+                        *v += f * (dt / mass[q]); // eqs. (7)-(8)
+                        *x += *v * dt; // eq. (9)
+                    }
+                    Kinematics::Fixed => *v = V2::zeros(),
+                    Kinematics::Coupled => {}
+                }
+                if !rot_fixed[q] && kin[q] != Kinematics::Coupled {
+                    *omega += m * dt / inertia[q]; // eqs. (10)-(11)
+                }
+            });
+        self.step += 1;
+    }
+
+    /// Elastic energy stored in the contacts, sum of f_n^2 / 2 k_n + f_s^2 / 2 k_s.
+    pub fn elastic_energy(&self) -> f64 {
+        let c = &self.contacts;
+        c.props
+            .iter()
+            .zip(&c.state)
+            .filter(|(_, s)| s.alive)
+            .map(|(k, s)| s.f_n * s.f_n / (2.0 * k.kn) + s.f_s * s.f_s / (2.0 * k.ks))
+            .sum()
+    }
+
+    /// Critical time step of eq. (13), with the equivalent stiffness of each degree of
+    /// freedom bounded by Gershgorin's theorem on M^-1/2 K M^-1/2 (translations and rotations,
+    /// held degrees of freedom removed): Δt_cr = 2 / sqrt(lambda_max bound). It is a lower
+    /// bound of the true limit (exact for the translational modes of a square lattice).
+    pub fn critical_time_step(&self) -> f64 {
+        let p = &self.particles;
+        let n = p.len();
+        let free_t = |q: usize| p.kinematics[q] == Kinematics::Free;
+        let free_r = |q: usize| free_t(q) && !p.rotation_fixed[q];
+        let mut row = vec![[0.0f64; 3]; n];
+        for (c, s) in self.contacts.props.iter().zip(&self.contacts.state) {
+            if !s.alive {
+                continue;
+            }
+            let (i, j) = (c.i as usize, c.j as usize);
+            let branch = p.x[j] - p.x[i];
+            let d = branch.norm();
+            let nrm = branch / d;
+            let sv = V2::new(-nrm.y, nrm.x);
+            let (li, lj) = (
+                d * p.radius[i] / (p.radius[i] + p.radius[j]),
+                d * p.radius[j] / (p.radius[i] + p.radius[j]),
+            );
+            let st = |q: usize| if free_t(q) { 1.0 / p.mass[q].sqrt() } else { 0.0 };
+            let sr = |q: usize| if free_r(q) { 1.0 / p.inertia[q].sqrt() } else { 0.0 };
+            // Scaled gradients of delta_n and delta_s over (ux_i, uy_i, th_i, ux_j, uy_j, th_j).
+            let gn = [nrm.x * st(i), nrm.y * st(i), 0.0, -nrm.x * st(j), -nrm.y * st(j), 0.0];
+            let gs = [sv.x * st(i), sv.y * st(i), li * sr(i), -sv.x * st(j), -sv.y * st(j), lj * sr(j)];
+            let l1 = |g: &[f64; 6]| g.iter().map(|x| x.abs()).sum::<f64>();
+            let (nn, ns) = (l1(&gn), l1(&gs));
+            for a in 0..3 {
+                row[i][a] += c.kn * gn[a].abs() * nn + c.ks * gs[a].abs() * ns;
+                row[j][a] += c.kn * gn[3 + a].abs() * nn + c.ks * gs[3 + a].abs() * ns;
+            }
+        }
+        let lambda = row.iter().flat_map(|r| r.iter().copied()).fold(0.0, f64::max);
+        if lambda > 0.0 { 2.0 / lambda.sqrt() } else { f64::INFINITY }
+    }
+}

@@ -1,0 +1,199 @@
+//! Output files of a run (DESIGN §7): probes.csv, summary.json, results.h5 and ParaView frames.
+//! Every file is written under a temporary name and renamed when complete, so an interrupted
+//! run never leaves a file that looks finished.
+
+use crate::run::{Frame, RunResult};
+use crate::{Error, Result};
+use bemdem_model::case::Case;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+fn io(path: &Path, what: &str) -> impl FnOnce(std::io::Error) -> Error {
+    let (path, what) = (path.to_path_buf(), what.to_owned());
+    move |source| Error::Io { path, what, source }
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same directory.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = temp_name(path);
+    std::fs::write(&tmp, bytes).map_err(io(&tmp, "writing"))?;
+    std::fs::rename(&tmp, path).map_err(io(path, "renaming into place"))
+}
+
+fn temp_name(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp"))
+}
+
+/// A hex fingerprint of the resolved case text (first 16 hex digits of SHA-256).
+pub fn fingerprint(text: &str) -> String {
+    use sha2::{Digest, Sha256};
+    Sha256::digest(text.as_bytes()).iter().take(8).fold(String::new(), |mut s, b| {
+        let _ = write!(s, "{b:02x}");
+        s
+    })
+}
+
+/// probes.csv: header `t,COL,...`, one row per step, shortest round-trip decimal floats.
+pub fn probes_csv(result: &RunResult) -> String {
+    let mut s = String::from("t");
+    for c in &result.columns {
+        s.push(',');
+        s.push_str(c);
+    }
+    s.push('\n');
+    for (t, row) in result.times.iter().zip(&result.rows) {
+        let _ = write!(s, "{t}");
+        for v in row {
+            let _ = write!(s, ",{v}");
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Writes every output of a run into `dir`.
+pub fn write_outputs(dir: &Path, case: &Case, result: &RunResult) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(io(dir, "creating the output directory"))?;
+    let resolved = case.to_toml();
+    write_atomic(&dir.join("probes.csv"), probes_csv(result).as_bytes())?;
+    let summary = serde_json::json!({
+        "case": case.model.name,
+        "version": env!("CARGO_PKG_VERSION"),
+        "fingerprint": fingerprint(&resolved),
+        "run": result.stats,
+        "errors_vs_analytic": result.errors,
+        "resolved_case": resolved,
+    });
+    let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
+    write_atomic(&dir.join("summary.json"), text.as_bytes())?;
+    write_results_h5(&dir.join("results.h5"), &resolved, result)?;
+    write_frames(dir, result)
+}
+
+fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Result<()> {
+    let tmp = temp_name(path);
+    let h5 = |what: &str| {
+        let (path, what) = (tmp.clone(), what.to_owned());
+        move |source| Error::Assembler(bem_assembler::Error::Hdf5 { path, what, source })
+    };
+    {
+        let file = hdf5::File::create(&tmp).map_err(h5("creating"))?;
+        let s: hdf5::types::VarLenUnicode =
+            resolved.parse().map_err(|_| Error::case("(case)", "resolved case is not valid text"))?;
+        file.new_attr::<hdf5::types::VarLenUnicode>()
+            .create("case_toml")
+            .and_then(|a| a.write_scalar(&s))
+            .map_err(h5("writing attribute case_toml"))?;
+        let v: hdf5::types::VarLenUnicode = env!("CARGO_PKG_VERSION").parse().unwrap_or_default();
+        file.new_attr::<hdf5::types::VarLenUnicode>()
+            .create("version")
+            .and_then(|a| a.write_scalar(&v))
+            .map_err(h5("writing attribute version"))?;
+        file.new_dataset_builder().with_data(&r.times).create("time").map_err(h5("writing /time"))?;
+        let probes = file.create_group("probes").map_err(h5("creating /probes"))?;
+        for (k, col) in r.columns.iter().enumerate() {
+            let series: Vec<f64> = r.rows.iter().map(|row| row[k]).collect();
+            probes
+                .new_dataset_builder()
+                .with_data(&series)
+                .create(col.as_str())
+                .map_err(h5("writing a probe series"))?;
+        }
+        if let Some(exact) = &r.analytic {
+            let g = file.create_group("analytic").map_err(h5("creating /analytic"))?;
+            for (k, col) in r.columns.iter().enumerate() {
+                let series: Vec<f64> = exact.iter().map(|row| row[k]).collect();
+                g.new_dataset_builder()
+                    .with_data(&series)
+                    .create(col.as_str())
+                    .map_err(h5("writing an analytic series"))?;
+            }
+        }
+        let frames = file.create_group("frames").map_err(h5("creating /frames"))?;
+        file.new_dataset_builder().with_data(&r.radius).create("radius").map_err(h5("writing /radius"))?;
+        for (k, f) in r.frames.iter().enumerate() {
+            let g = frames.create_group(&format!("{k:05}")).map_err(h5("creating a frame"))?;
+            g.new_attr::<f64>()
+                .create("time")
+                .and_then(|a| a.write_scalar(&f.time))
+                .map_err(h5("writing frame time"))?;
+            let flat = |v: &[crate::dem::V2]| v.iter().flat_map(|p| [p.x, p.y]).collect::<Vec<f64>>();
+            for (name, data) in [
+                ("position", flat(&f.position)),
+                ("displacement", flat(&f.displacement)),
+                ("velocity", flat(&f.velocity)),
+            ] {
+                g.new_dataset::<f64>()
+                    .shape([data.len() / 2, 2])
+                    .create(name)
+                    .and_then(|d| d.write_raw(&data))
+                    .map_err(h5("writing frame data"))?;
+            }
+            g.new_dataset_builder()
+                .with_data(&f.damage)
+                .create("damage")
+                .map_err(h5("writing frame damage"))?;
+        }
+    }
+    std::fs::rename(&tmp, path).map_err(io(path, "renaming into place"))
+}
+
+fn write_frames(dir: &Path, r: &RunResult) -> Result<()> {
+    let fdir = dir.join("frames");
+    std::fs::create_dir_all(&fdir).map_err(io(&fdir, "creating"))?;
+    let mut pvd = String::from(
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n<Collection>\n",
+    );
+    for (k, f) in r.frames.iter().enumerate() {
+        let name = format!("frame_{k:05}.vtp");
+        write_atomic(&fdir.join(&name), vtp(f, &r.radius).as_bytes())?;
+        let _ = writeln!(pvd, "<DataSet timestep=\"{}\" file=\"frames/{name}\"/>", f.time);
+    }
+    pvd.push_str("</Collection>\n</VTKFile>\n");
+    write_atomic(&dir.join("frames.pvd"), pvd.as_bytes())
+}
+
+/// One frame as VTK XML PolyData (ASCII): one vertex per particle with radius, displacement,
+/// velocity and damage. In ParaView, glyph by `radius` (scale mode scalar, factor 2) for disks.
+fn vtp(f: &Frame, radius: &[f64]) -> String {
+    let n = f.position.len();
+    let mut s = String::with_capacity(n * 160);
+    let _ = write!(
+        s,
+        "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"0.1\" byte_order=\"LittleEndian\">\n<PolyData>\n<Piece NumberOfPoints=\"{n}\" NumberOfVerts=\"{n}\">\n<Points>\n<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n"
+    );
+    for p in &f.position {
+        let _ = writeln!(s, "{} {} 0", p.x, p.y);
+    }
+    s.push_str("</DataArray>\n</Points>\n<Verts>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n");
+    for q in 0..n {
+        let _ = writeln!(s, "{q}");
+    }
+    s.push_str("</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n");
+    for q in 1..=n {
+        let _ = writeln!(s, "{q}");
+    }
+    s.push_str("</DataArray>\n</Verts>\n<PointData Scalars=\"radius\">\n");
+    let _ = writeln!(s, "<DataArray type=\"Float64\" Name=\"radius\" format=\"ascii\">");
+    for r in radius {
+        let _ = writeln!(s, "{r}");
+    }
+    s.push_str("</DataArray>\n");
+    for (name, v) in [("displacement", &f.displacement), ("velocity", &f.velocity)] {
+        let _ = writeln!(
+            s,
+            "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"3\" format=\"ascii\">"
+        );
+        for p in v {
+            let _ = writeln!(s, "{} {} 0", p.x, p.y);
+        }
+        s.push_str("</DataArray>\n");
+    }
+    s.push_str("<DataArray type=\"Float64\" Name=\"damage\" format=\"ascii\">\n");
+    for d in &f.damage {
+        let _ = writeln!(s, "{d}");
+    }
+    s.push_str("</DataArray>\n</PointData>\n</Piece>\n</PolyData>\n</VTKFile>\n");
+    s
+}

@@ -1,0 +1,265 @@
+//! A DEM-only run of a case: set up, step, record probes and frames, compare with the
+//! analytic solution where the case has one.
+
+use crate::analytic::{normalised_errors, rod_step_displacement};
+use crate::dem::setup::{INTERFACE, build_system};
+use crate::dem::{DemSystem, V2};
+use crate::probe::{Probe, particle_probes};
+use crate::{Error, Result};
+use bemdem_model::case::{Case, Geometry, HistoryName, LoadKind};
+use bemdem_model::packing::generate;
+use std::time::Instant;
+
+/// Options of a run that are not part of the case.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RunOptions {
+    /// Run even when Δt exceeds the critical step.
+    pub allow_unstable: bool,
+    /// Show a progress bar (on a terminal).
+    pub progress: bool,
+}
+
+/// A snapshot of the particles for ParaView.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Step number.
+    pub step: usize,
+    /// Time, s.
+    pub time: f64,
+    /// Current centres.
+    pub position: Vec<V2>,
+    /// Displacements.
+    pub displacement: Vec<V2>,
+    /// Velocities (half step).
+    pub velocity: Vec<V2>,
+    /// Broken / initial bonds per particle (0 where it had none).
+    pub damage: Vec<f64>,
+}
+
+/// Error of one probe column against the analytic solution.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ProbeError {
+    /// Column name.
+    pub column: String,
+    /// RMS error over the run, divided by `scale`.
+    pub rms: f64,
+    /// Max error over the run, divided by `scale`.
+    pub max: f64,
+    /// The static displacement used to normalise, m.
+    pub scale: f64,
+}
+
+/// What a run produces.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Probe column names (without `t`).
+    pub columns: Vec<String>,
+    /// Times t_n, n = 0..=N.
+    pub times: Vec<f64>,
+    /// Probe values, one row per time.
+    pub rows: Vec<Vec<f64>>,
+    /// Analytic solution at the same times and columns, where the case has one.
+    pub analytic: Option<Vec<Vec<f64>>>,
+    /// Errors against it.
+    pub errors: Vec<ProbeError>,
+    /// Frames for ParaView.
+    pub frames: Vec<Frame>,
+    /// Radii of the particles (constant).
+    pub radius: Vec<f64>,
+    /// Facts for summary.json.
+    pub stats: RunStats,
+}
+
+/// Numbers about a run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunStats {
+    /// Particles.
+    pub particles: usize,
+    /// Bonds at t = 0.
+    pub bonds: usize,
+    /// Bonds broken by the end.
+    pub broken_bonds: usize,
+    /// Steps.
+    pub steps: usize,
+    /// Δt, s.
+    pub dt: f64,
+    /// Critical step, eq. (13), s.
+    pub dt_critical: f64,
+    /// Δt / Δt_cr.
+    pub dt_ratio: f64,
+    /// Seconds to build the packing and the model.
+    pub setup_seconds: f64,
+    /// Seconds of stepping.
+    pub step_seconds: f64,
+    /// Particle-steps per second of the stepping.
+    pub particle_steps_per_second: f64,
+}
+
+/// Runs a DEM-only case.
+pub fn run_dem(case: &Case, opts: RunOptions) -> Result<RunResult> {
+    let t0 = Instant::now();
+    let region = case.region()?.ok_or_else(|| Error::case("geometry", "a DEM run needs a DEM region"))?;
+    let spec = case.packing_spec().ok_or_else(|| Error::case("packing", "a DEM run needs [packing]"))?;
+    let packing = generate(&region, &spec)?;
+    if packing.lining.iter().any(|n| n.on(INTERFACE)) {
+        return Err(Error::case(
+            "geometry",
+            "this case has a DEM-BEM interface: run it with --operators (coupled runs come with the coupling)",
+        ));
+    }
+    let mut sys = build_system(case, &packing)?;
+    let dt_cr = sys.critical_time_step();
+    let ratio = case.time.dt / dt_cr;
+    eprintln!("Δt / Δt_cr = {ratio:.3} (Δt = {:e} s, Δt_cr = {dt_cr:e} s, eq. 13)", case.time.dt);
+    if ratio > 1.0 && !opts.allow_unstable {
+        return Err(Error::Unstable { dt: case.time.dt, dt_cr, ratio });
+    }
+    let probes = particle_probes(case, &sys.particles)?;
+    let columns: Vec<String> = probes.iter().flat_map(Probe::columns).collect();
+    let steps = case.time.steps();
+    let frame_every =
+        if case.output.frames == 0 { usize::MAX } else { steps.div_ceil(case.output.frames).max(1) };
+    let setup_seconds = t0.elapsed().as_secs_f64();
+    let bar = progress_bar(steps, opts.progress);
+    let (mut times, mut rows, mut frames) =
+        (Vec::with_capacity(steps + 1), Vec::with_capacity(steps + 1), Vec::new());
+    let record = |sys: &DemSystem, times: &mut Vec<f64>, rows: &mut Vec<Vec<f64>>| {
+        let mut row = Vec::with_capacity(columns.len());
+        for p in &probes {
+            p.sample(&sys.particles, &mut row);
+        }
+        times.push(sys.time());
+        rows.push(row);
+    };
+    record(&sys, &mut times, &mut rows);
+    frames.push(frame(&sys));
+    let t1 = Instant::now();
+    for n in 0..steps {
+        sys.step();
+        record(&sys, &mut times, &mut rows);
+        if (n + 1) % frame_every == 0 || n + 1 == steps {
+            frames.push(frame(&sys));
+        }
+        if n % 64 == 0 {
+            bar.set_position(n as u64);
+        }
+    }
+    bar.finish_and_clear();
+    let step_seconds = t1.elapsed().as_secs_f64();
+    let (analytic, errors) = match analytic_probes(case, &columns, &times) {
+        Some((exact, scale)) => {
+            let errors = columns
+                .iter()
+                .enumerate()
+                .map(|(k, col)| {
+                    let num: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+                    let ex: Vec<f64> = exact.iter().map(|r| r[k]).collect();
+                    let (rms, max) = normalised_errors(&num, &ex, scale);
+                    ProbeError { column: col.clone(), rms, max, scale }
+                })
+                .collect();
+            (Some(exact), errors)
+        }
+        None => (None, vec![]),
+    };
+    let bonds = sys.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2;
+    let intact = sys.contacts.state.iter().filter(|s| s.alive && s.bonded).count();
+    let stats = RunStats {
+        particles: sys.particles.len(),
+        bonds,
+        broken_bonds: bonds - intact,
+        steps,
+        dt: case.time.dt,
+        dt_critical: dt_cr,
+        dt_ratio: ratio,
+        setup_seconds,
+        step_seconds,
+        particle_steps_per_second: (sys.particles.len() * steps) as f64 / step_seconds.max(1e-12),
+    };
+    Ok(RunResult {
+        columns,
+        times,
+        rows,
+        analytic,
+        errors,
+        frames,
+        radius: sys.particles.radius.clone(),
+        stats,
+    })
+}
+
+fn progress_bar(steps: usize, show: bool) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if !show || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(steps as u64);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] step {pos}/{len} ({eta} left)")
+    {
+        bar.set_style(style);
+    }
+    bar
+}
+
+fn frame(sys: &DemSystem) -> Frame {
+    let p = &sys.particles;
+    let mut intact = vec![0u32; p.len()];
+    for (c, s) in sys.contacts.props.iter().zip(&sys.contacts.state) {
+        if s.alive && s.bonded {
+            intact[c.i as usize] += 1;
+            intact[c.j as usize] += 1;
+        }
+    }
+    let damage = p
+        .initial_bonds
+        .iter()
+        .zip(&intact)
+        .map(|(&b0, &b)| if b0 == 0 { 0.0 } else { f64::from(b0.saturating_sub(b)) / f64::from(b0) })
+        .collect();
+    Frame {
+        step: sys.step,
+        time: sys.time(),
+        position: p.x.clone(),
+        displacement: (0..p.len()).map(|q| p.displacement(q)).collect(),
+        velocity: p.v.clone(),
+        damage,
+    }
+}
+
+/// The exact solution at the probes, with the static displacement that normalises errors:
+/// the rod (x = 0 fixed, end force, step or pulse) at its section probes.
+fn analytic_probes(case: &Case, columns: &[String], times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)> {
+    let Geometry::Rod { length, height, .. } = case.geometry else { return None };
+    if case.load.kind != LoadKind::Force || case.load.boundary != "end" || case.material.poisson != 0.0 {
+        return None;
+    }
+    let pulse = match case.load.history {
+        HistoryName::Step => None,
+        HistoryName::Pulse => Some(case.load.duration?),
+        HistoryName::Table => return None,
+    };
+    let xs: Vec<f64> = case
+        .probes
+        .iter()
+        .filter_map(|p| match (p.kind, p.at) {
+            (bemdem_model::case::ProbeKind::Section, Some(bemdem_model::case::At::X(x))) => Some(x),
+            _ => None,
+        })
+        .collect();
+    if xs.len() != columns.len() {
+        return None;
+    }
+    let ea = case.material.young * height * case.model.thickness;
+    let k = case.load.magnitude / ea;
+    let c = (case.material.young / case.material.density).sqrt();
+    let u = |x: f64, t: f64| {
+        let step = rod_step_displacement(x, t, length, c, k);
+        match pulse {
+            Some(d) if t > d => step - rod_step_displacement(x, t - d, length, c, k),
+            _ => step,
+        }
+    };
+    let exact = times.iter().map(|&t| xs.iter().map(|&x| u(x, t)).collect()).collect();
+    Some((exact, (k * length).abs()))
+}
