@@ -59,6 +59,10 @@ fn main() -> Result<()> {
             write_outputs(&out, &parsed, &result)?;
             let s = &result.stats;
             eprintln!(
+                "Δt / Δt_cr = {:.3} (Δt = {:e} s, Δt_cr = {:e} s, eq. 13)",
+                s.dt_ratio, s.dt, s.dt_critical
+            );
+            eprintln!(
                 "{} particles, {} bonds ({} broken), {} steps in {:.2} s ({:.3e} particle-steps/s)",
                 s.particles, s.bonds, s.broken_bonds, s.steps, s.step_seconds, s.particle_steps_per_second
             );

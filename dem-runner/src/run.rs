@@ -110,7 +110,6 @@ pub fn run_dem(case: &Case, opts: RunOptions) -> Result<RunResult> {
     let mut sys = build_system(case, &packing)?;
     let dt_cr = sys.critical_time_step();
     let ratio = case.time.dt / dt_cr;
-    eprintln!("Δt / Δt_cr = {ratio:.3} (Δt = {:e} s, Δt_cr = {dt_cr:e} s, eq. 13)", case.time.dt);
     if ratio > 1.0 && !opts.allow_unstable {
         return Err(Error::Unstable { dt: case.time.dt, dt_cr, ratio });
     }

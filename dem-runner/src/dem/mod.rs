@@ -4,6 +4,7 @@
 
 pub mod contact;
 pub mod detect;
+pub mod lattice;
 pub mod particles;
 pub mod setup;
 pub mod system;
