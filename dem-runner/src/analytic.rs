@@ -13,7 +13,7 @@ pub fn rod_step_displacement(x: f64, t: f64, length: f64, c: f64, p0_over_ea: f6
     // Terms vanish once (2n+1)L - x exceeds ct.
     while (2 * n + 1) as f64 * length - x < ct {
         let a = ct - (2 * n + 1) as f64 * length;
-        let sign = if n % 2 == 0 { 1.0 } else { -1.0 };
+        let sign = if n.is_multiple_of(2) { 1.0 } else { -1.0 };
         sum += sign * (ramp(a + x) - ramp(a - x));
         n += 1;
     }

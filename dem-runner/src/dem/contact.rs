@@ -283,7 +283,7 @@ mod tests {
     proptest! {
         #[test]
         fn every_contact_obeys_newtons_third_law_and_has_zero_net_moment(
-            xi in -1.0..1.0f64, yi in -1.0..1.0f64, ang in 0.0..6.283f64, gap in -0.05..0.03f64,
+            xi in -1.0..1.0f64, yi in -1.0..1.0f64, ang in 0.0..std::f64::consts::TAU, gap in -0.05..0.03f64,
             ri in 0.2..0.6f64, rj in 0.2..0.6f64, vx in -1.0..1.0f64, vy in -1.0..1.0f64,
             wi in -3.0..3.0f64, wj in -3.0..3.0f64, f_n in -50.0..50.0f64, f_s in -30.0..30.0f64, bond in any::<bool>(),
         ) {

@@ -27,8 +27,13 @@ impl VerletList {
 
     /// Whether any particle moved more than skin/2 since the build.
     pub fn stale(&self, x: &[V2]) -> bool {
+        use rayon::prelude::{IndexedParallelIterator, IntoParallelRefIterator, ParallelIterator};
         let limit = 0.25 * self.skin * self.skin;
-        x.iter().zip(&self.anchor).any(|(a, b)| (a - b).norm_squared() > limit)
+        x.len() != self.anchor.len()
+            || x.par_iter()
+                .zip(self.anchor.par_iter())
+                .with_min_len(4096)
+                .any(|(a, b)| (a - b).norm_squared() > limit)
     }
 }
 

@@ -217,7 +217,7 @@ impl DemSystem {
                 };
                 *out = contact_disc_disc(&law, props, state, &k, dt);
             });
-        if c.state.iter().any(|s| !s.alive) {
+        if c.state.par_iter().with_min_len(MIN_CHUNK).any(|s| !s.alive) {
             self.rebuild = true;
         }
     }
