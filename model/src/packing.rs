@@ -564,3 +564,38 @@ mod tests {
         assert!(e.starts_with("packing.d_ref:"), "{e}");
     }
 }
+
+#[cfg(test)]
+mod polygon_tests {
+    use super::*;
+
+    #[test]
+    fn polygon_with_a_hole_is_packed_without_overlaps_and_with_exact_alpha() {
+        let sq = |h: f64, c: P2| {
+            vec![c + P2::new(-h, -h), c + P2::new(h, -h), c + P2::new(h, h), c + P2::new(-h, h)]
+        };
+        let outer = Curve::polygon(sq(0.5, P2::zeros()), vec!["outer".into(); 4], "g").unwrap();
+        let hole = Curve::polygon(sq(0.15, P2::new(0.1, 0.0)), vec!["hole1".into(); 4], "g").unwrap();
+        let region = Region { outer, holes: vec![hole] };
+        let spec = PackingSpec {
+            kind: PackingKind::Irregular,
+            d_ref: 0.05,
+            spread: 0.25,
+            seed: 4,
+            solid_fraction: 0.84,
+        };
+        let p = generate(&region, &spec).unwrap();
+        for i in 0..p.len() {
+            for j in i + 1..p.len() {
+                let o = p.radius[i] + p.radius[j] - (p.centre[i] - p.centre[j]).norm();
+                assert!(o <= OVERLAP_TOLERANCE * 1.0001 * p.radius[i].min(p.radius[j]), "overlap {i} {j}");
+            }
+        }
+        // Corners of the outer square keep a quarter inside; the hole's corners three quarters.
+        let quarter = p.alpha.iter().filter(|&&a| (a - 0.25).abs() < 1e-12).count();
+        let three_quarters = p.alpha.iter().filter(|&&a| (a - 0.75).abs() < 1e-12).count();
+        assert_eq!((quarter, three_quarters), (4, 4));
+        assert_eq!(p.lining_on("hole1").count(), 4 * 6);
+        assert!(p.centre[p.lining.len()..].iter().all(|&c| region.contains(c)));
+    }
+}

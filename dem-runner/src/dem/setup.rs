@@ -117,3 +117,70 @@ fn external_load(case: &Case, packing: &Packing) -> Result<ExternalLoad> {
     }
     Ok(ExternalLoad { unit_force, magnitude: load.magnitude, history: load.history()? })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bemdem_model::case::Case;
+
+    const ROD: &str = include_str!("../../../data/cases/rod-dem.toml");
+
+    fn system(overrides: &[&str]) -> (Case, DemSystem) {
+        let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+        let case = Case::from_toml(ROD, &o).unwrap();
+        let region = case.region().unwrap().unwrap();
+        let packing = bemdem_model::packing::generate(&region, &case.packing_spec().unwrap()).unwrap();
+        let sys = build_system(&case, &packing).unwrap();
+        (case, sys)
+    }
+
+    #[test]
+    fn particles_carry_exactly_the_continuum_mass() {
+        for kind in ["regular", "irregular"] {
+            let (case, sys) =
+                system(&[&format!("packing.kind={kind}"), "geometry.length=0.5", "geometry.dem_length=0.5"]);
+            let total: f64 = sys.particles.mass.iter().sum();
+            let want = case.material.density * 0.5 * 0.25 * case.model.thickness;
+            assert!((total / want - 1.0).abs() < 1e-12, "{kind}: {total} vs {want}");
+        }
+    }
+
+    #[test]
+    fn regular_lattice_bonds_have_the_exact_stiffness_of_the_continuum() {
+        // f_E = 2 / D with the YADE prefactor: kn = E t_h inside, E t_h / 2 along the edges.
+        let (case, sys) = system(&[]);
+        let e = case.material.young;
+        let mut kinds = std::collections::BTreeMap::new();
+        for c in &sys.contacts.props {
+            *kinds.entry((c.kn / e * 1e6).round() as i64).or_insert(0) += 1;
+            assert_eq!(c.kn, c.ks, "eta = 1");
+        }
+        // 1690 bonds: 2 * (80 + 10) along the boundary at half stiffness, the rest full.
+        assert_eq!(kinds.get(&500_000), Some(&180));
+        assert_eq!(kinds.get(&1_000_000), Some(&(1690 - 180)));
+        let (_, paper) = system(&["contact.stiffness_prefactor=paper", "contact.stiffness_scaling=particle"]);
+        let kmax = paper.contacts.props.iter().map(|c| c.kn).fold(0.0, f64::max);
+        assert!((kmax / (2.0 * e) - 1.0).abs() < 1e-12, "paper's eq. (23): twice as stiff inside");
+    }
+
+    #[test]
+    fn end_force_and_pressure_loads_add_up_to_their_totals() {
+        let (_, sys) = system(&[]);
+        let total = sys.load.unit_force.iter().fold(V2::zeros(), |a, f| a + f);
+        assert!((total - V2::new(1.0, 0.0)).norm() < 1e-12, "a force pulls along +x: {total:?}");
+        let (case, sys) = system(&["load.kind=pressure", "load.boundary=top"]);
+        let total = sys.load.unit_force.iter().fold(V2::zeros(), |a, f| a + f);
+        let want = V2::new(0.0, -2.0 * case.model.thickness);
+        assert!((total - want).norm() < 1e-12, "pressure pushes into the rod: {total:?}");
+    }
+
+    #[test]
+    fn the_fixed_end_is_held_and_nothing_is_coupled_in_a_dem_only_rod() {
+        let (_, sys) = system(&[]);
+        let p = &sys.particles;
+        let fixed: Vec<usize> = (0..p.len()).filter(|&q| p.kinematics[q] == Kinematics::Fixed).collect();
+        assert_eq!(fixed.len(), 11);
+        assert!(fixed.iter().all(|&q| p.x0[q].x == 0.0 && p.rotation_fixed[q]));
+        assert!(!p.kinematics.contains(&Kinematics::Coupled));
+    }
+}
