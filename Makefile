@@ -27,5 +27,9 @@ test: deps
 demo: deps
 	$(CARGO) run --release -p dem-runner -- demo cavity --out out/demo-cavity
 
+# DEM throughput on bonded square lattices (one process per size, so the peak RSS is its own).
+# The YADE peer (apt-get install yade) runs the same lattice: see ../shared/peers/yade/README.md.
 bench: deps
-	$(CARGO) bench --workspace
+	$(CARGO) build --release -p dem-runner
+	@for n in 10000 100000 1000000; do for t in 1 2; do \
+	  ./target/release/dem-runner bench-dem --particles $$n --threads $$t --steps 100; done; done

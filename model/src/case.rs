@@ -457,8 +457,7 @@ impl Case {
         for o in overrides {
             apply_override(&mut table, o)?;
         }
-        let case: Case = Case::deserialize(toml::Value::Table(table))
-            .map_err(|e| Error::invalid("(schema)", e.to_string().trim_end().to_owned()))?;
+        let case: Case = Case::deserialize(toml::Value::Table(table)).map_err(schema_error)?;
         case.validate()?;
         Ok(case)
     }
@@ -671,6 +670,16 @@ impl Case {
             Geometry::Rod { .. } => vec!["fixed".into()],
             Geometry::Cavity { .. } => vec![],
         }
+    }
+}
+
+/// A serde error as `key: problem`; toml words the place as a trailing "in `a.b`" line.
+fn schema_error(e: toml::de::Error) -> Error {
+    let text = e.to_string();
+    let text = text.trim_end();
+    match text.rsplit_once("\nin `") {
+        Some((problem, key)) => Error::invalid(key.trim_end_matches('`'), problem.trim_end()),
+        None => Error::invalid("(case)", text),
     }
 }
 

@@ -1,0 +1,68 @@
+//! The `dem-runner run` command as a user calls it: files written, errors worded.
+
+use std::path::Path;
+use std::process::Command;
+
+fn rod_case() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/rod-dem.toml")
+}
+
+#[test]
+fn run_writes_every_output_file() {
+    let out = tempfile::tempdir().unwrap();
+    let status = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+        .args([
+            "run",
+            rod_case().to_str().unwrap(),
+            "--out",
+            out.path().to_str().unwrap(),
+            "--set",
+            "time.duration=2e-4",
+        ])
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let csv = std::fs::read_to_string(out.path().join("probes.csv")).unwrap();
+    assert!(csv.starts_with("t,tip.ux\n"));
+    assert_eq!(csv.lines().count(), 1 + 201);
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["run"]["steps"], 200);
+    assert!(summary["run"]["dt_ratio"].as_f64().unwrap() < 1.0);
+    assert!(summary["resolved_case"].as_str().unwrap().contains("duration = 0.0002"));
+    let h5 = hdf5::File::open(out.path().join("results.h5")).unwrap();
+    let tip: Vec<f64> = h5.dataset("probes/tip.ux").unwrap().read_raw().unwrap();
+    assert_eq!(tip.len(), 201);
+    let pvd = std::fs::read_to_string(out.path().join("frames.pvd")).unwrap();
+    let frames = pvd.matches("<DataSet").count();
+    assert!(frames >= 2);
+    assert!(out.path().join("frames/frame_00000.vtp").exists());
+    // No temporary files are left behind.
+    assert!(
+        std::fs::read_dir(out.path()).unwrap().all(|e| !e
+            .unwrap()
+            .file_name()
+            .to_string_lossy()
+            .ends_with(".tmp"))
+    );
+}
+
+#[test]
+fn bad_case_values_fail_with_file_and_key_and_no_panic() {
+    let out = tempfile::tempdir().unwrap();
+    for (set, key) in [
+        ("material.poisson=0.7", "material.poisson"),
+        ("contact.bogus=1", "bogus"),
+        ("packing.d_ref=1.0", "packing.d_ref"),
+    ] {
+        let r = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+            .args(["run", rod_case().to_str().unwrap(), "--out", out.path().to_str().unwrap(), "--set", set])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert!(!r.status.success());
+        assert!(err.contains(key), "{set}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(!out.path().join("probes.csv").exists());
+    }
+}
