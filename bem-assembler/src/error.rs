@@ -58,4 +58,10 @@ pub enum Error {
         /// What was expected, and what came.
         expected: String,
     },
+    /// A kernel could not be evaluated (Bessel function failure).
+    #[error("kernel evaluation failed: {what}")]
+    Kernel {
+        /// What and where.
+        what: String,
+    },
 }

@@ -6,7 +6,9 @@
 //! slices or matrices and return `Result`; files are touched only in [`store`].
 
 pub mod error;
+pub mod kernels;
 pub mod linalg;
+pub mod quadrature;
 pub mod store;
 
 pub use error::{Error, Result};
