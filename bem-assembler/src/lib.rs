@@ -5,6 +5,7 @@
 //! condensation and the HDF5 operator store. Everything numerical is pure: functions take
 //! slices or matrices and return `Result`; files are touched only in [`store`].
 
+pub mod cq;
 pub mod error;
 pub mod kernels;
 pub mod linalg;
