@@ -64,4 +64,10 @@ pub enum Error {
         /// What and where.
         what: String,
     },
+    /// A boundary mesh that the BEM cannot use.
+    #[error("boundary mesh: {problem}")]
+    Mesh {
+        /// What is wrong.
+        problem: String,
+    },
 }

@@ -5,10 +5,12 @@
 //! condensation and the HDF5 operator store. Everything numerical is pure: functions take
 //! slices or matrices and return `Result`; files are touched only in [`store`].
 
+pub mod assembly;
 pub mod cq;
 pub mod error;
 pub mod kernels;
 pub mod linalg;
+pub mod mesh;
 pub mod quadrature;
 pub mod store;
 
