@@ -10,7 +10,9 @@ pub mod cq;
 pub mod error;
 pub mod kernels;
 pub mod linalg;
+pub mod march;
 pub mod mesh;
+pub mod operators;
 pub mod quadrature;
 pub mod store;
 

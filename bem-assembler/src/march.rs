@@ -1,0 +1,171 @@
+//! Time stepping of a BEM region through its CQ stiffness sequence (eq. 34 in the form of
+//! eqs. 36-39): sum_{k=0}^{n} S^(n-k) u^(k) = f^(n), with each degree of freedom either
+//! displacement-prescribed (fixed, or given by a coupled method) or force-prescribed (free or
+//! loaded: f = N t_applied). Unknown displacements solve
+//! S^(0)_FF u_F^(n) = f_F^(n) - S^(0)_FD u_D^(n) - sum_{k<n} (S^(n-k) u^(k))_F
+//! with S^(0)_FF factorised once. Internal points follow from the probe sequence,
+//! u_int^(n) = sum_k P^(n-k) u^(k) (eq. 35).
+
+use crate::linalg::DenseLu;
+use crate::{Error, Result};
+use faer::Mat;
+
+/// A borrowed stack of matrices (k-major, row-major), in memory or memory-mapped.
+#[derive(Debug, Clone, Copy)]
+pub struct StackView<'a> {
+    /// Rows of each matrix.
+    pub rows: usize,
+    /// Columns of each matrix.
+    pub cols: usize,
+    /// All values.
+    pub data: &'a [f64],
+}
+
+impl<'a> StackView<'a> {
+    /// Number of matrices.
+    pub fn len(&self) -> usize {
+        if self.rows * self.cols == 0 { 0 } else { self.data.len() / (self.rows * self.cols) }
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Matrix k, row-major.
+    pub fn matrix(&self, k: usize) -> &'a [f64] {
+        let m = self.rows * self.cols;
+        &self.data[k * m..(k + 1) * m]
+    }
+}
+
+/// What is prescribed at a degree of freedom.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Prescribed {
+    /// Its displacement.
+    Displacement,
+    /// Its (equivalent nodal) force.
+    Force,
+}
+
+/// y += A x for a row-major A restricted to `rows`.
+fn gemv_rows(a: &[f64], cols: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
+    for (yi, &r) in y.iter_mut().zip(rows) {
+        let row = &a[r * cols..(r + 1) * cols];
+        *yi += row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
+    }
+}
+
+/// Marches `steps + 1` time levels. `prescribed(n, values)` fills, for every degree of
+/// freedom, the prescribed displacement or force at step n. Returns u^(0..=steps).
+pub fn march(
+    stiffness: StackView<'_>,
+    kinds: &[Prescribed],
+    steps: usize,
+    mut prescribed: impl FnMut(usize, &mut [f64]),
+) -> Result<Vec<Vec<f64>>> {
+    let m = kinds.len();
+    if stiffness.rows != m || stiffness.cols != m || stiffness.len() < steps + 1 {
+        return Err(Error::Shape {
+            what: "stiffness sequence",
+            expected: format!(
+                "{} matrices of {m}x{m}, got {} of {}x{}",
+                steps + 1,
+                stiffness.len(),
+                stiffness.rows,
+                stiffness.cols
+            ),
+        });
+    }
+    let free: Vec<usize> = (0..m).filter(|&i| kinds[i] == Prescribed::Force).collect();
+    let given: Vec<usize> = (0..m).filter(|&i| kinds[i] == Prescribed::Displacement).collect();
+    let s0 = stiffness.matrix(0);
+    let a = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| s0[free[i] * m + free[j]]);
+    let lu = if free.is_empty() { None } else { Some(DenseLu::factor(a.as_ref())?) };
+    let mut u: Vec<Vec<f64>> = Vec::with_capacity(steps + 1);
+    let mut values = vec![0.0; m];
+    for n in 0..=steps {
+        prescribed(n, &mut values);
+        let mut un = vec![0.0; m];
+        for &d in &given {
+            un[d] = values[d];
+        }
+        if let Some(lu) = &lu {
+            // rhs = f_F - S0_FD u_D - history.
+            let mut rhs: Vec<f64> = free.iter().map(|&f| values[f]).collect();
+            let mut sub = vec![0.0; free.len()];
+            gemv_rows(s0, m, &free, &un, &mut sub); // only the u_D part is non-zero yet
+            for k in 0..n {
+                gemv_rows(stiffness.matrix(n - k), m, &free, &u[k], &mut sub);
+            }
+            for (r, s) in rhs.iter_mut().zip(&sub) {
+                *r -= s;
+            }
+            let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| rhs[i]);
+            lu.solve_in_place(x.as_mut());
+            for (i, &f) in free.iter().enumerate() {
+                un[f] = x[(i, 0)];
+            }
+        }
+        u.push(un);
+    }
+    Ok(u)
+}
+
+/// u_int^(n) = sum_{k<=n} P^(n-k) u^(k) for every n.
+pub fn internal_history(p: StackView<'_>, u: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let rows: Vec<usize> = (0..p.rows).collect();
+    (0..u.len())
+        .map(|n| {
+            let mut y = vec![0.0; p.rows];
+            for (k, uk) in u.iter().enumerate().take(n + 1) {
+                gemv_rows(p.matrix(n - k), p.cols, &rows, uk, &mut y);
+            }
+            y
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cq::{Contour, Multistep};
+    use num_complex::Complex64 as C64;
+    use rustfft::FftPlanner;
+
+    /// A two-DOF "BEM region" S(s) = k + c s (uncoupled spring-dampers, one held): the march
+    /// must integrate c u' + k u = f. With k = 4, c = 1 and f = (2t + 3t^2) e^-t the exact
+    /// solution is u = t^2 e^-t (smooth data: no order reduction at t = 0).
+    #[test]
+    fn march_of_a_spring_damper_operator_converges_at_second_order() {
+        let (k, c) = (4.0f64, 1.0f64);
+        let t_end = 2.0;
+        let err = |steps: usize| {
+            let dt = t_end / steps as f64;
+            let contour = Contour::new(Multistep::Bdf2, dt, steps, 1e-14);
+            let samples: Vec<C64> =
+                (0..contour.samples_needed()).map(|l| k + c * contour.frequency(l)).collect();
+            let wts = contour.weights(&samples, &mut FftPlanner::new(), &mut Vec::new());
+            let mut data = vec![0.0; (steps + 1) * 4];
+            for (n, &x) in wts.iter().enumerate() {
+                data[n * 4] = x;
+                data[n * 4 + 3] = x;
+            }
+            let view = StackView { rows: 2, cols: 2, data: &data };
+            let u = march(view, &[Prescribed::Force, Prescribed::Displacement], steps, |n, v| {
+                let t = n as f64 * dt;
+                v[0] = (2.0 * t + 3.0 * t * t) * (-t).exp();
+                v[1] = 0.0;
+            })
+            .unwrap();
+            assert!(u.iter().all(|x| x[1] == 0.0));
+            u.iter()
+                .enumerate()
+                .map(|(n, x)| (x[0] - (n as f64 * dt).powi(2) * (-(n as f64) * dt).exp()).abs())
+                .fold(0.0, f64::max)
+        };
+        let e: Vec<f64> = [100, 200, 400].iter().map(|&n| err(n)).collect();
+        let order = (e[1] / e[2]).log2();
+        assert!(e[2] < 1e-3 && (order - 2.0).abs() < 0.2, "errors {e:?}, order {order}");
+    }
+}

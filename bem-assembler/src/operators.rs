@@ -1,0 +1,169 @@
+//! The time-domain operators of a BEM region: CQ weights of G, H (paper path) and of the
+//! Laplace-domain condensed forms (fast path, DESIGN §5), assembled frequency by frequency.
+//!
+//! At each CQ frequency s_l: G(s), H(s) (eq. 34's kernels), the dynamic stiffness
+//! S(s) = N G(s)^-1 H(s) that maps nodal displacements to equivalent nodal forces
+//! (eqs. 37-38 before the time discretisation), and the probe transfer
+//! P(s) = G_int G^-1 H - H_int (eq. 35 with t = G^-1 H u) from boundary displacements to
+//! internal-point displacements. One FFT per entry turns the samples into weights. The
+//! frequencies are independent and assembled in parallel; each is sequential inside, so the
+//! result does not depend on the thread count.
+
+use crate::Result;
+use crate::assembly::{assemble, internal, static_h, traction_to_force};
+use crate::cq::Contour;
+use crate::kernels::Elastic;
+use crate::linalg::DenseLu;
+use crate::mesh::{BoundaryMesh, P2};
+use faer::{Mat, c64};
+use num_complex::Complex64 as C64;
+use rayon::prelude::{IntoParallelIterator, ParallelIterator};
+use rustfft::FftPlanner;
+
+/// A stack of N+1 real matrices, k-major, each row-major: entry (k, i, j) at
+/// `data[(k * rows + i) * cols + j]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stack {
+    /// Rows of each matrix.
+    pub rows: usize,
+    /// Columns of each matrix.
+    pub cols: usize,
+    /// The values.
+    pub data: Vec<f64>,
+}
+
+impl Stack {
+    /// Number of matrices.
+    pub fn len(&self) -> usize {
+        if self.rows * self.cols == 0 { 0 } else { self.data.len() / (self.rows * self.cols) }
+    }
+
+    /// Whether it holds no matrix.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Matrix k, row-major.
+    pub fn matrix(&self, k: usize) -> &[f64] {
+        let m = self.rows * self.cols;
+        &self.data[k * m..(k + 1) * m]
+    }
+}
+
+/// Which operators to build.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Wanted {
+    /// G^(k), H^(k) stacks (the paper path).
+    pub g_and_h: bool,
+}
+
+/// The CQ operators of one BEM region.
+#[derive(Debug, Clone)]
+pub struct Operators {
+    /// The contour they were built on.
+    pub contour: Contour,
+    /// S^(k): nodal displacements -> equivalent nodal forces, 2n x 2n.
+    pub stiffness: Stack,
+    /// P^(k): nodal displacements -> internal-point displacements, 2p x 2n.
+    pub probes: Stack,
+    /// G^(k) (2n x 2ne) and H^(k) (2n x 2n), when asked for.
+    pub g_and_h: Option<(Stack, Stack)>,
+    /// N, 2n x 2ne, row-major.
+    pub traction_to_force: Vec<f64>,
+}
+
+/// Per-frequency samples.
+struct Sample {
+    s: Mat<c64>,
+    p: Mat<c64>,
+    gh: Option<(Mat<c64>, Mat<c64>)>,
+}
+
+fn sample(
+    mesh: &BoundaryMesh,
+    mat: &Elastic,
+    s: C64,
+    hs: &Mat<f64>,
+    n_mat: &Mat<c64>,
+    points: &[P2],
+    want: Wanted,
+) -> Result<Sample> {
+    let inf = assemble(mesh, mat, s, hs)?;
+    let lu = DenseLu::factor(inf.g.as_ref())?;
+    let g_inv_h = lu.solve(inf.h.as_ref()); // tractions per unit nodal displacement
+    let stiff = n_mat * &g_inv_h;
+    let p = if points.is_empty() {
+        Mat::zeros(0, 2 * mesh.node_count())
+    } else {
+        let int = internal(mesh, mat, s, points)?;
+        &int.g * &g_inv_h - &int.h
+    };
+    Ok(Sample { s: stiff, p, gh: want.g_and_h.then_some((inf.g, inf.h)) })
+}
+
+/// Weights of every entry of a matrix-valued function from its samples (l = 0..=L/2).
+fn to_stack(contour: &Contour, samples: &[&Mat<c64>]) -> Stack {
+    let (rows, cols) = (samples[0].nrows(), samples[0].ncols());
+    let steps = contour.steps + 1;
+    let entries: Vec<Vec<f64>> = (0..rows * cols)
+        .into_par_iter()
+        .map_init(
+            || (FftPlanner::new(), Vec::new()),
+            |(planner, scratch), idx| {
+                let (i, j) = (idx / cols, idx % cols);
+                let v: Vec<C64> = samples.iter().map(|m| C64::new(m[(i, j)].re, m[(i, j)].im)).collect();
+                contour.weights(&v, planner, scratch)
+            },
+        )
+        .collect();
+    let mut data = vec![0.0; steps * rows * cols];
+    for (idx, w) in entries.iter().enumerate() {
+        for (k, &x) in w.iter().enumerate() {
+            data[k * rows * cols + idx] = x;
+        }
+    }
+    Stack { rows, cols, data }
+}
+
+/// Builds the operators of `mesh` for `contour`, with internal `points`; `progress` is called
+/// with the number of frequencies done.
+pub fn build(
+    mesh: &BoundaryMesh,
+    mat: &Elastic,
+    thickness: f64,
+    contour: &Contour,
+    points: &[P2],
+    want: Wanted,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Operators> {
+    let hs = static_h(mesh, mat);
+    let n_real = traction_to_force(mesh, thickness);
+    let n_mat = Mat::<c64>::from_fn(n_real.nrows(), n_real.ncols(), |i, j| c64::new(n_real[(i, j)], 0.0));
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let samples: Vec<Sample> = (0..contour.samples_needed())
+        .into_par_iter()
+        .map(|l| {
+            let r = sample(mesh, mat, contour.frequency(l), &hs, &n_mat, points, want);
+            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+            r
+        })
+        .collect::<Result<_>>()?;
+    let stiffness = to_stack(contour, &samples.iter().map(|x| &x.s).collect::<Vec<_>>());
+    let probes = if points.is_empty() {
+        Stack { rows: 0, cols: 2 * mesh.node_count(), data: vec![] }
+    } else {
+        to_stack(contour, &samples.iter().map(|x| &x.p).collect::<Vec<_>>())
+    };
+    let g_and_h = if want.g_and_h {
+        let g: Vec<&Mat<c64>> = samples.iter().filter_map(|x| x.gh.as_ref().map(|gh| &gh.0)).collect();
+        let h: Vec<&Mat<c64>> = samples.iter().filter_map(|x| x.gh.as_ref().map(|gh| &gh.1)).collect();
+        Some((to_stack(contour, &g), to_stack(contour, &h)))
+    } else {
+        None
+    };
+    let traction_to_force = (0..n_real.nrows())
+        .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
+        .map(|(i, j)| n_real[(i, j)])
+        .collect();
+    Ok(Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force })
+}
