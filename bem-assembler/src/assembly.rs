@@ -91,6 +91,13 @@ pub struct Influence {
     pub h: Mat<c64>,
 }
 
+/// Whether element e is so far from `xi` that the kernels have decayed to nothing on it
+/// (Re(k1) times the nearest distance beyond the kernels' cut-off).
+fn decayed(xi: P2, pa: P2, pb: P2, re_k1: f64) -> bool {
+    let t = ((xi - pa).dot(&(pb - pa)) / (pb - pa).norm_squared()).clamp(0.0, 1.0);
+    re_k1 * (pa + (pb - pa) * t - xi).norm() > crate::kernels::DECAYED
+}
+
 /// Assembles G(s) and H(s); `h_static` is [`static_h`] of the same mesh and material.
 pub fn assemble(mesh: &BoundaryMesh, mat: &Elastic, s: C64, h_static: &Mat<f64>) -> Result<Influence> {
     let (n, ne) = (mesh.node_count(), mesh.elements.len());
@@ -103,12 +110,16 @@ pub fn assemble(mesh: &BoundaryMesh, mat: &Elastic, s: C64, h_static: &Mat<f64>)
     });
     let nu = mat.poisson();
     let cu = 1.0 / (8.0 * std::f64::consts::PI * mat.mu * (1.0 - nu));
+    let re_k1 = s.re / mat.c_p();
     for i in 0..n {
         let xi = mesh.nodes[i];
         for (e, &[a, b]) in mesh.elements.iter().enumerate() {
             let (pa, pb) = (mesh.nodes[a], mesh.nodes[b]);
             let (len, nrm) = (mesh.length(e), mesh.normal(e));
             let singular = a == i || b == i;
+            if !singular && decayed(xi, pa, pb, re_k1) {
+                continue;
+            }
             let (qx, qw) = gauss_legendre(order((xi - (pa + pb) / 2.0).norm(), len, k2, singular));
             for (&q, &w) in qx.iter().zip(qw) {
                 let x = pa + (pb - pa) * q;

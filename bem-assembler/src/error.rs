@@ -70,4 +70,15 @@ pub enum Error {
         /// What is wrong.
         problem: String,
     },
+    /// A case value the assembler cannot use, with its key.
+    #[error("{key}: {problem}")]
+    Case {
+        /// Dotted case key.
+        key: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// An invalid case found by the model crate.
+    #[error(transparent)]
+    Model(#[from] bemdem_model::Error),
 }

@@ -24,7 +24,7 @@ use num_complex::Complex64 as C64;
 use std::f64::consts::PI;
 
 /// Re(k r) beyond which the kernels are taken as zero.
-const DECAYED: f64 = 50.0;
+pub(crate) const DECAYED: f64 = 50.0;
 
 /// Euler-Mascheroni constant.
 const EULER_GAMMA: f64 = 0.577_215_664_901_532_9;

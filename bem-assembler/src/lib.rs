@@ -13,6 +13,7 @@ pub mod linalg;
 pub mod march;
 pub mod mesh;
 pub mod operators;
+pub mod problem;
 pub mod quadrature;
 pub mod store;
 

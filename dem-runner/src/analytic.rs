@@ -57,3 +57,84 @@ mod tests {
         assert!((mean - l).abs() < 1e-9);
     }
 }
+
+/// Numerical inverse Laplace transform by the fixed Talbot contour (Abate & Valkó 2004):
+/// f(t) = (r / M) [ F(r) e^{r t} / 2 + sum_{k=1}^{M-1} Re( e^{t s_k} F(s_k) (1 + i sigma_k) ) ],
+/// s_k = r theta_k (cot theta_k + i), sigma_k = theta_k + (theta_k cot theta_k - 1) cot theta_k,
+/// theta_k = k pi / M, r = 2 M / (5 t). About 0.6 M correct digits for smooth f (t > 0).
+pub fn talbot(f: impl Fn(num_complex::Complex64) -> num_complex::Complex64, t: f64, m: usize) -> f64 {
+    use num_complex::Complex64 as C;
+    let r = 2.0 * m as f64 / (5.0 * t);
+    let mut sum = 0.5 * (f(C::new(r, 0.0)) * (r * t).exp()).re;
+    for k in 1..m {
+        let th = k as f64 * std::f64::consts::PI / m as f64;
+        let cot = th.cos() / th.sin();
+        let s = C::new(r * th * cot, r * th);
+        let sigma = th + (th * cot - 1.0) * cot;
+        sum += ((s * t).exp() * f(s) * C::new(1.0, sigma)).re;
+    }
+    r / m as f64 * sum
+}
+
+/// Radial displacement u_r(r, t) of an infinite plane-strain medium (E, nu, rho) around a
+/// cylindrical cavity of radius a under a sudden pressure p0 H(t) (DESIGN §10):
+/// u_r(r, s) = (p0 / s) K1(k r) / [(lambda + 2 mu) k K0(k a) + (2 mu / a) K1(k a)], k = s / c_p.
+/// The delay e^{-s (r - a) / c_p} is factored out (scaled Bessel functions), so the Talbot
+/// inversion sees a smooth function of the retarded time t - (r - a) / c_p; u = 0 before the
+/// front arrives. Static limit: p0 a^2 / (2 mu r).
+pub fn cavity_step_displacement(young: f64, poisson: f64, density: f64, a: f64, r: f64, p0: f64, t: f64) -> f64 {
+    use complex_bessel::{Scaling, besselk_seq_into};
+    use num_complex::Complex64 as C;
+    let mu = young / (2.0 * (1.0 + poisson));
+    let m_p = young * (1.0 - poisson) / ((1.0 + poisson) * (1.0 - 2.0 * poisson));
+    let cp = (m_p / density).sqrt();
+    let tau = t - (r - a) / cp;
+    if tau <= 0.0 {
+        return 0.0;
+    }
+    let transform = |s: C| {
+        let k = s / cp;
+        let (mut kr, mut ka) = ([C::new(0.0, 0.0); 2], [C::new(0.0, 0.0); 2]);
+        // Scaled: K_nu(z) e^{z}. The ratio below carries e^{-k (r - a)}, moved into tau.
+        if besselk_seq_into(0.0, k * r, Scaling::Exponential, &mut kr).is_err()
+            || besselk_seq_into(0.0, k * a, Scaling::Exponential, &mut ka).is_err()
+        {
+            return C::new(f64::NAN, 0.0);
+        }
+        (p0 / s) * kr[1] / (k * m_p * ka[0] + ka[1] * (2.0 * mu / a))
+    };
+    talbot(transform, tau, 32)
+}
+
+#[cfg(test)]
+mod laplace_tests {
+    use super::*;
+
+    #[test]
+    fn talbot_inverts_known_transforms() {
+        use num_complex::Complex64 as C;
+        for t in [0.1, 1.0, 5.0] {
+            let e = talbot(|s: C| (s + 1.0).inv(), t, 32);
+            assert!((e - (-t as f64).exp()).abs() < 1e-9, "t {t}: {e}");
+            let sin = talbot(|s: C| (s * s + 1.0).inv(), t, 32);
+            assert!((sin - f64::sin(t)).abs() < 1e-9, "t {t}: {sin}");
+        }
+    }
+
+    #[test]
+    fn cavity_solution_is_causal_and_tends_to_the_static_displacement() {
+        let (e, nu, rho, a, p0) = (1.0e5, 0.0, 1000.0, 1.0, 1.0e3);
+        let mu = e / 2.0;
+        assert_eq!(cavity_step_displacement(e, nu, rho, a, 4.0, p0, 0.29), 0.0); // front at 0.3 s
+        for r in [1.0, 4.0] {
+            let late = cavity_step_displacement(e, nu, rho, a, r, p0, 60.0);
+            let stat = p0 * a * a / (2.0 * mu * r);
+            assert!((late / stat - 1.0).abs() < 2e-2, "r {r}: {late} vs {stat}");
+        }
+        // Early times at the wall: the wall starts with velocity p0 / (rho c_p).
+        let cp = (e / rho).sqrt();
+        let dt = 1e-4;
+        let v0 = cavity_step_displacement(e, nu, rho, a, a, p0, dt) / dt;
+        assert!((v0 / (p0 / (rho * cp)) - 1.0).abs() < 1e-2, "initial wall velocity {v0}");
+    }
+}

@@ -4,6 +4,7 @@
 //! probe histories, HDF5 results, ParaView frames and plots come out (DESIGN §2, §7).
 
 pub mod analytic;
+pub mod bem_run;
 pub mod dem;
 pub mod error;
 pub mod output;

@@ -79,24 +79,26 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run { case, out, operators, set, allow_unstable } => {
             let parsed = Case::load(&case, &set)?;
-            if operators.is_some() || !parsed.has_dem() {
-                bail!(
-                    "{}: BEM-only and coupled runs are not implemented yet (issues 4 and 5)",
-                    case.display()
-                );
+            if operators.is_some() {
+                bail!("{}: reading an operator store is not implemented yet (issues 4 and 5)", case.display());
             }
-            let result = run_dem(&parsed, RunOptions { allow_unstable, progress: true })
-                .with_context(|| format!("running {}", case.display()))?;
+            let result = if parsed.has_dem() {
+                run_dem(&parsed, RunOptions { allow_unstable, progress: true })
+            } else {
+                dem_runner::bem_run::run_bem(&parsed)
+            }
+            .with_context(|| format!("running {}", case.display()))?;
             write_outputs(&out, &parsed, &result)?;
             let s = &result.stats;
-            eprintln!(
-                "Δt / Δt_cr = {:.3} (Δt = {:e} s, Δt_cr = {:e} s, eq. 13)",
-                s.dt_ratio, s.dt, s.dt_critical
-            );
-            eprintln!(
-                "{} particles, {} bonds ({} broken), {} steps in {:.2} s ({:.3e} particle-steps/s)",
-                s.particles, s.bonds, s.broken_bonds, s.steps, s.step_seconds, s.particle_steps_per_second
-            );
+            if parsed.has_dem() {
+                eprintln!("Δt / Δt_cr = {:.3} (Δt = {:e} s, Δt_cr = {:e} s, eq. 13)", s.dt_ratio, s.dt, s.dt_critical);
+                eprintln!(
+                    "{} particles, {} bonds ({} broken), {} steps in {:.2} s ({:.3e} particle-steps/s)",
+                    s.particles, s.bonds, s.broken_bonds, s.steps, s.step_seconds, s.particle_steps_per_second
+                );
+            } else {
+                eprintln!("BEM only: operators in {:.2} s, {} steps in {:.2} s", s.setup_seconds, s.steps, s.step_seconds);
+            }
             for e in &result.errors {
                 eprintln!(
                     "{}: RMS {:.3} %, max {:.3} % of the static displacement",

@@ -1,0 +1,97 @@
+//! The BEM side of a case: boundary mesh, material, CQ contour and internal probe points.
+//! Shared by `bem-assembler build` and the runner, so both derive the same geometry.
+
+use crate::cq::{Contour, Multistep};
+use crate::kernels::Elastic;
+use crate::mesh::{BoundaryMesh, P2};
+use crate::{Error, Result};
+use bemdem_model::case::{At, Case, Geometry, ProbeKind};
+
+/// A BEM-only problem (coupled cases come with the coupling).
+#[derive(Debug, Clone)]
+pub struct BemProblem {
+    /// Boundary mesh.
+    pub mesh: BoundaryMesh,
+    /// Material.
+    pub material: Elastic,
+    /// Thickness t_h, m.
+    pub thickness: f64,
+    /// CQ contour.
+    pub contour: Contour,
+    /// Internal points of the case's point probes, in case order.
+    pub points: Vec<P2>,
+}
+
+fn invalid(key: &str, problem: impl Into<String>) -> Error {
+    Error::Case { key: key.to_owned(), problem: problem.into() }
+}
+
+impl BemProblem {
+    /// The BEM problem of a case without `[packing]`.
+    pub fn from_case(case: &Case) -> Result<Self> {
+        let m = &case.material;
+        let material = Elastic::from_young(m.young, m.poisson, m.density);
+        let mesh = match &case.geometry {
+            Geometry::Cavity { inner_radius, element_length, .. } => {
+                let h = element_length.ok_or_else(|| invalid("geometry.element_length", "a BEM cavity needs element_length"))?;
+                BoundaryMesh::circle_exterior(*inner_radius, h, "inner")?
+            }
+            Geometry::Rod { length, height, element_length, .. } => {
+                let h = element_length.ok_or_else(|| invalid("geometry.element_length", "a BEM rod needs element_length"))?;
+                BoundaryMesh::rectangle(0.0, *length, *height, h, ["bottom", "end", "top", "fixed"])?
+            }
+            Geometry::Polygon { .. } => return Err(invalid("geometry.kind", "polygon geometries are DEM-only")),
+        };
+        let method = Multistep::parse(&case.bem.cq).ok_or_else(|| invalid("bem.cq", format!("\"{}\" is not bdf1 or bdf2", case.bem.cq)))?;
+        if !(case.bem.cq_eps > 0.0 && case.bem.cq_eps < 1e-2) {
+            return Err(invalid("bem.cq_eps", format!("must be in (0, 0.01), got {}", case.bem.cq_eps)));
+        }
+        let contour = Contour::new(method, case.time.dt, case.time.steps(), case.bem.cq_eps);
+        let mut points = vec![];
+        for (i, p) in case.probes.iter().enumerate() {
+            if let (ProbeKind::Point, Some(At::Point([x, y]))) = (p.kind, p.at) {
+                let q = P2::new(x, y);
+                let near = (0..mesh.elements.len()).map(|e| distance_to_element(&mesh, e, q)).fold(f64::INFINITY, f64::min);
+                let min_len = (0..mesh.elements.len()).map(|e| mesh.length(e)).fold(f64::INFINITY, f64::min);
+                // Closer than half an element, eq. (35)'s integrals are nearly singular.
+                if near < 0.5 * min_len {
+                    return Err(invalid(
+                        &format!("probe[{i}].at"),
+                        format!("({x}, {y}) lies on or next to the boundary; a point probe must be inside the BEM domain (use a ring or section probe on the boundary)"),
+                    ));
+                }
+                if !inside(&mesh, q) {
+                    return Err(invalid(&format!("probe[{i}].at"), format!("({x}, {y}) is outside the BEM domain")));
+                }
+                points.push(q);
+            }
+        }
+        Ok(Self { mesh, material, thickness: case.model.thickness, contour, points })
+    }
+
+    /// beta = c_p Δt / (smallest element length): CQ-BEM accuracy degrades for small beta
+    /// (below about 0.1) and, with BDF2, for very large ones.
+    pub fn beta(&self) -> f64 {
+        let min_len = (0..self.mesh.elements.len()).map(|e| self.mesh.length(e)).fold(f64::INFINITY, f64::min);
+        self.material.c_p() * self.contour.dt / min_len
+    }
+}
+
+fn distance_to_element(mesh: &BoundaryMesh, e: usize, q: P2) -> f64 {
+    let [a, b] = mesh.elements[e];
+    let (pa, pb) = (mesh.nodes[a], mesh.nodes[b]);
+    let t = ((q - pa).dot(&(pb - pa)) / (pb - pa).norm_squared()).clamp(0.0, 1.0);
+    (pa + (pb - pa) * t - q).norm()
+}
+
+/// Whether q is in the BEM domain (winding number of the boundary; exterior meshes wind -1
+/// around points of the hole).
+fn inside(mesh: &BoundaryMesh, q: P2) -> bool {
+    let mut wind = 0.0;
+    for &[a, b] in &mesh.elements {
+        let (u, v) = (mesh.nodes[a] - q, mesh.nodes[b] - q);
+        wind += u.perp(&v).atan2(u.dot(&v));
+    }
+    let turns = (wind / (2.0 * std::f64::consts::PI)).round() as i64;
+    if mesh.exterior { turns == 0 } else { turns == 1 }
+}

@@ -1,0 +1,237 @@
+//! BEM-only runs (DESIGN §4): the loaded boundary is the BEM boundary; the march of
+//! `bem_assembler::march` on the case's CQ operators, probes on boundary nodes (ring,
+//! section) and at internal points (eq. 35).
+
+use crate::analytic::{cavity_step_displacement, normalised_errors, rod_step_displacement};
+use crate::run::{ProbeError, RunResult, RunStats};
+use crate::{Error, Result};
+use bem_assembler::march::{Prescribed, StackView, internal_history, march};
+use bem_assembler::mesh::BoundaryMesh;
+use bem_assembler::operators::{Operators, Wanted, build};
+use bem_assembler::problem::BemProblem;
+use bemdem_model::case::{At, Case, Geometry, HistoryName, LoadKind, ProbeKind};
+use std::time::Instant;
+
+/// How a probe reads the BEM solution.
+enum BemProbe {
+    /// Mean u_x of these nodes.
+    SectionNodes(Vec<usize>),
+    /// Mean radial displacement of these nodes.
+    RingNodes(Vec<usize>),
+    /// Internal point number k.
+    Point(usize),
+}
+
+/// Degrees of freedom held at zero: nodes touching a `fixed` element.
+fn kinds(mesh: &BoundaryMesh) -> Vec<Prescribed> {
+    let mut k = vec![Prescribed::Force; 2 * mesh.node_count()];
+    for (e, &[a, b]) in mesh.elements.iter().enumerate() {
+        if mesh.element_names[e] == "fixed" {
+            for n in [a, b] {
+                k[2 * n] = Prescribed::Displacement;
+                k[2 * n + 1] = Prescribed::Displacement;
+            }
+        }
+    }
+    k
+}
+
+/// Nodal forces of a unit load magnitude: a pressure acts against the outward normal of the
+/// BEM domain (t = -p n), a force along it, spread over the boundary (t = P / (L t_h) n);
+/// N maps the element tractions to nodal forces.
+fn unit_forces(case: &Case, mesh: &BoundaryMesh, n_mat: &[f64]) -> Result<Vec<f64>> {
+    let name = case.load.boundary.as_str();
+    let loaded: Vec<usize> = (0..mesh.elements.len()).filter(|&e| mesh.element_names[e] == name).collect();
+    if loaded.is_empty() {
+        let mut names = mesh.element_names.clone();
+        names.sort();
+        names.dedup();
+        return Err(Error::case("load.boundary", format!("no boundary called \"{name}\"; this geometry has {}", names.join(", "))));
+    }
+    let total: f64 = loaded.iter().map(|&e| mesh.length(e)).sum();
+    let ne = mesh.elements.len();
+    let mut t = vec![0.0; 2 * ne];
+    for &e in &loaded {
+        let n = mesh.normal(e);
+        let v = match case.load.kind {
+            LoadKind::Pressure => -n,
+            LoadKind::Force => n / (total * case.model.thickness),
+        };
+        t[2 * e] = v.x;
+        t[2 * e + 1] = v.y;
+    }
+    Ok((0..2 * mesh.node_count()).map(|i| (0..2 * ne).map(|j| n_mat[i * 2 * ne + j] * t[j]).sum()).collect())
+}
+
+fn probes(case: &Case, mesh: &BoundaryMesh) -> Result<(Vec<String>, Vec<BemProbe>)> {
+    let (mut cols, mut out, mut point) = (vec![], vec![], 0);
+    let tol = 1e-6 * mesh.nodes.iter().map(|p| p.norm()).fold(1.0, f64::max);
+    for (i, p) in case.probes.iter().enumerate() {
+        match (p.kind, p.at, p.radius) {
+            (ProbeKind::Section, Some(At::X(x)), _) => {
+                let ids: Vec<usize> = (0..mesh.node_count()).filter(|&n| (mesh.nodes[n].x - x).abs() < tol).collect();
+                if ids.is_empty() {
+                    return Err(Error::case(format!("probe[{i}].at"), format!("no boundary node lies on x = {x}")));
+                }
+                cols.push(format!("{}.ux", p.name));
+                out.push(BemProbe::SectionNodes(ids));
+            }
+            (ProbeKind::Ring, _, Some(r)) => {
+                let ids: Vec<usize> = (0..mesh.node_count()).filter(|&n| (mesh.nodes[n].norm() - r).abs() < tol).collect();
+                if ids.is_empty() {
+                    return Err(Error::case(format!("probe[{i}].radius"), format!("no boundary node lies on r = {r}")));
+                }
+                cols.push(format!("{}.ur", p.name));
+                out.push(BemProbe::RingNodes(ids));
+            }
+            (ProbeKind::Point, Some(At::Point(_)), _) => {
+                cols.push(format!("{}.ux", p.name));
+                cols.push(format!("{}.uy", p.name));
+                out.push(BemProbe::Point(point));
+                point += 1;
+            }
+            _ => return Err(Error::case(format!("probe[{i}]"), "kind and position do not match")),
+        }
+    }
+    Ok((cols, out))
+}
+
+/// Runs a BEM-only case on operators built in memory.
+pub fn run_bem(case: &Case) -> Result<RunResult> {
+    let t0 = Instant::now();
+    let problem = BemProblem::from_case(case)?;
+    let ops = build(&problem.mesh, &problem.material, problem.thickness, &problem.contour, &problem.points, Wanted { g_and_h: false }, &|_| {})?;
+    run_bem_with(case, &problem, &ops, t0)
+}
+
+/// Runs a BEM-only case on given operators.
+pub fn run_bem_with(case: &Case, problem: &BemProblem, ops: &Operators, t0: Instant) -> Result<RunResult> {
+    let mesh = &problem.mesh;
+    let setup_seconds = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let kinds = kinds(mesh);
+    let unit = unit_forces(case, mesh, &ops.traction_to_force)?;
+    let history = case.load.history()?;
+    let (mag, dt, steps) = (case.load.magnitude, case.time.dt, case.time.steps());
+    let s = &ops.stiffness;
+    let view = StackView { rows: s.rows, cols: s.cols, data: &s.data };
+    let u = march(view, &kinds, steps, |n, v| {
+        let g = mag * history.factor(n as f64 * dt);
+        for (i, x) in v.iter_mut().enumerate() {
+            *x = if kinds[i] == Prescribed::Force { unit[i] * g } else { 0.0 };
+        }
+    })?;
+    let pview = StackView { rows: ops.probes.rows, cols: ops.probes.cols, data: &ops.probes.data };
+    let ui = if problem.points.is_empty() { vec![vec![]; u.len()] } else { internal_history(pview, &u) };
+    let (columns, plist) = probes(case, mesh)?;
+    let rows: Vec<Vec<f64>> = (0..=steps)
+        .map(|n| {
+            let mut row = vec![];
+            for p in &plist {
+                match p {
+                    BemProbe::SectionNodes(ids) => row.push(ids.iter().map(|&k| u[n][2 * k]).sum::<f64>() / ids.len() as f64),
+                    BemProbe::RingNodes(ids) => row.push(
+                        ids.iter()
+                            .map(|&k| {
+                                let d = mesh.nodes[k].normalize();
+                                u[n][2 * k] * d.x + u[n][2 * k + 1] * d.y
+                            })
+                            .sum::<f64>()
+                            / ids.len() as f64,
+                    ),
+                    BemProbe::Point(k) => {
+                        row.push(ui[n][2 * k]);
+                        row.push(ui[n][2 * k + 1]);
+                    }
+                }
+            }
+            row
+        })
+        .collect();
+    let times: Vec<f64> = (0..=steps).map(|n| n as f64 * dt).collect();
+    let step_seconds = t1.elapsed().as_secs_f64();
+    let (analytic, errors) = match analytic_bem(case, &times) {
+        Some((exact, scale)) => {
+            let errors = columns
+                .iter()
+                .enumerate()
+                .map(|(k, col)| {
+                    let num: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+                    let ex: Vec<f64> = exact.iter().map(|r| r[k]).collect();
+                    let (rms, max) = normalised_errors(&num, &ex, scale);
+                    ProbeError { column: col.clone(), rms, max, scale }
+                })
+                .collect();
+            (Some(exact), errors)
+        }
+        None => (None, vec![]),
+    };
+    let stats = RunStats {
+        particles: 0,
+        bonds: 0,
+        broken_bonds: 0,
+        steps,
+        dt,
+        dt_critical: f64::INFINITY,
+        dt_ratio: 0.0,
+        setup_seconds,
+        step_seconds,
+        particle_steps_per_second: 0.0,
+    };
+    Ok(RunResult { columns, times, rows, analytic, errors, frames: vec![], radius: vec![], stats })
+}
+
+/// Analytic values per column for the cavity (pressure on `inner`) and the rod (end force,
+/// nu = 0), step or pulse histories, with the static displacement that normalises errors
+/// (at r = a for the cavity, at the loaded end for the rod).
+fn analytic_bem(case: &Case, times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)> {
+    let m = &case.material;
+    let pulse = match case.load.history {
+        HistoryName::Step => None,
+        HistoryName::Pulse => Some(case.load.duration?),
+        HistoryName::Table => return None,
+    };
+    let with_pulse = |f: &dyn Fn(f64) -> f64, t: f64| match pulse {
+        Some(d) if t > d => f(t) - f(t - d),
+        _ => f(t),
+    };
+    match case.geometry {
+        Geometry::Cavity { inner_radius: a, .. } if case.load.kind == LoadKind::Pressure => {
+            let p0 = case.load.magnitude;
+            let mu = m.young / (2.0 * (1.0 + m.poisson));
+            let mut rows = vec![vec![]; times.len()];
+            for p in &case.probes {
+                match (p.kind, p.at, p.radius) {
+                    (ProbeKind::Ring, _, Some(r)) => {
+                        for (row, &t) in rows.iter_mut().zip(times) {
+                            row.push(with_pulse(&|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t), t));
+                        }
+                    }
+                    (ProbeKind::Point, Some(At::Point([x, y])), _) => {
+                        let r = x.hypot(y);
+                        for (row, &t) in rows.iter_mut().zip(times) {
+                            let ur = with_pulse(&|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t), t);
+                            row.push(ur * x / r);
+                            row.push(ur * y / r);
+                        }
+                    }
+                    _ => return None,
+                }
+            }
+            Some((rows, (p0 * a / (2.0 * mu)).abs()))
+        }
+        Geometry::Rod { length, height, .. } if case.load.kind == LoadKind::Force && m.poisson == 0.0 => {
+            let k = case.load.magnitude / (m.young * height * case.model.thickness);
+            let c = (m.young / m.density).sqrt();
+            let mut rows = vec![vec![]; times.len()];
+            for p in &case.probes {
+                let (ProbeKind::Section, Some(At::X(x))) = (p.kind, p.at) else { return None };
+                for (row, &t) in rows.iter_mut().zip(times) {
+                    row.push(with_pulse(&|t| rod_step_displacement(x, t, length, c, k), t));
+                }
+            }
+            Some((rows, (k * length).abs()))
+        }
+        _ => None,
+    }
+}
