@@ -81,4 +81,16 @@ pub enum Error {
     /// An invalid case found by the model crate.
     #[error(transparent)]
     Model(#[from] bemdem_model::Error),
+    /// An operator file built for another case.
+    #[error("{path}: operators were built for another {field}: file has {file}, the case {case}")]
+    Mismatch {
+        /// The operator file.
+        path: PathBuf,
+        /// The case field that differs.
+        field: String,
+        /// Value in the file.
+        file: String,
+        /// Value of the case.
+        case: String,
+    },
 }

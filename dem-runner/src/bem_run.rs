@@ -9,6 +9,7 @@ use bem_assembler::march::{Prescribed, StackView, internal_history, march};
 use bem_assembler::mesh::BoundaryMesh;
 use bem_assembler::operators::{Operators, Wanted, build};
 use bem_assembler::problem::BemProblem;
+use bem_assembler::store::operator_file::OperatorFile;
 use bemdem_model::case::{At, Case, Geometry, HistoryName, LoadKind, ProbeKind};
 use std::time::Instant;
 
@@ -96,16 +97,53 @@ fn probes(case: &Case, mesh: &BoundaryMesh) -> Result<(Vec<String>, Vec<BemProbe
     Ok((cols, out))
 }
 
+/// The operator sequences a BEM-only run reads, in memory or memory-mapped.
+#[derive(Debug, Clone, Copy)]
+pub struct OperatorViews<'a> {
+    /// S^(k).
+    pub stiffness: StackView<'a>,
+    /// P^(k).
+    pub probes: StackView<'a>,
+    /// N, row-major.
+    pub traction_to_force: &'a [f64],
+}
+
+impl<'a> From<&'a Operators> for OperatorViews<'a> {
+    fn from(o: &'a Operators) -> Self {
+        Self {
+            stiffness: StackView { rows: o.stiffness.rows, cols: o.stiffness.cols, data: &o.stiffness.data },
+            probes: StackView { rows: o.probes.rows, cols: o.probes.cols, data: &o.probes.data },
+            traction_to_force: &o.traction_to_force,
+        }
+    }
+}
+
+impl<'a> From<&'a OperatorFile> for OperatorViews<'a> {
+    fn from(o: &'a OperatorFile) -> Self {
+        Self { stiffness: o.stiffness_view(), probes: o.probes_view(), traction_to_force: &o.traction_to_force }
+    }
+}
+
 /// Runs a BEM-only case on operators built in memory.
 pub fn run_bem(case: &Case) -> Result<RunResult> {
     let t0 = Instant::now();
     let problem = BemProblem::from_case(case)?;
     let ops = build(&problem.mesh, &problem.material, problem.thickness, &problem.contour, &problem.points, Wanted { g_and_h: false }, &|_| {})?;
-    run_bem_with(case, &problem, &ops, t0)
+    run_bem_with(case, &problem, (&ops).into(), t0)
+}
+
+/// Runs a BEM-only case on the operators of an operator file, refused if they were built
+/// for something else.
+pub fn run_bem_from_file(case: &Case, path: &std::path::Path) -> Result<RunResult> {
+    let t0 = Instant::now();
+    let problem = BemProblem::from_case(case)?;
+    let file = OperatorFile::open(path)?;
+    file.check_matches(&problem)?;
+    run_bem_with(case, &problem, (&file).into(), t0)
 }
 
 /// Runs a BEM-only case on given operators.
-pub fn run_bem_with(case: &Case, problem: &BemProblem, ops: &Operators, t0: Instant) -> Result<RunResult> {
+pub fn run_bem_with(case: &Case, problem: &BemProblem, ops: OperatorViews<'_>, t0: Instant) -> Result<RunResult> {
     let mesh = &problem.mesh;
     let setup_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
@@ -113,16 +151,13 @@ pub fn run_bem_with(case: &Case, problem: &BemProblem, ops: &Operators, t0: Inst
     let unit = unit_forces(case, mesh, &ops.traction_to_force)?;
     let history = case.load.history()?;
     let (mag, dt, steps) = (case.load.magnitude, case.time.dt, case.time.steps());
-    let s = &ops.stiffness;
-    let view = StackView { rows: s.rows, cols: s.cols, data: &s.data };
-    let u = march(view, &kinds, steps, |n, v| {
+    let u = march(ops.stiffness, &kinds, steps, |n, v| {
         let g = mag * history.factor(n as f64 * dt);
         for (i, x) in v.iter_mut().enumerate() {
             *x = if kinds[i] == Prescribed::Force { unit[i] * g } else { 0.0 };
         }
     })?;
-    let pview = StackView { rows: ops.probes.rows, cols: ops.probes.cols, data: &ops.probes.data };
-    let ui = if problem.points.is_empty() { vec![vec![]; u.len()] } else { internal_history(pview, &u) };
+    let ui = if problem.points.is_empty() { vec![vec![]; u.len()] } else { internal_history(ops.probes, &u) };
     let (columns, plist) = probes(case, mesh)?;
     let rows: Vec<Vec<f64>> = (0..=steps)
         .map(|n| {

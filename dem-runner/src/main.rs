@@ -79,13 +79,11 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run { case, out, operators, set, allow_unstable } => {
             let parsed = Case::load(&case, &set)?;
-            if operators.is_some() {
-                bail!("{}: reading an operator store is not implemented yet (issues 4 and 5)", case.display());
-            }
-            let result = if parsed.has_dem() {
-                run_dem(&parsed, RunOptions { allow_unstable, progress: true })
-            } else {
-                dem_runner::bem_run::run_bem(&parsed)
+            let result = match (parsed.has_dem(), &operators) {
+                (true, None) => run_dem(&parsed, RunOptions { allow_unstable, progress: true }),
+                (true, Some(_)) => bail!("{}: coupled BEM-DEM runs are not implemented yet (issue 5)", case.display()),
+                (false, Some(ops)) => dem_runner::bem_run::run_bem_from_file(&parsed, ops),
+                (false, None) => dem_runner::bem_run::run_bem(&parsed),
             }
             .with_context(|| format!("running {}", case.display()))?;
             write_outputs(&out, &parsed, &result)?;

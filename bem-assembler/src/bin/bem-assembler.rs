@@ -1,8 +1,14 @@
 //! `bem-assembler`: builds CQ-BEM operator stores from case files (DESIGN §7).
 
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
+use bem_assembler::operators::{Wanted, build};
+use bem_assembler::problem::BemProblem;
+use bem_assembler::store::operator_file::{OperatorFile, write};
+use bemdem_model::case::Case;
 use clap::{Parser, Subcommand};
+use std::io::IsTerminal;
 use std::path::PathBuf;
+use std::time::Instant;
 
 #[derive(Parser)]
 #[command(version, about = "Assemble 2D CQ-BEM operators once per geometry and store them in HDF5")]
@@ -13,13 +19,19 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Assemble the operators of CASE and write them to an HDF5 store.
+    /// Assemble the operators of CASE and write them to an HDF5 operator file.
     Build {
         /// The case file (TOML).
         case: PathBuf,
         /// Output operator file.
         #[arg(short, long)]
         output: PathBuf,
+        /// Override a case key, e.g. --set time.dt=5e-4 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Skip the G^(k), H^(k) stacks (the paper path); S^(k) and P^(k) are always written.
+        #[arg(long)]
+        no_g_h: bool,
     },
     /// Print what an operator file holds.
     Info {
@@ -49,8 +61,57 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Build { .. } | Command::Info { .. } => {
-            bail!("not implemented yet: operator assembly lands with the CQ-BEM work (issue 4)")
+        Command::Build { case, output, set, no_g_h } => {
+            let parsed = Case::load(&case, &set)?;
+            if parsed.has_dem() {
+                bail!("{}: coupled cases ([packing]) are assembled with the coupling (issue 5)", case.display());
+            }
+            let problem = BemProblem::from_case(&parsed).with_context(|| format!("reading {}", case.display()))?;
+            let c = &problem.contour;
+            eprintln!(
+                "{} nodes, {} elements, N = {} steps of {:e} s, {} frequencies; beta = c_p Δt / element length = {:.3}",
+                problem.mesh.node_count(),
+                problem.mesh.elements.len(),
+                c.steps,
+                c.dt,
+                c.samples_needed(),
+                problem.beta()
+            );
+            if problem.beta() < 0.1 {
+                eprintln!("warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)");
+            }
+            let bar = if std::io::stderr().is_terminal() {
+                indicatif::ProgressBar::new(c.samples_needed() as u64)
+            } else {
+                indicatif::ProgressBar::hidden()
+            };
+            let t0 = Instant::now();
+            let ops = build(&problem.mesh, &problem.material, problem.thickness, c, &problem.points, Wanted { g_and_h: !no_g_h }, &|done| {
+                bar.set_position(done as u64)
+            })?;
+            bar.finish_and_clear();
+            let secs = t0.elapsed().as_secs_f64();
+            write(&output, &problem, &ops, &parsed.to_toml())?;
+            let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
+            eprintln!("assembled in {secs:.2} s; wrote {} ({:.1} MiB)", output.display(), size as f64 / 1048576.0);
+            println!("{}", output.display());
+            Ok(())
+        }
+        Command::Info { operators } => {
+            let f = OperatorFile::open(&operators)?;
+            let m = &f.meta;
+            println!("file           {}", operators.display());
+            println!("schema         {} (written by bem-assembler {})", m.schema_version, m.crate_version);
+            println!("fingerprint    {}", m.fingerprint);
+            println!("time           dt = {:e} s, N = {} steps, CQ {}", m.dt, m.steps, m.cq_method);
+            println!("material       E = {:e} Pa, nu = {}, rho = {} kg/m^3, thickness {} m", m.material.0, m.material.1, m.material.2, m.thickness);
+            println!("mesh           {} nodes, {} elements, {}", f.mesh.node_count(), f.mesh.elements.len(), if f.mesh.exterior { "exterior (infinite) domain" } else { "bounded domain" });
+            let mut names = f.mesh.element_names.clone();
+            names.dedup();
+            println!("boundaries     {}", names.join(", "));
+            println!("probe points   {}", f.points.iter().map(|p| format!("({}, {})", p.x, p.y)).collect::<Vec<_>>().join(" "));
+            println!("stacks         S {:?}, P {:?}", f.stiffness.shape(), f.probes.shape());
+            Ok(())
         }
     }
 }

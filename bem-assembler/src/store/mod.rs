@@ -1,6 +1,7 @@
 //! The HDF5 operator store (DESIGN §6): writer and memory-mapped reader.
 
 mod mapped;
+pub mod operator_file;
 
 pub use mapped::{MappedF64, create_aligned, write_contiguous_f64};
 

@@ -1,0 +1,277 @@
+//! The operator file (DESIGN §6): what `bem-assembler build` writes and the runner maps.
+//!
+//! Layout (schema version [`SCHEMA_VERSION`]):
+//! - root attributes: `format` = "bemdem-operators", `schema_version`, `dt`, `steps`,
+//!   `cq_method`, `cq_eps`, `cq_radius`, `cq_points`, `young`, `poisson`, `density`,
+//!   `thickness`, `exterior`, `fingerprint`, `crate_version`, `case_toml` (the resolved case);
+//! - `/mesh/nodes` (n x 2), `/mesh/elements` (ne x 2, node indices as f64),
+//!   attribute `/mesh` `element_names` (one per line);
+//! - `/probes/points` (p x 2);
+//! - `/cq/S` (N+1, 2n, 2n), `/cq/P` (N+1, 2p, 2n), `/cq/G` (N+1, 2n, 2ne),
+//!   `/cq/H` (N+1, 2n, 2n), `/N` (2n, 2ne): contiguous, unfiltered, 64-byte aligned f64.
+//!
+//! The file is written as `NAME.tmp` and renamed when complete.
+
+use super::mapped::{MappedF64, create_aligned, write_contiguous_f64};
+use super::SCHEMA_VERSION;
+use crate::cq::Multistep;
+use crate::march::StackView;
+use crate::mesh::{BoundaryMesh, P2};
+use crate::operators::Operators;
+use crate::problem::BemProblem;
+use crate::{Error, Result};
+use hdf5::types::VarLenUnicode;
+use std::path::{Path, PathBuf};
+
+/// Value of the root attribute `format`.
+pub const FORMAT: &str = "bemdem-operators";
+
+/// Fingerprint of what the operators depend on: mesh, material, thickness, contour, points.
+pub fn fingerprint(problem: &BemProblem) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    let mut f = |x: f64| h.update(x.to_bits().to_le_bytes());
+    for p in &problem.mesh.nodes {
+        f(p.x);
+        f(p.y);
+    }
+    for e in &problem.mesh.elements {
+        f(e[0] as f64);
+        f(e[1] as f64);
+    }
+    let m = &problem.material;
+    for x in [m.mu, m.lambda, m.rho, problem.thickness, problem.contour.dt, problem.contour.steps as f64, problem.contour.radius] {
+        f(x);
+    }
+    for p in &problem.points {
+        f(p.x);
+        f(p.y);
+    }
+    h.update(problem.mesh.element_names.join("\n").as_bytes());
+    h.update([problem.mesh.exterior as u8, problem.contour.method as u8]);
+    h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect()
+}
+
+fn h5err(path: &Path, what: &str) -> impl FnOnce(hdf5::Error) -> Error {
+    let (path, what) = (path.to_path_buf(), what.to_owned());
+    move |source| Error::Hdf5 { path, what, source }
+}
+
+fn attr_f64(loc: &hdf5::Location, path: &Path, name: &str, v: f64) -> Result<()> {
+    loc.new_attr::<f64>().create(name).and_then(|a| a.write_scalar(&v)).map_err(h5err(path, &format!("writing attribute {name}")))
+}
+
+fn attr_str(loc: &hdf5::Location, path: &Path, name: &str, v: &str) -> Result<()> {
+    let s: VarLenUnicode = v.parse().map_err(|_| Error::Dataset {
+        path: path.to_path_buf(),
+        dataset: name.to_owned(),
+        problem: "text contains a NUL byte".into(),
+    })?;
+    loc.new_attr::<VarLenUnicode>().create(name).and_then(|a| a.write_scalar(&s)).map_err(h5err(path, &format!("writing attribute {name}")))
+}
+
+/// Writes `ops` of `problem` to `path` (through `path.tmp`).
+pub fn write(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &str) -> Result<()> {
+    let tmp = PathBuf::from(format!("{}.tmp", path.display()));
+    let result = write_inner(&tmp, problem, ops, case_toml);
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+        return result;
+    }
+    std::fs::rename(&tmp, path).map_err(|source| Error::Io { path: path.to_path_buf(), what: "renaming into place".into(), source })
+}
+
+fn write_inner(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &str) -> Result<()> {
+    let file = create_aligned(path)?;
+    let c = &problem.contour;
+    let m = &problem.material;
+    attr_str(&file, path, "format", FORMAT)?;
+    attr_f64(&file, path, "schema_version", f64::from(SCHEMA_VERSION))?;
+    for (name, v) in [
+        ("dt", c.dt),
+        ("steps", c.steps as f64),
+        ("cq_radius", c.radius),
+        ("cq_points", c.points as f64),
+        ("young", m.mu * (3.0 * m.lambda + 2.0 * m.mu) / (m.lambda + m.mu)),
+        ("poisson", m.poisson()),
+        ("density", m.rho),
+        ("thickness", problem.thickness),
+        ("exterior", if problem.mesh.exterior { 1.0 } else { 0.0 }),
+    ] {
+        attr_f64(&file, path, name, v)?;
+    }
+    attr_str(&file, path, "cq_method", match c.method {
+        Multistep::Bdf1 => "bdf1",
+        Multistep::Bdf2 => "bdf2",
+    })?;
+    attr_str(&file, path, "fingerprint", &fingerprint(problem))?;
+    attr_str(&file, path, "crate_version", env!("CARGO_PKG_VERSION"))?;
+    attr_str(&file, path, "case_toml", case_toml)?;
+    let mesh_g = file.create_group("mesh").map_err(h5err(path, "creating /mesh"))?;
+    let nodes: Vec<f64> = problem.mesh.nodes.iter().flat_map(|p| [p.x, p.y]).collect();
+    write_contiguous_f64(&mesh_g, path, "nodes", &[problem.mesh.node_count(), 2], &nodes)?;
+    let els: Vec<f64> = problem.mesh.elements.iter().flat_map(|e| [e[0] as f64, e[1] as f64]).collect();
+    write_contiguous_f64(&mesh_g, path, "elements", &[problem.mesh.elements.len(), 2], &els)?;
+    attr_str(&mesh_g, path, "element_names", &problem.mesh.element_names.join("\n"))?;
+    let probes_g = file.create_group("probes").map_err(h5err(path, "creating /probes"))?;
+    let pts: Vec<f64> = problem.points.iter().flat_map(|p| [p.x, p.y]).collect();
+    write_contiguous_f64(&probes_g, path, "points", &[problem.points.len(), 2], &pts)?;
+    let cq = file.create_group("cq").map_err(h5err(path, "creating /cq"))?;
+    let steps = c.steps + 1;
+    write_contiguous_f64(&cq, path, "S", &[steps, ops.stiffness.rows, ops.stiffness.cols], &ops.stiffness.data)?;
+    write_contiguous_f64(&cq, path, "P", &[steps, ops.probes.rows, ops.probes.cols], &ops.probes.data)?;
+    if let Some((g, h)) = &ops.g_and_h {
+        write_contiguous_f64(&cq, path, "G", &[steps, g.rows, g.cols], &g.data)?;
+        write_contiguous_f64(&cq, path, "H", &[steps, h.rows, h.cols], &h.data)?;
+    }
+    let ne = problem.mesh.elements.len();
+    write_contiguous_f64(&file, path, "N", &[2 * problem.mesh.node_count(), 2 * ne], &ops.traction_to_force)?;
+    file.flush().map_err(h5err(path, "flushing"))?;
+    Ok(())
+}
+
+/// The scalar metadata of an operator file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metadata {
+    /// Schema version.
+    pub schema_version: u32,
+    /// Δt, s.
+    pub dt: f64,
+    /// N.
+    pub steps: usize,
+    /// Method name.
+    pub cq_method: String,
+    /// Young's modulus, Poisson's ratio, density.
+    pub material: (f64, f64, f64),
+    /// Thickness.
+    pub thickness: f64,
+    /// Fingerprint.
+    pub fingerprint: String,
+    /// Version of the crate that wrote it.
+    pub crate_version: String,
+    /// The resolved case it was built from.
+    pub case_toml: String,
+}
+
+/// An operator file opened for a run: metadata in memory, stacks memory-mapped.
+#[derive(Debug)]
+pub struct OperatorFile {
+    /// The file.
+    pub path: PathBuf,
+    /// Scalars.
+    pub meta: Metadata,
+    /// Boundary mesh.
+    pub mesh: BoundaryMesh,
+    /// Internal probe points.
+    pub points: Vec<P2>,
+    /// S^(k), mapped.
+    pub stiffness: MappedF64,
+    /// P^(k), mapped.
+    pub probes: MappedF64,
+    /// N, row-major.
+    pub traction_to_force: Vec<f64>,
+}
+
+fn read_attr_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<f64> {
+    file.attr(name).and_then(|a| a.read_scalar::<f64>()).map_err(h5err(path, &format!("reading attribute {name}")))
+}
+
+fn read_attr_str(loc: &hdf5::Location, path: &Path, name: &str) -> Result<String> {
+    loc.attr(name).and_then(|a| a.read_scalar::<VarLenUnicode>()).map(|s| s.as_str().to_owned()).map_err(h5err(path, &format!("reading attribute {name}")))
+}
+
+impl OperatorFile {
+    /// Opens and checks an operator file: format, schema version, shapes.
+    pub fn open(path: &Path) -> Result<Self> {
+        let bad = |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: "/".into(), problem };
+        let file = hdf5::File::open(path).map_err(h5err(path, "opening operator file"))?;
+        let format = read_attr_str(&file, path, "format").map_err(|_| bad("not a bemdem operator file (no `format` attribute)".into()))?;
+        if format != FORMAT {
+            return Err(bad(format!("format is \"{format}\", expected \"{FORMAT}\"")));
+        }
+        let version = read_attr_f64(&file, path, "schema_version")? as u32;
+        if version != SCHEMA_VERSION {
+            return Err(bad(format!("schema version {version}; this build reads version {SCHEMA_VERSION}: rebuild the operators")));
+        }
+        let meta = Metadata {
+            schema_version: version,
+            dt: read_attr_f64(&file, path, "dt")?,
+            steps: read_attr_f64(&file, path, "steps")? as usize,
+            cq_method: read_attr_str(&file, path, "cq_method")?,
+            material: (read_attr_f64(&file, path, "young")?, read_attr_f64(&file, path, "poisson")?, read_attr_f64(&file, path, "density")?),
+            thickness: read_attr_f64(&file, path, "thickness")?,
+            fingerprint: read_attr_str(&file, path, "fingerprint")?,
+            crate_version: read_attr_str(&file, path, "crate_version")?,
+            case_toml: read_attr_str(&file, path, "case_toml")?,
+        };
+        let read = |name: &str| -> Result<Vec<f64>> { file.dataset(name).and_then(|d| d.read_raw::<f64>()).map_err(h5err(path, &format!("reading {name}"))) };
+        let nodes = read("/mesh/nodes")?;
+        let els = read("/mesh/elements")?;
+        let mesh_g = file.group("mesh").map_err(h5err(path, "opening /mesh"))?;
+        let names: Vec<String> = read_attr_str(&mesh_g, path, "element_names")?.split('\n').map(String::from).collect();
+        let exterior = read_attr_f64(&file, path, "exterior")? != 0.0;
+        let n = nodes.len() / 2;
+        let elements: Vec<[usize; 2]> = els.chunks_exact(2).map(|e| [e[0] as usize, e[1] as usize]).collect();
+        if names.len() != elements.len() || elements.iter().any(|e| e[0] >= n || e[1] >= n) {
+            return Err(bad("mesh datasets are inconsistent".into()));
+        }
+        let mesh = BoundaryMesh { nodes: nodes.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect(), elements, element_names: names, exterior };
+        let points = read("/probes/points")?.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect::<Vec<_>>();
+        let traction_to_force = read("/N")?;
+        drop(file);
+        let stiffness = MappedF64::open(path, "/cq/S")?;
+        let probes = MappedF64::open(path, "/cq/P")?;
+        let (dofs, steps) = (2 * n, meta.steps + 1);
+        if stiffness.shape() != [steps, dofs, dofs] || probes.shape() != [steps, 2 * points.len(), dofs] || traction_to_force.len() != dofs * 2 * mesh.elements.len() {
+            return Err(bad(format!("stack shapes {:?} / {:?} do not match {n} nodes and N = {}", stiffness.shape(), probes.shape(), meta.steps)));
+        }
+        Ok(Self { path: path.to_path_buf(), meta, mesh, points, stiffness, probes, traction_to_force })
+    }
+
+    /// Refuses operators built for something else than `problem`, naming the field.
+    pub fn check_matches(&self, problem: &BemProblem) -> Result<()> {
+        let m = &self.meta;
+        let mismatch = |field: &str, file: String, case: String| {
+            Err(Error::Mismatch { path: self.path.clone(), field: field.to_owned(), file, case })
+        };
+        let c = &problem.contour;
+        let mat = &problem.material;
+        let young = mat.mu * (3.0 * mat.lambda + 2.0 * mat.mu) / (mat.lambda + mat.mu);
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
+        if !close(m.dt, c.dt) {
+            return mismatch("time.dt", m.dt.to_string(), c.dt.to_string());
+        }
+        if m.steps != c.steps {
+            return mismatch("time.duration (steps)", m.steps.to_string(), c.steps.to_string());
+        }
+        if !close(m.material.0, young) {
+            return mismatch("material.young", m.material.0.to_string(), young.to_string());
+        }
+        if !close(m.material.1, mat.poisson()) {
+            return mismatch("material.poisson", m.material.1.to_string(), mat.poisson().to_string());
+        }
+        if !close(m.material.2, mat.rho) {
+            return mismatch("material.density", m.material.2.to_string(), mat.rho.to_string());
+        }
+        if !close(m.thickness, problem.thickness) {
+            return mismatch("model.thickness", m.thickness.to_string(), problem.thickness.to_string());
+        }
+        let fp = fingerprint(problem);
+        if m.fingerprint != fp {
+            return mismatch("geometry (mesh, probes or CQ options)", m.fingerprint.clone(), fp);
+        }
+        Ok(())
+    }
+
+    /// The stiffness sequence.
+    pub fn stiffness_view(&self) -> StackView<'_> {
+        let s = self.stiffness.shape();
+        StackView { rows: s[1], cols: s[2], data: self.stiffness.as_slice() }
+    }
+
+    /// The probe sequence.
+    pub fn probes_view(&self) -> StackView<'_> {
+        let s = self.probes.shape();
+        StackView { rows: s[1], cols: s[2], data: self.probes.as_slice() }
+    }
+}
