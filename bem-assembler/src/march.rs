@@ -24,7 +24,7 @@ pub struct StackView<'a> {
 impl<'a> StackView<'a> {
     /// Number of matrices.
     pub fn len(&self) -> usize {
-        if self.rows * self.cols == 0 { 0 } else { self.data.len() / (self.rows * self.cols) }
+        self.data.len().checked_div(self.rows * self.cols).unwrap_or(0)
     }
 
     /// Whether it holds none.
@@ -95,8 +95,8 @@ pub fn march(
             let mut rhs: Vec<f64> = free.iter().map(|&f| values[f]).collect();
             let mut sub = vec![0.0; free.len()];
             gemv_rows(s0, m, &free, &un, &mut sub); // only the u_D part is non-zero yet
-            for k in 0..n {
-                gemv_rows(stiffness.matrix(n - k), m, &free, &u[k], &mut sub);
+            for (k, uk) in u.iter().enumerate() {
+                gemv_rows(stiffness.matrix(n - k), m, &free, uk, &mut sub);
             }
             for (r, s) in rhs.iter_mut().zip(&sub) {
                 *r -= s;

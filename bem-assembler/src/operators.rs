@@ -14,6 +14,7 @@ use crate::assembly::{assemble, internal, static_h, traction_to_force};
 use crate::cq::Contour;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
+use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2};
 use faer::{Mat, c64};
 use num_complex::Complex64 as C64;
@@ -33,20 +34,9 @@ pub struct Stack {
 }
 
 impl Stack {
-    /// Number of matrices.
-    pub fn len(&self) -> usize {
-        if self.rows * self.cols == 0 { 0 } else { self.data.len() / (self.rows * self.cols) }
-    }
-
-    /// Whether it holds no matrix.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Matrix k, row-major.
-    pub fn matrix(&self, k: usize) -> &[f64] {
-        let m = self.rows * self.cols;
-        &self.data[k * m..(k + 1) * m]
+    /// The stack as a borrowed view.
+    pub fn view(&self) -> StackView<'_> {
+        StackView { rows: self.rows, cols: self.cols, data: &self.data }
     }
 }
 

@@ -33,16 +33,21 @@ impl BemProblem {
         let material = Elastic::from_young(m.young, m.poisson, m.density);
         let mesh = match &case.geometry {
             Geometry::Cavity { inner_radius, element_length, .. } => {
-                let h = element_length.ok_or_else(|| invalid("geometry.element_length", "a BEM cavity needs element_length"))?;
+                let h = element_length
+                    .ok_or_else(|| invalid("geometry.element_length", "a BEM cavity needs element_length"))?;
                 BoundaryMesh::circle_exterior(*inner_radius, h, "inner")?
             }
             Geometry::Rod { length, height, element_length, .. } => {
-                let h = element_length.ok_or_else(|| invalid("geometry.element_length", "a BEM rod needs element_length"))?;
+                let h = element_length
+                    .ok_or_else(|| invalid("geometry.element_length", "a BEM rod needs element_length"))?;
                 BoundaryMesh::rectangle(0.0, *length, *height, h, ["bottom", "end", "top", "fixed"])?
             }
-            Geometry::Polygon { .. } => return Err(invalid("geometry.kind", "polygon geometries are DEM-only")),
+            Geometry::Polygon { .. } => {
+                return Err(invalid("geometry.kind", "polygon geometries are DEM-only"));
+            }
         };
-        let method = Multistep::parse(&case.bem.cq).ok_or_else(|| invalid("bem.cq", format!("\"{}\" is not bdf1 or bdf2", case.bem.cq)))?;
+        let method = Multistep::parse(&case.bem.cq)
+            .ok_or_else(|| invalid("bem.cq", format!("\"{}\" is not bdf1 or bdf2", case.bem.cq)))?;
         if !(case.bem.cq_eps > 0.0 && case.bem.cq_eps < 1e-2) {
             return Err(invalid("bem.cq_eps", format!("must be in (0, 0.01), got {}", case.bem.cq_eps)));
         }
@@ -51,17 +56,24 @@ impl BemProblem {
         for (i, p) in case.probes.iter().enumerate() {
             if let (ProbeKind::Point, Some(At::Point([x, y]))) = (p.kind, p.at) {
                 let q = P2::new(x, y);
-                let near = (0..mesh.elements.len()).map(|e| distance_to_element(&mesh, e, q)).fold(f64::INFINITY, f64::min);
+                let near = (0..mesh.elements.len())
+                    .map(|e| distance_to_element(&mesh, e, q))
+                    .fold(f64::INFINITY, f64::min);
                 let min_len = (0..mesh.elements.len()).map(|e| mesh.length(e)).fold(f64::INFINITY, f64::min);
                 // Closer than half an element, eq. (35)'s integrals are nearly singular.
                 if near < 0.5 * min_len {
                     return Err(invalid(
                         &format!("probe[{i}].at"),
-                        format!("({x}, {y}) lies on or next to the boundary; a point probe must be inside the BEM domain (use a ring or section probe on the boundary)"),
+                        format!(
+                            "({x}, {y}) lies on or next to the boundary; a point probe must be inside the BEM domain (use a ring or section probe on the boundary)"
+                        ),
                     ));
                 }
                 if !inside(&mesh, q) {
-                    return Err(invalid(&format!("probe[{i}].at"), format!("({x}, {y}) is outside the BEM domain")));
+                    return Err(invalid(
+                        &format!("probe[{i}].at"),
+                        format!("({x}, {y}) is outside the BEM domain"),
+                    ));
                 }
                 points.push(q);
             }
@@ -72,7 +84,8 @@ impl BemProblem {
     /// beta = c_p Δt / (smallest element length): CQ-BEM accuracy degrades for small beta
     /// (below about 0.1) and, with BDF2, for very large ones.
     pub fn beta(&self) -> f64 {
-        let min_len = (0..self.mesh.elements.len()).map(|e| self.mesh.length(e)).fold(f64::INFINITY, f64::min);
+        let min_len =
+            (0..self.mesh.elements.len()).map(|e| self.mesh.length(e)).fold(f64::INFINITY, f64::min);
         self.material.c_p() * self.contour.dt / min_len
     }
 }

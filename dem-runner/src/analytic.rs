@@ -82,7 +82,15 @@ pub fn talbot(f: impl Fn(num_complex::Complex64) -> num_complex::Complex64, t: f
 /// The delay e^{-s (r - a) / c_p} is factored out (scaled Bessel functions), so the Talbot
 /// inversion sees a smooth function of the retarded time t - (r - a) / c_p; u = 0 before the
 /// front arrives. Static limit: p0 a^2 / (2 mu r).
-pub fn cavity_step_displacement(young: f64, poisson: f64, density: f64, a: f64, r: f64, p0: f64, t: f64) -> f64 {
+pub fn cavity_step_displacement(
+    young: f64,
+    poisson: f64,
+    density: f64,
+    a: f64,
+    r: f64,
+    p0: f64,
+    t: f64,
+) -> f64 {
     use complex_bessel::{Scaling, besselk_seq_into};
     use num_complex::Complex64 as C;
     let mu = young / (2.0 * (1.0 + poisson));

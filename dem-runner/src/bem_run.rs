@@ -47,7 +47,10 @@ fn unit_forces(case: &Case, mesh: &BoundaryMesh, n_mat: &[f64]) -> Result<Vec<f6
         let mut names = mesh.element_names.clone();
         names.sort();
         names.dedup();
-        return Err(Error::case("load.boundary", format!("no boundary called \"{name}\"; this geometry has {}", names.join(", "))));
+        return Err(Error::case(
+            "load.boundary",
+            format!("no boundary called \"{name}\"; this geometry has {}", names.join(", ")),
+        ));
     }
     let total: f64 = loaded.iter().map(|&e| mesh.length(e)).sum();
     let ne = mesh.elements.len();
@@ -70,17 +73,25 @@ fn probes(case: &Case, mesh: &BoundaryMesh) -> Result<(Vec<String>, Vec<BemProbe
     for (i, p) in case.probes.iter().enumerate() {
         match (p.kind, p.at, p.radius) {
             (ProbeKind::Section, Some(At::X(x)), _) => {
-                let ids: Vec<usize> = (0..mesh.node_count()).filter(|&n| (mesh.nodes[n].x - x).abs() < tol).collect();
+                let ids: Vec<usize> =
+                    (0..mesh.node_count()).filter(|&n| (mesh.nodes[n].x - x).abs() < tol).collect();
                 if ids.is_empty() {
-                    return Err(Error::case(format!("probe[{i}].at"), format!("no boundary node lies on x = {x}")));
+                    return Err(Error::case(
+                        format!("probe[{i}].at"),
+                        format!("no boundary node lies on x = {x}"),
+                    ));
                 }
                 cols.push(format!("{}.ux", p.name));
                 out.push(BemProbe::SectionNodes(ids));
             }
             (ProbeKind::Ring, _, Some(r)) => {
-                let ids: Vec<usize> = (0..mesh.node_count()).filter(|&n| (mesh.nodes[n].norm() - r).abs() < tol).collect();
+                let ids: Vec<usize> =
+                    (0..mesh.node_count()).filter(|&n| (mesh.nodes[n].norm() - r).abs() < tol).collect();
                 if ids.is_empty() {
-                    return Err(Error::case(format!("probe[{i}].radius"), format!("no boundary node lies on r = {r}")));
+                    return Err(Error::case(
+                        format!("probe[{i}].radius"),
+                        format!("no boundary node lies on r = {r}"),
+                    ));
                 }
                 cols.push(format!("{}.ur", p.name));
                 out.push(BemProbe::RingNodes(ids));
@@ -111,8 +122,8 @@ pub struct OperatorViews<'a> {
 impl<'a> From<&'a Operators> for OperatorViews<'a> {
     fn from(o: &'a Operators) -> Self {
         Self {
-            stiffness: StackView { rows: o.stiffness.rows, cols: o.stiffness.cols, data: &o.stiffness.data },
-            probes: StackView { rows: o.probes.rows, cols: o.probes.cols, data: &o.probes.data },
+            stiffness: o.stiffness.view(),
+            probes: o.probes.view(),
             traction_to_force: &o.traction_to_force,
         }
     }
@@ -120,7 +131,11 @@ impl<'a> From<&'a Operators> for OperatorViews<'a> {
 
 impl<'a> From<&'a OperatorFile> for OperatorViews<'a> {
     fn from(o: &'a OperatorFile) -> Self {
-        Self { stiffness: o.stiffness_view(), probes: o.probes_view(), traction_to_force: &o.traction_to_force }
+        Self {
+            stiffness: o.stiffness_view(),
+            probes: o.probes_view(),
+            traction_to_force: &o.traction_to_force,
+        }
     }
 }
 
@@ -128,7 +143,15 @@ impl<'a> From<&'a OperatorFile> for OperatorViews<'a> {
 pub fn run_bem(case: &Case) -> Result<RunResult> {
     let t0 = Instant::now();
     let problem = BemProblem::from_case(case)?;
-    let ops = build(&problem.mesh, &problem.material, problem.thickness, &problem.contour, &problem.points, Wanted { g_and_h: false }, &|_| {})?;
+    let ops = build(
+        &problem.mesh,
+        &problem.material,
+        problem.thickness,
+        &problem.contour,
+        &problem.points,
+        Wanted { g_and_h: false },
+        &|_| {},
+    )?;
     run_bem_with(case, &problem, (&ops).into(), t0)
 }
 
@@ -143,7 +166,12 @@ pub fn run_bem_from_file(case: &Case, path: &std::path::Path) -> Result<RunResul
 }
 
 /// Runs a BEM-only case on given operators.
-pub fn run_bem_with(case: &Case, problem: &BemProblem, ops: OperatorViews<'_>, t0: Instant) -> Result<RunResult> {
+pub fn run_bem_with(
+    case: &Case,
+    problem: &BemProblem,
+    ops: OperatorViews<'_>,
+    t0: Instant,
+) -> Result<RunResult> {
     let mesh = &problem.mesh;
     let setup_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
@@ -164,7 +192,9 @@ pub fn run_bem_with(case: &Case, problem: &BemProblem, ops: OperatorViews<'_>, t
             let mut row = vec![];
             for p in &plist {
                 match p {
-                    BemProbe::SectionNodes(ids) => row.push(ids.iter().map(|&k| u[n][2 * k]).sum::<f64>() / ids.len() as f64),
+                    BemProbe::SectionNodes(ids) => {
+                        row.push(ids.iter().map(|&k| u[n][2 * k]).sum::<f64>() / ids.len() as f64)
+                    }
                     BemProbe::RingNodes(ids) => row.push(
                         ids.iter()
                             .map(|&k| {
@@ -239,13 +269,19 @@ fn analytic_bem(case: &Case, times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)> {
                 match (p.kind, p.at, p.radius) {
                     (ProbeKind::Ring, _, Some(r)) => {
                         for (row, &t) in rows.iter_mut().zip(times) {
-                            row.push(with_pulse(&|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t), t));
+                            row.push(with_pulse(
+                                &|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t),
+                                t,
+                            ));
                         }
                     }
                     (ProbeKind::Point, Some(At::Point([x, y])), _) => {
                         let r = x.hypot(y);
                         for (row, &t) in rows.iter_mut().zip(times) {
-                            let ur = with_pulse(&|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t), t);
+                            let ur = with_pulse(
+                                &|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t),
+                                t,
+                            );
                             row.push(ur * x / r);
                             row.push(ur * y / r);
                         }

@@ -81,7 +81,9 @@ fn run(cli: Cli) -> Result<()> {
             let parsed = Case::load(&case, &set)?;
             let result = match (parsed.has_dem(), &operators) {
                 (true, None) => run_dem(&parsed, RunOptions { allow_unstable, progress: true }),
-                (true, Some(_)) => bail!("{}: coupled BEM-DEM runs are not implemented yet (issue 5)", case.display()),
+                (true, Some(_)) => {
+                    bail!("{}: coupled BEM-DEM runs are not implemented yet (issue 5)", case.display())
+                }
                 (false, Some(ops)) => dem_runner::bem_run::run_bem_from_file(&parsed, ops),
                 (false, None) => dem_runner::bem_run::run_bem(&parsed),
             }
@@ -89,13 +91,24 @@ fn run(cli: Cli) -> Result<()> {
             write_outputs(&out, &parsed, &result)?;
             let s = &result.stats;
             if parsed.has_dem() {
-                eprintln!("Δt / Δt_cr = {:.3} (Δt = {:e} s, Δt_cr = {:e} s, eq. 13)", s.dt_ratio, s.dt, s.dt_critical);
+                eprintln!(
+                    "Δt / Δt_cr = {:.3} (Δt = {:e} s, Δt_cr = {:e} s, eq. 13)",
+                    s.dt_ratio, s.dt, s.dt_critical
+                );
                 eprintln!(
                     "{} particles, {} bonds ({} broken), {} steps in {:.2} s ({:.3e} particle-steps/s)",
-                    s.particles, s.bonds, s.broken_bonds, s.steps, s.step_seconds, s.particle_steps_per_second
+                    s.particles,
+                    s.bonds,
+                    s.broken_bonds,
+                    s.steps,
+                    s.step_seconds,
+                    s.particle_steps_per_second
                 );
             } else {
-                eprintln!("BEM only: operators in {:.2} s, {} steps in {:.2} s", s.setup_seconds, s.steps, s.step_seconds);
+                eprintln!(
+                    "BEM only: operators in {:.2} s, {} steps in {:.2} s",
+                    s.setup_seconds, s.steps, s.step_seconds
+                );
             }
             for e in &result.errors {
                 eprintln!(

@@ -64,9 +64,13 @@ fn run(cli: Cli) -> Result<()> {
         Command::Build { case, output, set, no_g_h } => {
             let parsed = Case::load(&case, &set)?;
             if parsed.has_dem() {
-                bail!("{}: coupled cases ([packing]) are assembled with the coupling (issue 5)", case.display());
+                bail!(
+                    "{}: coupled cases ([packing]) are assembled with the coupling (issue 5)",
+                    case.display()
+                );
             }
-            let problem = BemProblem::from_case(&parsed).with_context(|| format!("reading {}", case.display()))?;
+            let problem =
+                BemProblem::from_case(&parsed).with_context(|| format!("reading {}", case.display()))?;
             let c = &problem.contour;
             eprintln!(
                 "{} nodes, {} elements, N = {} steps of {:e} s, {} frequencies; beta = c_p Δt / element length = {:.3}",
@@ -78,7 +82,9 @@ fn run(cli: Cli) -> Result<()> {
                 problem.beta()
             );
             if problem.beta() < 0.1 {
-                eprintln!("warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)");
+                eprintln!(
+                    "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)"
+                );
             }
             let bar = if std::io::stderr().is_terminal() {
                 indicatif::ProgressBar::new(c.samples_needed() as u64)
@@ -86,14 +92,24 @@ fn run(cli: Cli) -> Result<()> {
                 indicatif::ProgressBar::hidden()
             };
             let t0 = Instant::now();
-            let ops = build(&problem.mesh, &problem.material, problem.thickness, c, &problem.points, Wanted { g_and_h: !no_g_h }, &|done| {
-                bar.set_position(done as u64)
-            })?;
+            let ops = build(
+                &problem.mesh,
+                &problem.material,
+                problem.thickness,
+                c,
+                &problem.points,
+                Wanted { g_and_h: !no_g_h },
+                &|done| bar.set_position(done as u64),
+            )?;
             bar.finish_and_clear();
             let secs = t0.elapsed().as_secs_f64();
             write(&output, &problem, &ops, &parsed.to_toml())?;
             let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
-            eprintln!("assembled in {secs:.2} s; wrote {} ({:.1} MiB)", output.display(), size as f64 / 1048576.0);
+            eprintln!(
+                "assembled in {secs:.2} s; wrote {} ({:.1} MiB)",
+                output.display(),
+                size as f64 / 1048576.0
+            );
             println!("{}", output.display());
             Ok(())
         }
@@ -104,12 +120,23 @@ fn run(cli: Cli) -> Result<()> {
             println!("schema         {} (written by bem-assembler {})", m.schema_version, m.crate_version);
             println!("fingerprint    {}", m.fingerprint);
             println!("time           dt = {:e} s, N = {} steps, CQ {}", m.dt, m.steps, m.cq_method);
-            println!("material       E = {:e} Pa, nu = {}, rho = {} kg/m^3, thickness {} m", m.material.0, m.material.1, m.material.2, m.thickness);
-            println!("mesh           {} nodes, {} elements, {}", f.mesh.node_count(), f.mesh.elements.len(), if f.mesh.exterior { "exterior (infinite) domain" } else { "bounded domain" });
+            println!(
+                "material       E = {:e} Pa, nu = {}, rho = {} kg/m^3, thickness {} m",
+                m.material.0, m.material.1, m.material.2, m.thickness
+            );
+            println!(
+                "mesh           {} nodes, {} elements, {}",
+                f.mesh.node_count(),
+                f.mesh.elements.len(),
+                if f.mesh.exterior { "exterior (infinite) domain" } else { "bounded domain" }
+            );
             let mut names = f.mesh.element_names.clone();
             names.dedup();
             println!("boundaries     {}", names.join(", "));
-            println!("probe points   {}", f.points.iter().map(|p| format!("({}, {})", p.x, p.y)).collect::<Vec<_>>().join(" "));
+            println!(
+                "probe points   {}",
+                f.points.iter().map(|p| format!("({}, {})", p.x, p.y)).collect::<Vec<_>>().join(" ")
+            );
             println!("stacks         S {:?}, P {:?}", f.stiffness.shape(), f.probes.shape());
             Ok(())
         }

@@ -12,8 +12,8 @@
 //!
 //! The file is written as `NAME.tmp` and renamed when complete.
 
-use super::mapped::{MappedF64, create_aligned, write_contiguous_f64};
 use super::SCHEMA_VERSION;
+use super::mapped::{MappedF64, create_aligned, write_contiguous_f64};
 use crate::cq::Multistep;
 use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2};
@@ -40,7 +40,15 @@ pub fn fingerprint(problem: &BemProblem) -> String {
         f(e[1] as f64);
     }
     let m = &problem.material;
-    for x in [m.mu, m.lambda, m.rho, problem.thickness, problem.contour.dt, problem.contour.steps as f64, problem.contour.radius] {
+    for x in [
+        m.mu,
+        m.lambda,
+        m.rho,
+        problem.thickness,
+        problem.contour.dt,
+        problem.contour.steps as f64,
+        problem.contour.radius,
+    ] {
         f(x);
     }
     for p in &problem.points {
@@ -58,7 +66,10 @@ fn h5err(path: &Path, what: &str) -> impl FnOnce(hdf5::Error) -> Error {
 }
 
 fn attr_f64(loc: &hdf5::Location, path: &Path, name: &str, v: f64) -> Result<()> {
-    loc.new_attr::<f64>().create(name).and_then(|a| a.write_scalar(&v)).map_err(h5err(path, &format!("writing attribute {name}")))
+    loc.new_attr::<f64>()
+        .create(name)
+        .and_then(|a| a.write_scalar(&v))
+        .map_err(h5err(path, &format!("writing attribute {name}")))
 }
 
 fn attr_str(loc: &hdf5::Location, path: &Path, name: &str, v: &str) -> Result<()> {
@@ -67,7 +78,10 @@ fn attr_str(loc: &hdf5::Location, path: &Path, name: &str, v: &str) -> Result<()
         dataset: name.to_owned(),
         problem: "text contains a NUL byte".into(),
     })?;
-    loc.new_attr::<VarLenUnicode>().create(name).and_then(|a| a.write_scalar(&s)).map_err(h5err(path, &format!("writing attribute {name}")))
+    loc.new_attr::<VarLenUnicode>()
+        .create(name)
+        .and_then(|a| a.write_scalar(&s))
+        .map_err(h5err(path, &format!("writing attribute {name}")))
 }
 
 /// Writes `ops` of `problem` to `path` (through `path.tmp`).
@@ -78,7 +92,11 @@ pub fn write(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &str
         let _ = std::fs::remove_file(&tmp);
         return result;
     }
-    std::fs::rename(&tmp, path).map_err(|source| Error::Io { path: path.to_path_buf(), what: "renaming into place".into(), source })
+    std::fs::rename(&tmp, path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        what: "renaming into place".into(),
+        source,
+    })
 }
 
 fn write_inner(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &str) -> Result<()> {
@@ -100,10 +118,15 @@ fn write_inner(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &s
     ] {
         attr_f64(&file, path, name, v)?;
     }
-    attr_str(&file, path, "cq_method", match c.method {
-        Multistep::Bdf1 => "bdf1",
-        Multistep::Bdf2 => "bdf2",
-    })?;
+    attr_str(
+        &file,
+        path,
+        "cq_method",
+        match c.method {
+            Multistep::Bdf1 => "bdf1",
+            Multistep::Bdf2 => "bdf2",
+        },
+    )?;
     attr_str(&file, path, "fingerprint", &fingerprint(problem))?;
     attr_str(&file, path, "crate_version", env!("CARGO_PKG_VERSION"))?;
     attr_str(&file, path, "case_toml", case_toml)?;
@@ -118,7 +141,13 @@ fn write_inner(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &s
     write_contiguous_f64(&probes_g, path, "points", &[problem.points.len(), 2], &pts)?;
     let cq = file.create_group("cq").map_err(h5err(path, "creating /cq"))?;
     let steps = c.steps + 1;
-    write_contiguous_f64(&cq, path, "S", &[steps, ops.stiffness.rows, ops.stiffness.cols], &ops.stiffness.data)?;
+    write_contiguous_f64(
+        &cq,
+        path,
+        "S",
+        &[steps, ops.stiffness.rows, ops.stiffness.cols],
+        &ops.stiffness.data,
+    )?;
     write_contiguous_f64(&cq, path, "P", &[steps, ops.probes.rows, ops.probes.cols], &ops.probes.data)?;
     if let Some((g, h)) = &ops.g_and_h {
         write_contiguous_f64(&cq, path, "G", &[steps, g.rows, g.cols], &g.data)?;
@@ -173,11 +202,16 @@ pub struct OperatorFile {
 }
 
 fn read_attr_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<f64> {
-    file.attr(name).and_then(|a| a.read_scalar::<f64>()).map_err(h5err(path, &format!("reading attribute {name}")))
+    file.attr(name)
+        .and_then(|a| a.read_scalar::<f64>())
+        .map_err(h5err(path, &format!("reading attribute {name}")))
 }
 
 fn read_attr_str(loc: &hdf5::Location, path: &Path, name: &str) -> Result<String> {
-    loc.attr(name).and_then(|a| a.read_scalar::<VarLenUnicode>()).map(|s| s.as_str().to_owned()).map_err(h5err(path, &format!("reading attribute {name}")))
+    loc.attr(name)
+        .and_then(|a| a.read_scalar::<VarLenUnicode>())
+        .map(|s| s.as_str().to_owned())
+        .map_err(h5err(path, &format!("reading attribute {name}")))
 }
 
 impl OperatorFile {
@@ -185,45 +219,70 @@ impl OperatorFile {
     pub fn open(path: &Path) -> Result<Self> {
         let bad = |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: "/".into(), problem };
         let file = hdf5::File::open(path).map_err(h5err(path, "opening operator file"))?;
-        let format = read_attr_str(&file, path, "format").map_err(|_| bad("not a bemdem operator file (no `format` attribute)".into()))?;
+        let format = read_attr_str(&file, path, "format")
+            .map_err(|_| bad("not a bemdem operator file (no `format` attribute)".into()))?;
         if format != FORMAT {
             return Err(bad(format!("format is \"{format}\", expected \"{FORMAT}\"")));
         }
         let version = read_attr_f64(&file, path, "schema_version")? as u32;
         if version != SCHEMA_VERSION {
-            return Err(bad(format!("schema version {version}; this build reads version {SCHEMA_VERSION}: rebuild the operators")));
+            return Err(bad(format!(
+                "schema version {version}; this build reads version {SCHEMA_VERSION}: rebuild the operators"
+            )));
         }
         let meta = Metadata {
             schema_version: version,
             dt: read_attr_f64(&file, path, "dt")?,
             steps: read_attr_f64(&file, path, "steps")? as usize,
             cq_method: read_attr_str(&file, path, "cq_method")?,
-            material: (read_attr_f64(&file, path, "young")?, read_attr_f64(&file, path, "poisson")?, read_attr_f64(&file, path, "density")?),
+            material: (
+                read_attr_f64(&file, path, "young")?,
+                read_attr_f64(&file, path, "poisson")?,
+                read_attr_f64(&file, path, "density")?,
+            ),
             thickness: read_attr_f64(&file, path, "thickness")?,
             fingerprint: read_attr_str(&file, path, "fingerprint")?,
             crate_version: read_attr_str(&file, path, "crate_version")?,
             case_toml: read_attr_str(&file, path, "case_toml")?,
         };
-        let read = |name: &str| -> Result<Vec<f64>> { file.dataset(name).and_then(|d| d.read_raw::<f64>()).map_err(h5err(path, &format!("reading {name}"))) };
+        let read = |name: &str| -> Result<Vec<f64>> {
+            file.dataset(name)
+                .and_then(|d| d.read_raw::<f64>())
+                .map_err(h5err(path, &format!("reading {name}")))
+        };
         let nodes = read("/mesh/nodes")?;
         let els = read("/mesh/elements")?;
         let mesh_g = file.group("mesh").map_err(h5err(path, "opening /mesh"))?;
-        let names: Vec<String> = read_attr_str(&mesh_g, path, "element_names")?.split('\n').map(String::from).collect();
+        let names: Vec<String> =
+            read_attr_str(&mesh_g, path, "element_names")?.split('\n').map(String::from).collect();
         let exterior = read_attr_f64(&file, path, "exterior")? != 0.0;
         let n = nodes.len() / 2;
         let elements: Vec<[usize; 2]> = els.chunks_exact(2).map(|e| [e[0] as usize, e[1] as usize]).collect();
         if names.len() != elements.len() || elements.iter().any(|e| e[0] >= n || e[1] >= n) {
             return Err(bad("mesh datasets are inconsistent".into()));
         }
-        let mesh = BoundaryMesh { nodes: nodes.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect(), elements, element_names: names, exterior };
+        let mesh = BoundaryMesh {
+            nodes: nodes.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect(),
+            elements,
+            element_names: names,
+            exterior,
+        };
         let points = read("/probes/points")?.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect::<Vec<_>>();
         let traction_to_force = read("/N")?;
         drop(file);
         let stiffness = MappedF64::open(path, "/cq/S")?;
         let probes = MappedF64::open(path, "/cq/P")?;
         let (dofs, steps) = (2 * n, meta.steps + 1);
-        if stiffness.shape() != [steps, dofs, dofs] || probes.shape() != [steps, 2 * points.len(), dofs] || traction_to_force.len() != dofs * 2 * mesh.elements.len() {
-            return Err(bad(format!("stack shapes {:?} / {:?} do not match {n} nodes and N = {}", stiffness.shape(), probes.shape(), meta.steps)));
+        if stiffness.shape() != [steps, dofs, dofs]
+            || probes.shape() != [steps, 2 * points.len(), dofs]
+            || traction_to_force.len() != dofs * 2 * mesh.elements.len()
+        {
+            return Err(bad(format!(
+                "stack shapes {:?} / {:?} do not match {n} nodes and N = {}",
+                stiffness.shape(),
+                probes.shape(),
+                meta.steps
+            )));
         }
         Ok(Self { path: path.to_path_buf(), meta, mesh, points, stiffness, probes, traction_to_force })
     }
