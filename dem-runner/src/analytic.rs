@@ -123,7 +123,7 @@ mod laplace_tests {
         use num_complex::Complex64 as C;
         for t in [0.1, 1.0, 5.0] {
             let e = talbot(|s: C| (s + 1.0).inv(), t, 32);
-            assert!((e - (-t as f64).exp()).abs() < 1e-9, "t {t}: {e}");
+            assert!((e - (-t).exp()).abs() < 1e-9, "t {t}: {e}");
             let sin = talbot(|s: C| (s * s + 1.0).inv(), t, 32);
             assert!((sin - f64::sin(t)).abs() < 1e-9, "t {t}: {sin}");
         }

@@ -176,7 +176,7 @@ pub fn run_bem_with(
     let setup_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let kinds = kinds(mesh);
-    let unit = unit_forces(case, mesh, &ops.traction_to_force)?;
+    let unit = unit_forces(case, mesh, ops.traction_to_force)?;
     let history = case.load.history()?;
     let (mag, dt, steps) = (case.load.magnitude, case.time.dt, case.time.steps());
     let u = march(ops.stiffness, &kinds, steps, |n, v| {
