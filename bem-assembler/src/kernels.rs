@@ -15,7 +15,7 @@
 //!
 //! T*_lm (traction component m at x, normal n at x, for a unit load in direction l at xi) is
 //! the traction of the stress of U*: sigma = lambda div(u) I + mu (grad u + grad u^T).
-//! Matrices are indexed [load direction][component].
+//! Matrices are indexed (load direction, component).
 
 use crate::{Error, Result};
 use complex_bessel::{Scaling, besselk_seq_into};
