@@ -1,42 +1,108 @@
-//! Collocation of the boundary integral equation at the nodes (paper eqs. 30-32, 34-35):
-//! G_ie = int_e U*(xi_i, x) dGamma (constant traction on element e), H_ij = C delta_ij +
-//! int T*(xi_i, x) phi_j(x) dGamma (linear shape function phi_j of node j), at one Laplace
-//! parameter s. Layout: node j owns columns 2j, 2j+1 of H (x, y); element e columns 2e, 2e+1
-//! of G; collocation node i rows 2i, 2i+1 (the load direction).
+//! Collocation of the boundary integral equation (paper eqs. 30-32, 34-35) at the points of a
+//! [`TractionSpace`]: G_ik = int U*(xi_i, x) psi_k(x) dGamma (linear traction shape psi_k of
+//! traction node k), H_ij = c_ij + int T*(xi_i, x) phi_j(x) dGamma (linear displacement shape
+//! phi_j of node j), at one Laplace parameter s. Layout: traction node k owns columns 2k, 2k+1
+//! of G, displacement node j columns 2j, 2j+1 of H, collocation point i rows 2i, 2i+1 (the load
+//! direction).
 //!
-//! Singular integrals (DESIGN §4): on the two elements touching the collocation node, the
-//! static log part of U* is integrated analytically (int_0^L ln r dr = L (ln L - 1)) and
-//! U* - U_Kelvin by Gauss; the strongly singular static part of T* enters through the
-//! rigid-body condition on the static H (H_ii = -sum_{j != i} H_ij, plus I for an exterior
-//! domain), and T* - T_Kelvin, bounded, by Gauss. Gauss orders grow as the element comes
-//! closer to the collocation point and with |k2| L (the kernel varies on the scale 1/|k2|).
+//! G(s) = G_s + int (U*(s) - U_Kelvin) psi and H(s) = H_s + int (T*(s) - T_Kelvin) phi: the
+//! differences are bounded and integrated by Gauss rules (split at a collocation point inside
+//! an element); the static G_s, H_s are assembled once per geometry (DESIGN §4): on an element
+//! through the collocation point the log part of U_Kelvin is integrated analytically and the
+//! strongly singular part of T_Kelvin enters through the rigid-body condition
+//! (sum_j H_ij = 0 for a bounded domain, I for an exterior one) plus, inside an element, the
+//! analytic principal value of its linear part. Gauss orders grow as the element comes closer
+//! to the collocation point and with |k2| L.
 
 use crate::Result;
 use crate::kernels::{Elastic, LaplaceKernel, kelvin};
 use crate::mesh::{BoundaryMesh, P2};
 use crate::quadrature::{MAX_ORDER, gauss_legendre};
+use crate::traction_space::{Collocation, TractionSpace};
 use faer::{Mat, c64};
 use nalgebra::Matrix2;
 use num_complex::Complex64 as C64;
+use std::f64::consts::PI;
 
-/// Gauss order for an element of length `len` seen from a point at `dist` from its midpoint,
-/// at wave number modulus `k` (0 for statics).
-fn order(dist: f64, len: f64, k: f64, singular: bool) -> usize {
-    let base = if singular {
-        16
-    } else {
-        match dist / len {
-            x if x > 8.0 => 3,
-            x if x > 4.0 => 4,
-            x if x > 2.0 => 6,
-            x if x > 1.0 => 8,
-            _ => 12,
-        }
-    };
-    (base + (0.5 * k * len).ceil() as usize).min(MAX_ORDER)
+/// How a collocation point sees an element.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Relation {
+    /// Apart.
+    Regular,
+    /// The point is the element's node at local coordinate 0 or 1.
+    AtEnd(f64),
+    /// The point is inside the element at local coordinate q.
+    Inside(f64),
 }
 
-fn add_block(m: &mut Mat<c64>, row: usize, col: usize, b: &Matrix2<C64>, w: f64) {
+fn relation(ts: &TractionSpace, mesh: &BoundaryMesh, i: usize, e: usize) -> Relation {
+    let [a, b] = mesh.elements[e];
+    match ts.collocation[i] {
+        Collocation::Node(j) if j == a => Relation::AtEnd(0.0),
+        Collocation::Node(j) if j == b => Relation::AtEnd(1.0),
+        Collocation::InElement { element, q } if element == e => Relation::Inside(q),
+        _ => Relation::Regular,
+    }
+}
+
+fn nearest(xi: P2, pa: P2, pb: P2) -> f64 {
+    let t = ((xi - pa).dot(&(pb - pa)) / (pb - pa).norm_squared()).clamp(0.0, 1.0);
+    (pa + (pb - pa) * t - xi).norm()
+}
+
+/// Quadrature points (q, weight in q) on an element for a relation, at wave number modulus
+/// `k` (0: statics).
+fn rule(rel: Relation, near_over_len: f64, k_len: f64) -> Vec<(f64, f64)> {
+    let extra = (0.5 * k_len).ceil() as usize;
+    let seg = |lo: f64, hi: f64, n: usize, out: &mut Vec<(f64, f64)>| {
+        let (x, w) = gauss_legendre((n + extra).min(MAX_ORDER));
+        out.extend(x.iter().zip(w).map(|(x, w)| (lo + (hi - lo) * x, (hi - lo) * w)));
+    };
+    let mut out = vec![];
+    match rel {
+        Relation::Regular => {
+            let n = match near_over_len {
+                x if x > 4.0 => 4,
+                x if x > 2.0 => 6,
+                x if x > 1.0 => 8,
+                x if x > 0.4 => 10,
+                x if x > 0.15 => 14,
+                _ => 20,
+            };
+            seg(0.0, 1.0, n, &mut out);
+        }
+        Relation::AtEnd(_) => seg(0.0, 1.0, 16, &mut out),
+        Relation::Inside(q) => {
+            seg(0.0, q, 12, &mut out);
+            seg(q, 1.0, 12, &mut out);
+        }
+    }
+    out
+}
+
+fn to_c(m: &Matrix2<f64>) -> Matrix2<C64> {
+    m.map(|v| C64::new(v, 0.0))
+}
+
+/// Static operators of a mesh: G_s (2 traction nodes square) and H_s (2 traction nodes x
+/// 2 displacement nodes), with the singular parts treated as the module says.
+#[derive(Debug, Clone)]
+pub struct StaticOperators {
+    /// G_s.
+    pub g: Mat<f64>,
+    /// H_s.
+    pub h: Mat<f64>,
+}
+
+fn add_real(m: &mut Mat<f64>, row: usize, col: usize, b: &Matrix2<f64>, w: f64) {
+    for l in 0..2 {
+        for c in 0..2 {
+            m[(2 * row + l, 2 * col + c)] += b[(l, c)] * w;
+        }
+    }
+}
+
+fn add_cplx(m: &mut Mat<c64>, row: usize, col: usize, b: &Matrix2<C64>, w: f64) {
     for l in 0..2 {
         for c in 0..2 {
             let v = b[(l, c)] * w;
@@ -45,115 +111,141 @@ fn add_block(m: &mut Mat<c64>, row: usize, col: usize, b: &Matrix2<C64>, w: f64)
     }
 }
 
-/// The static H (Kelvin kernel) with its diagonal from the rigid-body condition.
-pub fn static_h(mesh: &BoundaryMesh, mat: &Elastic) -> Mat<f64> {
-    let n = mesh.node_count();
-    let mut h = Mat::<f64>::zeros(2 * n, 2 * n);
-    for i in 0..n {
-        let xi = mesh.nodes[i];
+/// int_{-a}^{b} ln|x| dx and int_{-a}^{b} x ln|x| dx.
+fn log_moments(a: f64, b: f64) -> (f64, f64) {
+    let xlx = |x: f64| if x > 0.0 { x * x.ln() } else { 0.0 };
+    let x2lx = |x: f64| if x > 0.0 { 0.5 * x * x * x.ln() - 0.25 * x * x } else { 0.0 };
+    (xlx(b) - b + xlx(a) - a, x2lx(b) - x2lx(a))
+}
+
+/// The static operators of `mesh` on `ts`.
+pub fn static_operators(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic) -> StaticOperators {
+    let (n, nt) = (mesh.node_count(), ts.len());
+    let nu = mat.poisson();
+    let cu = 1.0 / (8.0 * PI * mat.mu * (1.0 - nu));
+    let kappa = (1.0 - 2.0 * nu) / (4.0 * PI * (1.0 - nu));
+    let mut g = Mat::<f64>::zeros(2 * nt, 2 * nt);
+    let mut h = Mat::<f64>::zeros(2 * nt, 2 * n);
+    for i in 0..nt {
+        let xi = ts.point(mesh, i);
+        let mut own: Option<(usize, f64)> = None;
         for (e, &[a, b]) in mesh.elements.iter().enumerate() {
             let (pa, pb) = (mesh.nodes[a], mesh.nodes[b]);
             let (len, nrm) = (mesh.length(e), mesh.normal(e));
-            let singular = a == i || b == i;
-            let (qx, qw) = gauss_legendre(order((xi - (pa + pb) / 2.0).norm(), len, 0.0, singular));
-            for (&q, &w) in qx.iter().zip(qw) {
-                let x = pa + (pb - pa) * q;
-                let (_, t) = kelvin(mat, x - xi, nrm);
-                for (node, phi) in [(a, 1.0 - q), (b, q)] {
-                    if node == i {
-                        continue; // the diagonal comes from the rigid-body condition
+            let tau = (pb - pa) / len;
+            let [ta, tb] = ts.element_nodes[e];
+            let rel = relation(ts, mesh, i, e);
+            match rel {
+                Relation::Regular => {
+                    for (q, w) in rule(rel, nearest(xi, pa, pb) / len, 0.0) {
+                        let (u, t) = kelvin(mat, pa + (pb - pa) * q - xi, nrm);
+                        add_real(&mut g, i, ta, &u, (1.0 - q) * w * len);
+                        add_real(&mut g, i, tb, &u, q * w * len);
+                        add_real(&mut h, i, a, &t, (1.0 - q) * w * len);
+                        add_real(&mut h, i, b, &t, q * w * len);
                     }
-                    for l in 0..2 {
-                        for c in 0..2 {
-                            h[(2 * i + l, 2 * node + c)] += t[(l, c)] * phi * w * len;
+                }
+                Relation::AtEnd(qc) | Relation::Inside(qc) => {
+                    // G: analytic. x = distance along tau from the point, on [-A, B].
+                    let (a_len, b_len) = (qc * len, (1.0 - qc) * len);
+                    let (i0, i1) = log_moments(a_len, b_len);
+                    let log_b = (qc * len * i0 + i1) / len; // int ln|x| psi_b
+                    let log_a = i0 - log_b;
+                    for (tnode, lg) in [(ta, log_a), (tb, log_b)] {
+                        let blk = Matrix2::from_fn(|l, c| {
+                            let delta = if l == c { 1.0 } else { 0.0 };
+                            cu * (-(3.0 - 4.0 * nu) * lg * delta + 0.5 * len * tau[l] * tau[c])
+                        });
+                        add_real(&mut g, i, tnode, &blk, 1.0);
+                    }
+                    if let Relation::AtEnd(_) = rel {
+                        // The far node of the element: T_s phi is bounded there.
+                        let other = if qc == 0.0 { b } else { a };
+                        for (q, w) in rule(rel, 0.0, 0.0) {
+                            let (_, t) = kelvin(mat, pa + (pb - pa) * q - xi, nrm);
+                            let phi = if qc == 0.0 { q } else { 1.0 - q };
+                            add_real(&mut h, i, other, &t, phi * w * len);
                         }
+                    } else {
+                        own = Some((e, qc));
                     }
                 }
             }
         }
-        for l in 0..2 {
-            for c in 0..2 {
-                let off: f64 = (0..n).filter(|&j| j != i).map(|j| h[(2 * i + l, 2 * j + c)]).sum();
-                let free = if mesh.exterior && l == c { 1.0 } else { 0.0 };
-                h[(2 * i + l, 2 * i + c)] = free - off;
+        let free = |l: usize, c: usize| if mesh.exterior && l == c { 1.0 } else { 0.0 };
+        match (ts.collocation[i], own) {
+            (Collocation::Node(j), _) => {
+                for l in 0..2 {
+                    for c in 0..2 {
+                        let off: f64 = (0..n).filter(|&k| k != j).map(|k| h[(2 * i + l, 2 * k + c)]).sum();
+                        h[(2 * i + l, 2 * j + c)] = free(l, c) - off;
+                    }
+                }
             }
+            (Collocation::InElement { .. }, Some((e, qc))) => {
+                let [a, b] = mesh.elements[e];
+                let tau = (mesh.nodes[b] - mesh.nodes[a]) / mesh.length(e);
+                let nrm = mesh.normal(e);
+                // X = c + PV int_own T_s: from the rigid-body condition.
+                let x = Matrix2::from_fn(|l, c| free(l, c) - (0..n).map(|k| h[(2 * i + l, 2 * k + c)]).sum::<f64>());
+                let anti = Matrix2::from_fn(|l, c| kappa * (tau[l] * nrm[c] - tau[c] * nrm[l]));
+                add_real(&mut h, i, a, &(x * (1.0 - qc) - anti), 1.0);
+                add_real(&mut h, i, b, &(x * qc + anti), 1.0);
+            }
+            (Collocation::InElement { .. }, None) => unreachable!("a collocation point inside an element sees it"),
         }
     }
-    h
+    StaticOperators { g, h }
 }
 
-/// G and H of the boundary at one Laplace parameter.
+/// G and H at one Laplace parameter.
 #[derive(Debug, Clone)]
 pub struct Influence {
-    /// G, 2 nodes x 2 elements.
+    /// G: 2 collocation points x 2 traction nodes (square on the boundary; 2 points x 2
+    /// traction nodes for internal points).
     pub g: Mat<c64>,
-    /// H, 2 nodes x 2 nodes.
+    /// H: 2 collocation points x 2 displacement nodes.
     pub h: Mat<c64>,
 }
 
-/// Whether element e is so far from `xi` that the kernels have decayed to nothing on it
-/// (Re(k1) times the nearest distance beyond the kernels' cut-off).
-fn decayed(xi: P2, pa: P2, pb: P2, re_k1: f64) -> bool {
-    let t = ((xi - pa).dot(&(pb - pa)) / (pb - pa).norm_squared()).clamp(0.0, 1.0);
-    re_k1 * (pa + (pb - pa) * t - xi).norm() > crate::kernels::DECAYED
-}
-
-/// Assembles G(s) and H(s); `h_static` is [`static_h`] of the same mesh and material.
-pub fn assemble(mesh: &BoundaryMesh, mat: &Elastic, s: C64, h_static: &Mat<f64>) -> Result<Influence> {
-    let (n, ne) = (mesh.node_count(), mesh.elements.len());
+/// Assembles G(s) and H(s) from the static operators plus the bounded dynamic remainders.
+pub fn assemble(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic, s: C64, stat: &StaticOperators) -> Result<Influence> {
     let kernel = LaplaceKernel::new(*mat, s);
     let k2 = s.norm() / mat.c_s();
-    let mut g = Mat::<c64>::zeros(2 * n, 2 * ne);
-    let mut h = Mat::<c64>::from_fn(2 * n, 2 * n, |r, c| {
-        // The static diagonal blocks; the dynamic remainder is added below.
-        if r / 2 == c / 2 { c64::new(h_static[(r, c)], 0.0) } else { c64::new(0.0, 0.0) }
-    });
-    let nu = mat.poisson();
-    let cu = 1.0 / (8.0 * std::f64::consts::PI * mat.mu * (1.0 - nu));
     let re_k1 = s.re / mat.c_p();
-    for i in 0..n {
-        let xi = mesh.nodes[i];
+    let mut g = Mat::<c64>::from_fn(stat.g.nrows(), stat.g.ncols(), |r, c| c64::new(stat.g[(r, c)], 0.0));
+    let mut h = Mat::<c64>::from_fn(stat.h.nrows(), stat.h.ncols(), |r, c| c64::new(stat.h[(r, c)], 0.0));
+    for i in 0..ts.len() {
+        let xi = ts.point(mesh, i);
         for (e, &[a, b]) in mesh.elements.iter().enumerate() {
             let (pa, pb) = (mesh.nodes[a], mesh.nodes[b]);
             let (len, nrm) = (mesh.length(e), mesh.normal(e));
-            let singular = a == i || b == i;
-            if !singular && decayed(xi, pa, pb, re_k1) {
+            let [ta, tb] = ts.element_nodes[e];
+            let rel = relation(ts, mesh, i, e);
+            let near = nearest(xi, pa, pb);
+            if rel == Relation::Regular && re_k1 * near > crate::kernels::DECAYED {
+                // The dynamic kernels vanish here: G, H = static + (0 - static) = 0, up to the
+                // quadrature of the static part, with the static rule.
+                for (q, w) in rule(rel, near / len, 0.0) {
+                    let (u, t) = kelvin(mat, pa + (pb - pa) * q - xi, nrm);
+                    let (u, t) = (to_c(&u), to_c(&t));
+                    add_cplx(&mut g, i, ta, &u, -(1.0 - q) * w * len);
+                    add_cplx(&mut g, i, tb, &u, -q * w * len);
+                    add_cplx(&mut h, i, a, &t, -(1.0 - q) * w * len);
+                    add_cplx(&mut h, i, b, &t, -q * w * len);
+                }
                 continue;
             }
-            let (qx, qw) = gauss_legendre(order((xi - (pa + pb) / 2.0).norm(), len, k2, singular));
-            for (&q, &w) in qx.iter().zip(qw) {
-                let x = pa + (pb - pa) * q;
-                let d = x - xi;
+            for (q, w) in rule(rel, near / len, k2 * len) {
+                let d = pa + (pb - pa) * q - xi;
                 let kp = kernel.eval(d, nrm)?;
+                let (us, tst) = kelvin(mat, d, nrm);
+                let (du, dt) = (kp.u - to_c(&us), kp.t - to_c(&tst));
                 let wl = w * len;
-                if singular {
-                    let (us, ts) = kelvin(mat, d, nrm);
-                    let (us, ts) = (us.map(|v| C64::new(v, 0.0)), ts.map(|v| C64::new(v, 0.0)));
-                    add_block(&mut g, i, e, &(kp.u - us), wl);
-                    for (node, phi) in [(a, 1.0 - q), (b, q)] {
-                        if node == i {
-                            add_block(&mut h, i, node, &(kp.t - ts), phi * wl);
-                        } else {
-                            add_block(&mut h, i, node, &kp.t, phi * wl);
-                        }
-                    }
-                } else {
-                    add_block(&mut g, i, e, &kp.u, wl);
-                    add_block(&mut h, i, a, &kp.t, (1.0 - q) * wl);
-                    add_block(&mut h, i, b, &kp.t, q * wl);
-                }
-            }
-            if singular {
-                // int_e U_Kelvin: -(3 - 4 nu) L (ln L - 1) delta + L tau tau^T, times cu.
-                let tau: P2 = (pb - pa) / len;
-                let blk = Matrix2::from_fn(|l, c| {
-                    let delta = if l == c { 1.0 } else { 0.0 };
-                    C64::new(
-                        cu * (-(3.0 - 4.0 * nu) * len * (len.ln() - 1.0) * delta + len * tau[l] * tau[c]),
-                        0.0,
-                    )
-                });
-                add_block(&mut g, i, e, &blk, 1.0);
+                add_cplx(&mut g, i, ta, &du, (1.0 - q) * wl);
+                add_cplx(&mut g, i, tb, &du, q * wl);
+                add_cplx(&mut h, i, a, &dt, (1.0 - q) * wl);
+                add_cplx(&mut h, i, b, &dt, q * wl);
             }
         }
     }
@@ -161,39 +253,40 @@ pub fn assemble(mesh: &BoundaryMesh, mat: &Elastic, s: C64, h_static: &Mat<f64>)
 }
 
 /// G_int and H_int of eq. (35) for internal points (C = I): u(p) = G_int t - H_int u.
-pub fn internal(mesh: &BoundaryMesh, mat: &Elastic, s: C64, points: &[P2]) -> Result<Influence> {
-    let (n, ne, np) = (mesh.node_count(), mesh.elements.len(), points.len());
+pub fn internal(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic, s: C64, points: &[P2]) -> Result<Influence> {
+    let (n, nt, np) = (mesh.node_count(), ts.len(), points.len());
     let kernel = LaplaceKernel::new(*mat, s);
     let k2 = s.norm() / mat.c_s();
-    let mut g = Mat::<c64>::zeros(2 * np, 2 * ne);
+    let mut g = Mat::<c64>::zeros(2 * np, 2 * nt);
     let mut h = Mat::<c64>::zeros(2 * np, 2 * n);
     for (p, &xi) in points.iter().enumerate() {
         for (e, &[a, b]) in mesh.elements.iter().enumerate() {
             let (pa, pb) = (mesh.nodes[a], mesh.nodes[b]);
             let (len, nrm) = (mesh.length(e), mesh.normal(e));
-            let (qx, qw) = gauss_legendre(order((xi - (pa + pb) / 2.0).norm(), len, k2, false));
-            for (&q, &w) in qx.iter().zip(qw) {
-                let x = pa + (pb - pa) * q;
-                let kp = kernel.eval(x - xi, nrm)?;
-                add_block(&mut g, p, e, &kp.u, w * len);
-                add_block(&mut h, p, a, &kp.t, (1.0 - q) * w * len);
-                add_block(&mut h, p, b, &kp.t, q * w * len);
+            let [ta, tb] = ts.element_nodes[e];
+            for (q, w) in rule(Relation::Regular, nearest(xi, pa, pb) / len, k2 * len) {
+                let kp = kernel.eval(pa + (pb - pa) * q - xi, nrm)?;
+                add_cplx(&mut g, p, ta, &kp.u, (1.0 - q) * w * len);
+                add_cplx(&mut g, p, tb, &kp.u, q * w * len);
+                add_cplx(&mut h, p, a, &kp.t, (1.0 - q) * w * len);
+                add_cplx(&mut h, p, b, &kp.t, q * w * len);
             }
         }
     }
     Ok(Influence { g, h })
 }
 
-/// N of eq. (37): equivalent nodal forces of constant element tractions (virtual work),
-/// half of each element's traction resultant L t_h t_e to each end node. 2 nodes x 2 elements.
-pub fn traction_to_force(mesh: &BoundaryMesh, thickness: f64) -> Mat<f64> {
-    let (n, ne) = (mesh.node_count(), mesh.elements.len());
-    let mut m = Mat::<f64>::zeros(2 * n, 2 * ne);
+/// N of eq. (37): equivalent nodal forces of the linear tractions (virtual work),
+/// N_jk = t_h int phi_j psi_k dGamma, the consistent "mass" matrix of each element,
+/// L t_h [1/3 1/6; 1/6 1/3]. 2 displacement nodes x 2 traction nodes.
+pub fn traction_to_force(mesh: &BoundaryMesh, ts: &TractionSpace, thickness: f64) -> Mat<f64> {
+    let mut m = Mat::<f64>::zeros(2 * mesh.node_count(), 2 * ts.len());
     for (e, &[a, b]) in mesh.elements.iter().enumerate() {
-        let half = 0.5 * mesh.length(e) * thickness;
-        for node in [a, b] {
-            m[(2 * node, 2 * e)] += half;
-            m[(2 * node + 1, 2 * e + 1)] += half;
+        let [ta, tb] = ts.element_nodes[e];
+        let l = mesh.length(e) * thickness;
+        for (node, tnode, w) in [(a, ta, l / 3.0), (a, tb, l / 6.0), (b, ta, l / 6.0), (b, tb, l / 3.0)] {
+            m[(2 * node, 2 * tnode)] += w;
+            m[(2 * node + 1, 2 * tnode + 1)] += w;
         }
     }
     m
@@ -203,45 +296,43 @@ pub fn traction_to_force(mesh: &BoundaryMesh, thickness: f64) -> Mat<f64> {
 mod tests {
     use super::*;
 
-    fn residual(
-        mesh: &BoundaryMesh,
-        mat: &Elastic,
-        s: C64,
-        u: &dyn Fn(P2) -> P2,
-        t: &dyn Fn(P2, P2) -> P2,
-    ) -> (f64, f64) {
-        let hs = static_h(mesh, mat);
-        let inf = assemble(mesh, mat, s, &hs).unwrap();
+    /// max |H u - G t| / max |G t| for fields given at displacement nodes and traction nodes.
+    fn residual(mesh: &BoundaryMesh, mat: &Elastic, s: C64, u: &dyn Fn(P2) -> P2, t: &dyn Fn(P2, P2) -> P2) -> f64 {
+        let ts = TractionSpace::new(mesh);
+        let stat = static_operators(mesh, &ts, mat);
+        let inf = assemble(mesh, &ts, mat, s, &stat).unwrap();
         let n = mesh.node_count();
         let uvec = Mat::<c64>::from_fn(2 * n, 1, |r, _| c64::new(u(mesh.nodes[r / 2])[r % 2], 0.0));
-        let tvec = Mat::<c64>::from_fn(2 * mesh.elements.len(), 1, |r, _| {
-            let e = r / 2;
+        let tvec = Mat::<c64>::from_fn(2 * ts.len(), 1, |r, _| {
+            let k = r / 2;
+            let e = ts.owner[k];
             let [a, b] = mesh.elements[e];
-            let mid = (mesh.nodes[a] + mesh.nodes[b]) / 2.0;
-            c64::new(t(mid, mesh.normal(e))[r % 2], 0.0)
+            // The traction node's position: the element end it sits at.
+            let at = if ts.element_nodes[e][0] == k { mesh.nodes[a] } else { mesh.nodes[b] };
+            c64::new(t(at, mesh.normal(e))[r % 2], 0.0)
         });
         let lhs = &inf.h * &uvec;
         let rhs = &inf.g * &tvec;
-        let err = (0..2 * n).map(|r| (lhs[(r, 0)] - rhs[(r, 0)]).norm()).fold(0.0, f64::max);
-        let scale = (0..2 * n).map(|r| rhs[(r, 0)].norm()).fold(0.0, f64::max);
-        (err, scale)
+        let err = (0..lhs.nrows()).map(|r| (lhs[(r, 0)] - rhs[(r, 0)]).norm()).fold(0.0, f64::max);
+        let scale = (0..rhs.nrows()).map(|r| rhs[(r, 0)].norm()).fold(0.0, f64::max);
+        err / scale
     }
 
     #[test]
     fn uniform_stress_passes_the_patch_test_in_the_static_limit() {
         // u = eps x, sigma = lambda tr(eps) I + 2 mu eps: exact in the discrete spaces (linear
-        // u, constant t per straight element), so H u = G t to quadrature accuracy.
+        // u, piecewise-constant t with double nodes at the corners), so H u = G t to
+        // quadrature accuracy, at smooth nodes and at the corners' collocation points alike.
         let mat = Elastic::from_young(1.0e5, 0.3, 1000.0);
         let mesh = BoundaryMesh::rectangle(0.0, 2.0, 0.5, 0.1, ["b", "r", "t", "l"]).unwrap();
         let (exx, eyy, exy) = (1e-3, -4e-4, 2.5e-4);
         let u = |p: P2| P2::new(exx * p.x + exy * p.y, exy * p.x + eyy * p.y);
         let tr = exx + eyy;
-        let (sxx, syy, sxy) =
-            (mat.lambda * tr + 2.0 * mat.mu * exx, mat.lambda * tr + 2.0 * mat.mu * eyy, 2.0 * mat.mu * exy);
+        let (sxx, syy, sxy) = (mat.lambda * tr + 2.0 * mat.mu * exx, mat.lambda * tr + 2.0 * mat.mu * eyy, 2.0 * mat.mu * exy);
         let t = |_: P2, n: P2| P2::new(sxx * n.x + sxy * n.y, sxy * n.x + syy * n.y);
-        let (err, scale) = residual(&mesh, &mat, C64::new(1e-7, 0.0), &u, &t);
-        eprintln!("patch test: residual {:e} relative", err / scale);
-        assert!(err < 1e-7 * scale, "patch test residual {err:e} of {scale:e}");
+        let r = residual(&mesh, &mat, C64::new(1e-7, 0.0), &u, &t);
+        eprintln!("patch test: residual {r:e} relative");
+        assert!(r < 1e-7, "patch test residual {r:e}");
     }
 
     #[test]
@@ -252,14 +343,30 @@ mod tests {
         let p = 1.0e3;
         let u = |x: P2| x * (p / (2.0 * mat.mu * x.norm_squared()));
         let t = |x: P2, _: P2| x.normalize() * p;
-        let mut errs = vec![];
-        for h in [0.2, 0.1, 0.05] {
-            let mesh = BoundaryMesh::circle_exterior(1.0, h, "inner").unwrap();
-            let (err, scale) = residual(&mesh, &mat, C64::new(1e-7, 0.0), &u, &t);
-            errs.push(err / scale);
-        }
+        let errs: Vec<f64> = [0.2, 0.1, 0.05]
+            .iter()
+            .map(|&h| residual(&BoundaryMesh::circle_exterior(1.0, h, "inner").unwrap(), &mat, C64::new(1e-7, 0.0), &u, &t))
+            .collect();
         let order = (errs[1] / errs[2]).log2();
         eprintln!("static cavity residuals {errs:?}, order {order:.2}");
         assert!(errs[2] < 1e-2 && order > 1.5, "relative residuals {errs:?}, order {order}");
+    }
+
+    #[test]
+    fn g_has_no_spurious_mode_at_high_frequency_on_even_meshes() {
+        // Constant tractions collocated at nodes make G singular at high |s| L / c on meshes
+        // with an even number of elements (alternating tractions); linear tractions do not.
+        let mat = Elastic::from_young(1.0e5, 0.0, 1000.0);
+        let mesh = BoundaryMesh::circle_exterior(1.0, 0.05, "inner").unwrap();
+        assert_eq!(mesh.node_count() % 2, 0);
+        let ts = TractionSpace::new(&mesh);
+        let stat = static_operators(&mesh, &ts, &mat);
+        for s in [C64::new(19.4, 0.0), C64::new(1000.0, 1000.0), C64::new(4000.0, 0.0)] {
+            let g = assemble(&mesh, &ts, &mat, s, &stat).unwrap().g;
+            let sv = faer::linalg::solvers::Svd::new(g.as_ref()).unwrap();
+            let sigma = sv.S();
+            let ratio = sigma[sigma.dim() - 1].re / sigma[0].re;
+            assert!(ratio > 1e-3, "s {s}: smallest / largest singular value {ratio:e}");
+        }
     }
 }

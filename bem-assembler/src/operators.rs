@@ -10,7 +10,8 @@
 //! result does not depend on the thread count.
 
 use crate::Result;
-use crate::assembly::{assemble, internal, static_h, traction_to_force};
+use crate::assembly::{StaticOperators, assemble, internal, static_operators, traction_to_force};
+use crate::traction_space::TractionSpace;
 use crate::cq::Contour;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
@@ -56,9 +57,9 @@ pub struct Operators {
     pub stiffness: Stack,
     /// P^(k): nodal displacements -> internal-point displacements, 2p x 2n.
     pub probes: Stack,
-    /// G^(k) (2n x 2ne) and H^(k) (2n x 2n), when asked for.
+    /// G^(k) (2nt x 2nt, nt traction nodes) and H^(k) (2nt x 2n), when asked for.
     pub g_and_h: Option<(Stack, Stack)>,
-    /// N, 2n x 2ne, row-major.
+    /// N, 2n x 2nt, row-major.
     pub traction_to_force: Vec<f64>,
 }
 
@@ -69,23 +70,25 @@ struct Sample {
     gh: Option<(Mat<c64>, Mat<c64>)>,
 }
 
-fn sample(
-    mesh: &BoundaryMesh,
-    mat: &Elastic,
-    s: C64,
-    hs: &Mat<f64>,
-    n_mat: &Mat<c64>,
-    points: &[P2],
-    want: Wanted,
-) -> Result<Sample> {
-    let inf = assemble(mesh, mat, s, hs)?;
+/// The geometry-only data every frequency needs.
+struct Geometry<'a> {
+    mesh: &'a BoundaryMesh,
+    ts: TractionSpace,
+    stat: StaticOperators,
+    n_mat: Mat<c64>,
+    points: &'a [P2],
+}
+
+fn sample(geo: &Geometry<'_>, mat: &Elastic, s: C64, want: Wanted) -> Result<Sample> {
+    let (mesh, ts, n_mat, points) = (geo.mesh, &geo.ts, &geo.n_mat, geo.points);
+    let inf = assemble(mesh, ts, mat, s, &geo.stat)?;
     let lu = DenseLu::factor(inf.g.as_ref())?;
     let g_inv_h = lu.solve(inf.h.as_ref()); // tractions per unit nodal displacement
     let stiff = n_mat * &g_inv_h;
     let p = if points.is_empty() {
         Mat::zeros(0, 2 * mesh.node_count())
     } else {
-        let int = internal(mesh, mat, s, points)?;
+        let int = internal(mesh, ts, mat, s, points)?;
         &int.g * &g_inv_h - &int.h
     };
     Ok(Sample { s: stiff, p, gh: want.g_and_h.then_some((inf.g, inf.h)) })
@@ -126,14 +129,16 @@ pub fn build(
     want: Wanted,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Operators> {
-    let hs = static_h(mesh, mat);
-    let n_real = traction_to_force(mesh, thickness);
+    let ts = TractionSpace::new(mesh);
+    let stat = static_operators(mesh, &ts, mat);
+    let n_real = traction_to_force(mesh, &ts, thickness);
     let n_mat = Mat::<c64>::from_fn(n_real.nrows(), n_real.ncols(), |i, j| c64::new(n_real[(i, j)], 0.0));
+    let geo = Geometry { mesh, ts, stat, n_mat, points };
     let done = std::sync::atomic::AtomicUsize::new(0);
     let samples: Vec<Sample> = (0..contour.samples_needed())
         .into_par_iter()
         .map(|l| {
-            let r = sample(mesh, mat, contour.frequency(l), &hs, &n_mat, points, want);
+            let r = sample(&geo, mat, contour.frequency(l), want);
             progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
             r
         })

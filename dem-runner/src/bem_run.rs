@@ -10,6 +10,7 @@ use bem_assembler::mesh::BoundaryMesh;
 use bem_assembler::operators::{Operators, Wanted, build};
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::OperatorFile;
+use bem_assembler::traction_space::TractionSpace;
 use bemdem_model::case::{At, Case, Geometry, HistoryName, LoadKind, ProbeKind};
 use std::time::Instant;
 
@@ -39,7 +40,7 @@ fn kinds(mesh: &BoundaryMesh) -> Vec<Prescribed> {
 
 /// Nodal forces of a unit load magnitude: a pressure acts against the outward normal of the
 /// BEM domain (t = -p n), a force along it, spread over the boundary (t = P / (L t_h) n);
-/// N maps the element tractions to nodal forces.
+/// N maps the traction-node values to nodal forces.
 fn unit_forces(case: &Case, mesh: &BoundaryMesh, n_mat: &[f64]) -> Result<Vec<f64>> {
     let name = case.load.boundary.as_str();
     let loaded: Vec<usize> = (0..mesh.elements.len()).filter(|&e| mesh.element_names[e] == name).collect();
@@ -53,18 +54,24 @@ fn unit_forces(case: &Case, mesh: &BoundaryMesh, n_mat: &[f64]) -> Result<Vec<f6
         ));
     }
     let total: f64 = loaded.iter().map(|&e| mesh.length(e)).sum();
-    let ne = mesh.elements.len();
-    let mut t = vec![0.0; 2 * ne];
-    for &e in &loaded {
+    // Traction nodes take the traction of their element (the load's ends are corners of the
+    // traction space, so no node is shared by a loaded and an unloaded element).
+    let ts = TractionSpace::new(mesh);
+    let mut t = vec![0.0; 2 * ts.len()];
+    for (k, &e) in ts.owner.iter().enumerate() {
+        if mesh.element_names[e] != name {
+            continue;
+        }
         let n = mesh.normal(e);
         let v = match case.load.kind {
             LoadKind::Pressure => -n,
             LoadKind::Force => n / (total * case.model.thickness),
         };
-        t[2 * e] = v.x;
-        t[2 * e + 1] = v.y;
+        t[2 * k] = v.x;
+        t[2 * k + 1] = v.y;
     }
-    Ok((0..2 * mesh.node_count()).map(|i| (0..2 * ne).map(|j| n_mat[i * 2 * ne + j] * t[j]).sum()).collect())
+    let cols = t.len();
+    Ok((0..2 * mesh.node_count()).map(|i| (0..cols).map(|j| n_mat[i * cols + j] * t[j]).sum()).collect())
 }
 
 fn probes(case: &Case, mesh: &BoundaryMesh) -> Result<(Vec<String>, Vec<BemProbe>)> {

@@ -7,8 +7,9 @@
 //! - `/mesh/nodes` (n x 2), `/mesh/elements` (ne x 2, node indices as f64),
 //!   attribute `/mesh` `element_names` (one per line);
 //! - `/probes/points` (p x 2);
-//! - `/cq/S` (N+1, 2n, 2n), `/cq/P` (N+1, 2p, 2n), `/cq/G` (N+1, 2n, 2ne),
-//!   `/cq/H` (N+1, 2n, 2n), `/N` (2n, 2ne): contiguous, unfiltered, 64-byte aligned f64.
+//! - `/cq/S` (N+1, 2n, 2n), `/cq/P` (N+1, 2p, 2n), `/cq/G` (N+1, 2nt, 2nt),
+//!   `/cq/H` (N+1, 2nt, 2n), `/N` (2n, 2nt), nt the traction nodes
+//!   ([`crate::traction_space`]): contiguous, unfiltered, 64-byte aligned f64.
 //!
 //! The file is written as `NAME.tmp` and renamed when complete.
 
@@ -19,6 +20,7 @@ use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2};
 use crate::operators::Operators;
 use crate::problem::BemProblem;
+use crate::traction_space::TractionSpace;
 use crate::{Error, Result};
 use hdf5::types::VarLenUnicode;
 use std::path::{Path, PathBuf};
@@ -153,8 +155,8 @@ fn write_inner(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &s
         write_contiguous_f64(&cq, path, "G", &[steps, g.rows, g.cols], &g.data)?;
         write_contiguous_f64(&cq, path, "H", &[steps, h.rows, h.cols], &h.data)?;
     }
-    let ne = problem.mesh.elements.len();
-    write_contiguous_f64(&file, path, "N", &[2 * problem.mesh.node_count(), 2 * ne], &ops.traction_to_force)?;
+    let dofs = 2 * problem.mesh.node_count();
+    write_contiguous_f64(&file, path, "N", &[dofs, ops.traction_to_force.len() / dofs], &ops.traction_to_force)?;
     file.flush().map_err(h5err(path, "flushing"))?;
     Ok(())
 }
@@ -275,7 +277,7 @@ impl OperatorFile {
         let (dofs, steps) = (2 * n, meta.steps + 1);
         if stiffness.shape() != [steps, dofs, dofs]
             || probes.shape() != [steps, 2 * points.len(), dofs]
-            || traction_to_force.len() != dofs * 2 * mesh.elements.len()
+            || traction_to_force.len() != dofs * 2 * TractionSpace::new(&mesh).len()
         {
             return Err(bad(format!(
                 "stack shapes {:?} / {:?} do not match {n} nodes and N = {}",
