@@ -187,12 +187,16 @@ pub fn static_operators(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic) 
                 let tau = (mesh.nodes[b] - mesh.nodes[a]) / mesh.length(e);
                 let nrm = mesh.normal(e);
                 // X = c + PV int_own T_s: from the rigid-body condition.
-                let x = Matrix2::from_fn(|l, c| free(l, c) - (0..n).map(|k| h[(2 * i + l, 2 * k + c)]).sum::<f64>());
+                let x = Matrix2::from_fn(|l, c| {
+                    free(l, c) - (0..n).map(|k| h[(2 * i + l, 2 * k + c)]).sum::<f64>()
+                });
                 let anti = Matrix2::from_fn(|l, c| kappa * (tau[l] * nrm[c] - tau[c] * nrm[l]));
                 add_real(&mut h, i, a, &(x * (1.0 - qc) - anti), 1.0);
                 add_real(&mut h, i, b, &(x * qc + anti), 1.0);
             }
-            (Collocation::InElement { .. }, None) => unreachable!("a collocation point inside an element sees it"),
+            (Collocation::InElement { .. }, None) => {
+                unreachable!("a collocation point inside an element sees it")
+            }
         }
     }
     StaticOperators { g, h }
@@ -209,7 +213,13 @@ pub struct Influence {
 }
 
 /// Assembles G(s) and H(s) from the static operators plus the bounded dynamic remainders.
-pub fn assemble(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic, s: C64, stat: &StaticOperators) -> Result<Influence> {
+pub fn assemble(
+    mesh: &BoundaryMesh,
+    ts: &TractionSpace,
+    mat: &Elastic,
+    s: C64,
+    stat: &StaticOperators,
+) -> Result<Influence> {
     let kernel = LaplaceKernel::new(*mat, s);
     let k2 = s.norm() / mat.c_s();
     let re_k1 = s.re / mat.c_p();
@@ -253,7 +263,13 @@ pub fn assemble(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic, s: C64, 
 }
 
 /// G_int and H_int of eq. (35) for internal points (C = I): u(p) = G_int t - H_int u.
-pub fn internal(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic, s: C64, points: &[P2]) -> Result<Influence> {
+pub fn internal(
+    mesh: &BoundaryMesh,
+    ts: &TractionSpace,
+    mat: &Elastic,
+    s: C64,
+    points: &[P2],
+) -> Result<Influence> {
     let (n, nt, np) = (mesh.node_count(), ts.len(), points.len());
     let kernel = LaplaceKernel::new(*mat, s);
     let k2 = s.norm() / mat.c_s();
@@ -297,7 +313,13 @@ mod tests {
     use super::*;
 
     /// max |H u - G t| / max |G t| for fields given at displacement nodes and traction nodes.
-    fn residual(mesh: &BoundaryMesh, mat: &Elastic, s: C64, u: &dyn Fn(P2) -> P2, t: &dyn Fn(P2, P2) -> P2) -> f64 {
+    fn residual(
+        mesh: &BoundaryMesh,
+        mat: &Elastic,
+        s: C64,
+        u: &dyn Fn(P2) -> P2,
+        t: &dyn Fn(P2, P2) -> P2,
+    ) -> f64 {
         let ts = TractionSpace::new(mesh);
         let stat = static_operators(mesh, &ts, mat);
         let inf = assemble(mesh, &ts, mat, s, &stat).unwrap();
@@ -328,7 +350,8 @@ mod tests {
         let (exx, eyy, exy) = (1e-3, -4e-4, 2.5e-4);
         let u = |p: P2| P2::new(exx * p.x + exy * p.y, exy * p.x + eyy * p.y);
         let tr = exx + eyy;
-        let (sxx, syy, sxy) = (mat.lambda * tr + 2.0 * mat.mu * exx, mat.lambda * tr + 2.0 * mat.mu * eyy, 2.0 * mat.mu * exy);
+        let (sxx, syy, sxy) =
+            (mat.lambda * tr + 2.0 * mat.mu * exx, mat.lambda * tr + 2.0 * mat.mu * eyy, 2.0 * mat.mu * exy);
         let t = |_: P2, n: P2| P2::new(sxx * n.x + sxy * n.y, sxy * n.x + syy * n.y);
         let r = residual(&mesh, &mat, C64::new(1e-7, 0.0), &u, &t);
         eprintln!("patch test: residual {r:e} relative");
@@ -345,7 +368,15 @@ mod tests {
         let t = |x: P2, _: P2| x.normalize() * p;
         let errs: Vec<f64> = [0.2, 0.1, 0.05]
             .iter()
-            .map(|&h| residual(&BoundaryMesh::circle_exterior(1.0, h, "inner").unwrap(), &mat, C64::new(1e-7, 0.0), &u, &t))
+            .map(|&h| {
+                residual(
+                    &BoundaryMesh::circle_exterior(1.0, h, "inner").unwrap(),
+                    &mat,
+                    C64::new(1e-7, 0.0),
+                    &u,
+                    &t,
+                )
+            })
             .collect();
         let order = (errs[1] / errs[2]).log2();
         eprintln!("static cavity residuals {errs:?}, order {order:.2}");

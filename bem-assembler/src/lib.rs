@@ -15,7 +15,7 @@ pub mod mesh;
 pub mod operators;
 pub mod problem;
 pub mod quadrature;
-pub mod traction_space;
 pub mod store;
+pub mod traction_space;
 
 pub use error::{Error, Result};

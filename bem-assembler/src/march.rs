@@ -8,7 +8,8 @@
 
 use crate::linalg::DenseLu;
 use crate::{Error, Result};
-use faer::Mat;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
 
 /// A borrowed stack of matrices (k-major, row-major), in memory or memory-mapped.
 #[derive(Debug, Clone, Copy)]
@@ -56,8 +57,16 @@ fn gemv_rows(a: &[f64], cols: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
     }
 }
 
+/// Steps per block of the history sums: each S^(j) is read once per block.
+const BLOCK: usize = 32;
+
 /// Marches `steps + 1` time levels. `prescribed(n, values)` fills, for every degree of
 /// freedom, the prescribed displacement or force at step n. Returns u^(0..=steps).
+///
+/// The history sum is split per block of [`BLOCK`] steps: the part from levels before the
+/// block is one matrix product per lag (each S^(j) read once per block, not once per step:
+/// the march is memory-bound otherwise), the part from inside the block is summed step by
+/// step. The order of the floating-point sums is fixed, whatever the thread count.
 pub fn march(
     stiffness: StackView<'_>,
     kinds: &[Prescribed],
@@ -84,30 +93,42 @@ pub fn march(
     let lu = if free.is_empty() { None } else { Some(DenseLu::factor(a.as_ref())?) };
     let mut u: Vec<Vec<f64>> = Vec::with_capacity(steps + 1);
     let mut values = vec![0.0; m];
-    for n in 0..=steps {
-        prescribed(n, &mut values);
-        let mut un = vec![0.0; m];
-        for &d in &given {
-            un[d] = values[d];
+    let mut n0 = 0;
+    while n0 <= steps {
+        let n1 = (n0 + BLOCK).min(steps + 1);
+        // far[n - n0] = sum_{k < n0} S^(n-k) u^(k), all rows.
+        let mut far = Mat::<f64>::zeros(m, n1 - n0);
+        for j in 1..n1 {
+            let (lo, hi) = (n0.max(j), n1.min(n0 + j));
+            if lo >= hi {
+                continue;
+            }
+            let sj = MatRef::from_row_major_slice(stiffness.matrix(j), m, m);
+            let cols = Mat::<f64>::from_fn(m, hi - lo, |r, c| u[lo + c - j][r]);
+            matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, sj, cols.as_ref(), 1.0, Par::Seq);
         }
-        if let Some(lu) = &lu {
-            // rhs = f_F - S0_FD u_D - history.
-            let mut rhs: Vec<f64> = free.iter().map(|&f| values[f]).collect();
-            let mut sub = vec![0.0; free.len()];
-            gemv_rows(s0, m, &free, &un, &mut sub); // only the u_D part is non-zero yet
-            for (k, uk) in u.iter().enumerate() {
-                gemv_rows(stiffness.matrix(n - k), m, &free, uk, &mut sub);
+        for n in n0..n1 {
+            prescribed(n, &mut values);
+            let mut un = vec![0.0; m];
+            for &d in &given {
+                un[d] = values[d];
             }
-            for (r, s) in rhs.iter_mut().zip(&sub) {
-                *r -= s;
+            if let Some(lu) = &lu {
+                // rhs = f_F - S0_FD u_D - history (far part + this block's part).
+                let mut sub: Vec<f64> = free.iter().map(|&f| far[(f, n - n0)]).collect();
+                gemv_rows(s0, m, &free, &un, &mut sub); // only the u_D part is non-zero yet
+                for k in n0..n {
+                    gemv_rows(stiffness.matrix(n - k), m, &free, &u[k], &mut sub);
+                }
+                let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| values[free[i]] - sub[i]);
+                lu.solve_in_place(x.as_mut());
+                for (i, &f) in free.iter().enumerate() {
+                    un[f] = x[(i, 0)];
+                }
             }
-            let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| rhs[i]);
-            lu.solve_in_place(x.as_mut());
-            for (i, &f) in free.iter().enumerate() {
-                un[f] = x[(i, 0)];
-            }
+            u.push(un);
         }
-        u.push(un);
+        n0 = n1;
     }
     Ok(u)
 }

@@ -11,12 +11,12 @@
 
 use crate::Result;
 use crate::assembly::{StaticOperators, assemble, internal, static_operators, traction_to_force};
-use crate::traction_space::TractionSpace;
 use crate::cq::Contour;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
 use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2};
+use crate::traction_space::TractionSpace;
 use faer::{Mat, c64};
 use num_complex::Complex64 as C64;
 use rayon::prelude::{IntoParallelIterator, ParallelIterator};

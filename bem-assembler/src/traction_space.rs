@@ -60,7 +60,8 @@ impl TractionSpace {
         let (mut collocation, mut owner) = (vec![], vec![]);
         for j in 0..n {
             let (ein, eout) = (incoming[j], outgoing[j]);
-            let corner = dir(ein).dot(&dir(eout)) < limit || mesh.element_names[ein] != mesh.element_names[eout];
+            let corner =
+                dir(ein).dot(&dir(eout)) < limit || mesh.element_names[ein] != mesh.element_names[eout];
             if corner {
                 element_nodes[ein][1] = collocation.len();
                 collocation.push(Collocation::InElement { element: ein, q: 1.0 - CORNER_OFFSET });

@@ -156,7 +156,13 @@ fn write_inner(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &s
         write_contiguous_f64(&cq, path, "H", &[steps, h.rows, h.cols], &h.data)?;
     }
     let dofs = 2 * problem.mesh.node_count();
-    write_contiguous_f64(&file, path, "N", &[dofs, ops.traction_to_force.len() / dofs], &ops.traction_to_force)?;
+    write_contiguous_f64(
+        &file,
+        path,
+        "N",
+        &[dofs, ops.traction_to_force.len() / dofs],
+        &ops.traction_to_force,
+    )?;
     file.flush().map_err(h5err(path, "flushing"))?;
     Ok(())
 }
