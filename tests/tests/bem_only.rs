@@ -1,0 +1,132 @@
+//! BEM-only runs against the analytic solutions (DESIGN §10), and the operator file round
+//! trip: build -> write -> map -> run gives the run of operators built in memory, bitwise.
+
+use bem_assembler::operators::{Wanted, build};
+use bem_assembler::problem::BemProblem;
+use bem_assembler::store::operator_file::write;
+use bemdem_model::case::Case;
+use dem_runner::bem_run::{run_bem, run_bem_from_file};
+use dem_runner::output::probes_csv;
+use dem_runner::run::RunResult;
+use std::path::Path;
+
+fn case(name: &str, overrides: &[&str]) -> Case {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases").join(name);
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Case::load(&path, &o).unwrap()
+}
+
+fn error_of<'a>(r: &'a RunResult, column: &str) -> &'a dem_runner::run::ProbeError {
+    r.errors.iter().find(|e| e.column == column).unwrap()
+}
+
+fn assert_cavity(r: &RunResult, label: &str) {
+    for col in ["A.ur", "C.ux"] {
+        let e = error_of(r, col);
+        eprintln!("{label} {col}: RMS {:.3} %, max {:.3} %", 100.0 * e.rms, 100.0 * e.max);
+        assert!(e.max <= 0.02 && e.rms <= 0.005, "{label} {col}: RMS {}, max {}", e.rms, e.max);
+    }
+}
+
+#[test]
+fn cavity_step_and_pulse_match_the_analytic_solution_for_two_poisson_ratios() {
+    // Element 0.1 m (63 nodes), Δt = 1 ms, 0-0.6 s. The committed case uses 0.05 m.
+    for (label, extra) in [
+        ("nu 0 step", vec![]),
+        ("nu 0.3 step", vec!["material.poisson=0.3"]),
+        ("nu 0 pulse 10 ms", vec!["load.history=pulse", "load.duration=0.01"]),
+        ("nu 0.3 pulse 10 ms", vec!["material.poisson=0.3", "load.history=pulse", "load.duration=0.01"]),
+    ] {
+        let mut o = vec!["geometry.element_length=0.1"];
+        o.extend(extra);
+        let r = run_bem(&case("cavity-bem.toml", &o)).unwrap();
+        assert_eq!(r.columns, ["A.ur", "C.ux", "C.uy"]);
+        assert_cavity(&r, label);
+    }
+}
+
+#[test]
+fn cavity_error_in_time_step_is_first_order_for_a_step_load() {
+    // The Heaviside load jumps at t = 0: CQ-BDF2 is then first order at the wave front (the
+    // largest error), second order away from it. Max error of A over Δt = 4, 2, 1 ms.
+    let max: Vec<f64> = ["4e-3", "2e-3", "1e-3"]
+        .iter()
+        .map(|dt| {
+            let dt_set = format!("time.dt={dt}");
+            let r = run_bem(&case("cavity-bem.toml", &["geometry.element_length=0.1", &dt_set])).unwrap();
+            error_of(&r, "A.ur").max
+        })
+        .collect();
+    let orders: Vec<f64> = max.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+    eprintln!("cavity A max error vs Δt = 4, 2, 1 ms: {max:?}, observed orders {orders:?}");
+    assert!(orders.iter().all(|&p| (0.8..1.3).contains(&p)), "orders {orders:?}");
+}
+
+#[test]
+fn bem_rod_end_matches_the_exact_1d_solution() {
+    let r = run_bem(&case("rod-bem.toml", &[])).unwrap();
+    let e = error_of(&r, "tip.ux");
+    eprintln!("BEM rod tip: RMS {:.3} %, max {:.3} %", 100.0 * e.rms, 100.0 * e.max);
+    assert!(e.rms <= 0.01 && e.max <= 0.05, "RMS {}, max {}", e.rms, e.max);
+}
+
+#[test]
+fn operators_from_the_file_give_the_in_memory_run_bitwise_and_a_mismatch_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ops.h5");
+    let c = case("cavity-bem.toml", &["geometry.element_length=0.2", "time.duration=0.05"]);
+    let problem = BemProblem::from_case(&c).unwrap();
+    let ops = build(
+        &problem.mesh,
+        &problem.material,
+        problem.thickness,
+        &problem.contour,
+        &problem.points,
+        Wanted { g_and_h: true },
+        &|_| {},
+    )
+    .unwrap();
+    write(&path, &problem, &ops, &c.to_toml()).unwrap();
+    assert!(!dir.path().join("ops.h5.tmp").exists());
+    let from_file = run_bem_from_file(&c, &path).unwrap();
+    let in_memory = run_bem(&c).unwrap();
+    assert_eq!(probes_csv(&from_file), probes_csv(&in_memory));
+    // Two load cases on one file: another magnitude and history run against it.
+    let other = case(
+        "cavity-bem.toml",
+        &[
+            "geometry.element_length=0.2",
+            "time.duration=0.05",
+            "load.magnitude=2e3",
+            "load.history=pulse",
+            "load.duration=0.01",
+        ],
+    );
+    assert!(run_bem_from_file(&other, &path).is_ok());
+    // What the operators depend on is checked, and named.
+    for (set, field) in [
+        ("time.dt=2e-3", "time.dt"),
+        ("material.young=2e5", "material.young"),
+        ("geometry.element_length=0.25", "geometry"),
+    ] {
+        let bad = case("cavity-bem.toml", &["geometry.element_length=0.2", "time.duration=0.05", set]);
+        let e = run_bem_from_file(&bad, &path).unwrap_err().to_string();
+        assert!(e.contains(field) && e.contains("ops.h5"), "{set}: {e}");
+    }
+    // A truncated file is an error, not a panic.
+    let cut = dir.path().join("cut.h5");
+    let bytes = std::fs::read(&path).unwrap();
+    std::fs::write(&cut, &bytes[..bytes.len() / 3]).unwrap();
+    let e = run_bem_from_file(&c, &cut).unwrap_err().to_string();
+    assert!(e.contains("cut.h5"), "{e}");
+}
+
+#[test]
+fn point_probes_on_the_boundary_are_refused() {
+    let e =
+        BemProblem::from_case(&case("cavity-bem.toml", &["probe.1.at=[1.0, 0.0]"])).unwrap_err().to_string();
+    assert!(e.starts_with("probe[1].at:") && e.contains("boundary"), "{e}");
+    let e =
+        BemProblem::from_case(&case("cavity-bem.toml", &["probe.1.at=[0.2, 0.0]"])).unwrap_err().to_string();
+    assert!(e.contains("outside"), "{e}");
+}
