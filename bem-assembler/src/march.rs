@@ -117,8 +117,8 @@ pub fn march(
                 // rhs = f_F - S0_FD u_D - history (far part + this block's part).
                 let mut sub: Vec<f64> = free.iter().map(|&f| far[(f, n - n0)]).collect();
                 gemv_rows(s0, m, &free, &un, &mut sub); // only the u_D part is non-zero yet
-                for k in n0..n {
-                    gemv_rows(stiffness.matrix(n - k), m, &free, &u[k], &mut sub);
+                for (k, uk) in u.iter().enumerate().skip(n0) {
+                    gemv_rows(stiffness.matrix(n - k), m, &free, uk, &mut sub);
                 }
                 let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| values[free[i]] - sub[i]);
                 lu.solve_in_place(x.as_mut());
