@@ -63,7 +63,12 @@ pub struct Contour {
 impl Contour {
     /// The contour with L = N + 1 points and R^L = sqrt(eps).
     pub fn new(method: Multistep, dt: f64, steps: usize, eps: f64) -> Self {
-        let points = steps + 1;
+        Self::with_points(method, dt, steps, eps, steps + 1)
+    }
+
+    /// The contour with L points (at least N + 1) and R^L = sqrt(eps).
+    pub fn with_points(method: Multistep, dt: f64, steps: usize, eps: f64, points: usize) -> Self {
+        let points = points.max(steps + 1);
         let radius = eps.sqrt().powf(1.0 / points as f64);
         Self { method, dt, steps, points, radius }
     }

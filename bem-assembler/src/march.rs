@@ -63,7 +63,7 @@ const BLOCK: usize = 32;
 /// Marches `steps + 1` time levels. `prescribed(n, values)` fills, for every degree of
 /// freedom, the prescribed displacement or force at step n. Returns u^(0..=steps).
 ///
-/// The history sum is split per block of [`BLOCK`] steps: the part from levels before the
+/// The history sum is split per block of `BLOCK` (32) steps: the part from levels before the
 /// block is one matrix product per lag (each S^(j) read once per block, not once per step:
 /// the march is memory-bound otherwise), the part from inside the block is summed step by
 /// step. The order of the floating-point sums is fixed, whatever the thread count.

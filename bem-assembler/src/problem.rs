@@ -51,7 +51,19 @@ impl BemProblem {
         if !(case.bem.cq_eps > 0.0 && case.bem.cq_eps < 1e-2) {
             return Err(invalid("bem.cq_eps", format!("must be in (0, 0.01), got {}", case.bem.cq_eps)));
         }
-        let contour = Contour::new(method, case.time.dt, case.time.steps(), case.bem.cq_eps);
+        let steps = case.time.steps();
+        if let Some(l) = case.bem.cq_points
+            && l < steps + 1
+        {
+            return Err(invalid("bem.cq_points", format!("must be at least N + 1 = {}, got {l}", steps + 1)));
+        }
+        let contour = Contour::with_points(
+            method,
+            case.time.dt,
+            steps,
+            case.bem.cq_eps,
+            case.bem.cq_points.unwrap_or(steps + 1),
+        );
         let mut points = vec![];
         for (i, p) in case.probes.iter().enumerate() {
             if let (ProbeKind::Point, Some(At::Point([x, y]))) = (p.kind, p.at) {

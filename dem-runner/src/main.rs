@@ -79,6 +79,9 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run { case, out, operators, set, allow_unstable } => {
             let parsed = Case::load(&case, &set)?;
+            if let Some(note) = parsed.time.rounding_note() {
+                eprintln!("notice: {note}");
+            }
             let result = match (parsed.has_dem(), &operators) {
                 (true, None) => run_dem(&parsed, RunOptions { allow_unstable, progress: true }),
                 (true, Some(_)) => {

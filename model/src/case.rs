@@ -280,6 +280,15 @@ impl TimeSection {
     pub fn steps(&self) -> usize {
         (self.duration / self.dt).round() as usize
     }
+
+    /// A notice when the duration is not a whole number of steps (the run uses N steps).
+    pub fn rounding_note(&self) -> Option<String> {
+        let n = self.steps();
+        let simulated = n as f64 * self.dt;
+        ((simulated - self.duration).abs() > 1e-9 * self.duration).then(|| {
+            format!("time.duration = {} s is not a whole number of steps of {} s: running N = {n} steps ({simulated} s)", self.duration, self.dt)
+        })
+    }
 }
 
 /// `[bem]`: options of the convolution quadrature and the boundary integrals.
@@ -292,11 +301,14 @@ pub struct BemSection {
     /// Target accuracy eps of the CQ contour: R^L = sqrt(eps). Default 1e-10.
     #[serde(default = "default_cq_eps")]
     pub cq_eps: f64,
+    /// Number of contour points L (>= N + 1). Default N + 1.
+    #[serde(default)]
+    pub cq_points: Option<usize>,
 }
 
 impl Default for BemSection {
     fn default() -> Self {
-        Self { cq: default_cq(), cq_eps: default_cq_eps() }
+        Self { cq: default_cq(), cq_eps: default_cq_eps(), cq_points: None }
     }
 }
 

@@ -63,6 +63,24 @@ fn cavity_error_in_time_step_is_first_order_for_a_step_load() {
 }
 
 #[test]
+fn cavity_error_in_element_length_is_second_order() {
+    // RMS error of A over 0-0.3 s at Δt = 0.5 ms (small enough for the mesh error to lead)
+    // for elements of 0.2 and 0.1 m. (0.05 m, too slow for the suite, gives order 1.6 more.)
+    let rms: Vec<f64> = ["0.2", "0.1"]
+        .iter()
+        .map(|h| {
+            let h_set = format!("geometry.element_length={h}");
+            let r =
+                run_bem(&case("cavity-bem.toml", &[&h_set, "time.dt=5e-4", "time.duration=0.3"])).unwrap();
+            error_of(&r, "A.ur").rms
+        })
+        .collect();
+    let order = (rms[0] / rms[1]).log2();
+    eprintln!("cavity A RMS error vs element length 0.2, 0.1 m: {rms:?}, observed order {order:.2}");
+    assert!(order > 1.7, "order {order}");
+}
+
+#[test]
 fn bem_rod_end_matches_the_exact_1d_solution() {
     let r = run_bem(&case("rod-bem.toml", &[])).unwrap();
     let e = error_of(&r, "tip.ux");

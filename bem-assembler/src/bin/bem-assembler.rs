@@ -63,6 +63,9 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Build { case, output, set, no_g_h } => {
             let parsed = Case::load(&case, &set)?;
+            if let Some(note) = parsed.time.rounding_note() {
+                eprintln!("notice: {note}");
+            }
             if parsed.has_dem() {
                 bail!(
                     "{}: coupled cases ([packing]) are assembled with the coupling (issue 5)",

@@ -2,7 +2,7 @@
 //!
 //! Layout (schema version [`SCHEMA_VERSION`]):
 //! - root attributes: `format` = "bemdem-operators", `schema_version`, `dt`, `steps`,
-//!   `cq_method`, `cq_eps`, `cq_radius`, `cq_points`, `young`, `poisson`, `density`,
+//!   `cq_method`, `cq_radius`, `cq_points`, `young`, `poisson`, `density`,
 //!   `thickness`, `exterior`, `fingerprint`, `crate_version`, `case_toml` (the resolved case);
 //! - `/mesh/nodes` (n x 2), `/mesh/elements` (ne x 2, node indices as f64),
 //!   attribute `/mesh` `element_names` (one per line);
