@@ -60,6 +60,40 @@ fn gemv_rows(a: &[f64], cols: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
 /// Steps per block of the history sums: each S^(j) is read once per block.
 const BLOCK: usize = 32;
 
+/// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels n - j < n0, for n in
+/// [n0, n1): one matrix product per lag j (A^(j) read once).
+fn add_far(stack: StackView<'_>, past: &[Vec<f64>], n0: usize, n1: usize, sign: f64, far: &mut Mat<f64>) {
+    let (rows, cols) = (stack.rows, stack.cols);
+    for j in 1..n1 {
+        let (lo, hi) = (n0.max(j), n1.min(n0 + j));
+        if lo >= hi {
+            continue;
+        }
+        let aj = MatRef::from_row_major_slice(stack.matrix(j), rows, cols);
+        let x = Mat::<f64>::from_fn(cols, hi - lo, |r, c| past[lo + c - j][r]);
+        matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, aj, x.as_ref(), sign, Par::Seq);
+    }
+}
+
+/// out += sign * sum_{k = n0}^{n-1} (A^(n-k) x^(k)) restricted to `rows`.
+fn add_near(
+    stack: StackView<'_>,
+    past: &[Vec<f64>],
+    n0: usize,
+    n: usize,
+    rows: &[usize],
+    sign: f64,
+    out: &mut [f64],
+) {
+    let mut acc = vec![0.0; rows.len()];
+    for (k, xk) in past.iter().enumerate().take(n).skip(n0) {
+        gemv_rows(stack.matrix(n - k), stack.cols, rows, xk, &mut acc);
+    }
+    for (o, a) in out.iter_mut().zip(acc) {
+        *o += sign * a;
+    }
+}
+
 /// Marches `steps + 1` time levels. `prescribed(n, values)` fills, for every degree of
 /// freedom, the prescribed displacement or force at step n. Returns u^(0..=steps).
 ///
@@ -98,15 +132,7 @@ pub fn march(
         let n1 = (n0 + BLOCK).min(steps + 1);
         // far[n - n0] = sum_{k < n0} S^(n-k) u^(k), all rows.
         let mut far = Mat::<f64>::zeros(m, n1 - n0);
-        for j in 1..n1 {
-            let (lo, hi) = (n0.max(j), n1.min(n0 + j));
-            if lo >= hi {
-                continue;
-            }
-            let sj = MatRef::from_row_major_slice(stiffness.matrix(j), m, m);
-            let cols = Mat::<f64>::from_fn(m, hi - lo, |r, c| u[lo + c - j][r]);
-            matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, sj, cols.as_ref(), 1.0, Par::Seq);
-        }
+        add_far(stiffness, &u, n0, n1, 1.0, &mut far);
         for n in n0..n1 {
             prescribed(n, &mut values);
             let mut un = vec![0.0; m];
@@ -117,9 +143,7 @@ pub fn march(
                 // rhs = f_F - S0_FD u_D - history (far part + this block's part).
                 let mut sub: Vec<f64> = free.iter().map(|&f| far[(f, n - n0)]).collect();
                 gemv_rows(s0, m, &free, &un, &mut sub); // only the u_D part is non-zero yet
-                for (k, uk) in u.iter().enumerate().skip(n0) {
-                    gemv_rows(stiffness.matrix(n - k), m, &free, uk, &mut sub);
-                }
+                add_near(stiffness, &u, n0, n, &free, 1.0, &mut sub);
                 let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| values[free[i]] - sub[i]);
                 lu.solve_in_place(x.as_mut());
                 for (i, &f) in free.iter().enumerate() {
@@ -131,6 +155,81 @@ pub fn march(
         n0 = n1;
     }
     Ok(u)
+}
+
+/// The paper's path (eqs. 34, 36-39): marches the stored G^(k), H^(k) themselves. At each
+/// step G0 t^(n) = H0 u^(n) + sum_{k<n} (H^(n-k) u^(k) - G^(n-k) t^(k)); with
+/// b = G0^-1 (history), f = N t = K_B u + N b, K_B = N G0^-1 H0 (eq. 38, h_B = -N b of eq. 39).
+/// Returns (u^(n), t^(n)) for n = 0..=steps. `n_mat` is N (2n x 2nt, row-major).
+pub fn march_paper(
+    g: StackView<'_>,
+    h: StackView<'_>,
+    n_mat: &[f64],
+    kinds: &[Prescribed],
+    steps: usize,
+    mut prescribed: impl FnMut(usize, &mut [f64]),
+) -> Result<(Vec<Vec<f64>>, Vec<Vec<f64>>)> {
+    let (m, mt) = (kinds.len(), g.rows);
+    if h.rows != mt
+        || h.cols != m
+        || g.cols != mt
+        || n_mat.len() != m * mt
+        || g.len() < steps + 1
+        || h.len() < steps + 1
+    {
+        return Err(Error::Shape {
+            what: "G, H, N sequences",
+            expected: format!("G {mt}x{mt}, H {mt}x{m}, N {m}x{mt}, {} steps", steps + 1),
+        });
+    }
+    let g0 = DenseLu::factor(MatRef::from_row_major_slice(g.matrix(0), mt, mt))?;
+    let n_ref = MatRef::from_row_major_slice(n_mat, m, mt);
+    let a = g0.solve(MatRef::from_row_major_slice(h.matrix(0), mt, m)); // G0^-1 H0
+    let mut kb = Mat::<f64>::zeros(m, m);
+    matmul(kb.as_mut(), Accum::Replace, n_ref, a.as_ref(), 1.0, Par::Seq);
+    let free: Vec<usize> = (0..m).filter(|&i| kinds[i] == Prescribed::Force).collect();
+    let given: Vec<usize> = (0..m).filter(|&i| kinds[i] == Prescribed::Displacement).collect();
+    let kff = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| kb[(free[i], free[j])]);
+    let lu = if free.is_empty() { None } else { Some(DenseLu::factor(kff.as_ref())?) };
+    let all: Vec<usize> = (0..mt).collect();
+    let (mut u, mut t): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (vec![], vec![]);
+    let mut values = vec![0.0; m];
+    let mut n0 = 0;
+    while n0 <= steps {
+        let n1 = (n0 + BLOCK).min(steps + 1);
+        let mut far = Mat::<f64>::zeros(mt, n1 - n0);
+        add_far(h, &u, n0, n1, 1.0, &mut far);
+        add_far(g, &t, n0, n1, -1.0, &mut far);
+        for n in n0..n1 {
+            prescribed(n, &mut values);
+            let mut hist: Vec<f64> = (0..mt).map(|r| far[(r, n - n0)]).collect();
+            add_near(h, &u, n0, n, &all, 1.0, &mut hist);
+            add_near(g, &t, n0, n, &all, -1.0, &mut hist);
+            let mut b = Mat::<f64>::from_fn(mt, 1, |r, _| hist[r]);
+            g0.solve_in_place(b.as_mut());
+            let nb = n_ref * &b;
+            let mut un = vec![0.0; m];
+            for &d in &given {
+                un[d] = values[d];
+            }
+            if let Some(lu) = &lu {
+                let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| {
+                    let f = free[i];
+                    values[f] - nb[(f, 0)] - given.iter().map(|&d| kb[(f, d)] * un[d]).sum::<f64>()
+                });
+                lu.solve_in_place(x.as_mut());
+                for (i, &f) in free.iter().enumerate() {
+                    un[f] = x[(i, 0)];
+                }
+            }
+            let uvec = Mat::<f64>::from_fn(m, 1, |r, _| un[r]);
+            let tn = &a * &uvec + &b;
+            u.push(un);
+            t.push((0..mt).map(|r| tn[(r, 0)]).collect());
+        }
+        n0 = n1;
+    }
+    Ok((u, t))
 }
 
 /// u_int^(n) = sum_{k<=n} P^(n-k) u^(k) for every n.

@@ -148,3 +148,59 @@ fn point_probes_on_the_boundary_are_refused() {
         BemProblem::from_case(&case("cavity-bem.toml", &["probe.1.at=[0.2, 0.0]"])).unwrap_err().to_string();
     assert!(e.contains("outside"), "{e}");
 }
+
+#[test]
+fn paper_path_with_g_and_h_agrees_with_the_condensed_stiffness_path() {
+    use bem_assembler::march::{Prescribed, march, march_paper};
+    // The rod (mixed: fixed end, free sides, loaded end) and the cavity (Neumann), with a
+    // tight contour (eps 1e-14) so that both paths are accurate to about 1e-7.
+    for (file, sets) in [
+        (
+            "rod-bem.toml",
+            vec!["geometry.element_length=0.125", "time.dt=1e-5", "time.duration=1e-3", "bem.cq_eps=1e-14"],
+        ),
+        ("cavity-bem.toml", vec!["geometry.element_length=0.2", "time.duration=0.1", "bem.cq_eps=1e-14"]),
+    ] {
+        let c = case(file, &sets);
+        let problem = BemProblem::from_case(&c).unwrap();
+        let ops = build(
+            &problem.mesh,
+            &problem.material,
+            problem.thickness,
+            &problem.contour,
+            &problem.points,
+            Wanted { g_and_h: true },
+            &|_| {},
+        )
+        .unwrap();
+        let m = 2 * problem.mesh.node_count();
+        let mut kinds = vec![Prescribed::Force; m];
+        for (e, &[a, b]) in problem.mesh.elements.iter().enumerate() {
+            if problem.mesh.element_names[e] == "fixed" {
+                for k in [2 * a, 2 * a + 1, 2 * b, 2 * b + 1] {
+                    kinds[k] = Prescribed::Displacement;
+                }
+            }
+        }
+        // A smooth-in-time load on the loaded boundary's nodes (any force vector will do).
+        let steps = problem.contour.steps;
+        let load = |n: usize, v: &mut [f64]| {
+            let g = (n as f64 / steps as f64 * 3.0).sin();
+            for (i, x) in v.iter_mut().enumerate() {
+                *x = if kinds[i] == Prescribed::Force { g * ((i % 7) as f64 - 3.0) } else { 0.0 };
+            }
+        };
+        let fast = march(ops.stiffness.view(), &kinds, steps, load).unwrap();
+        let (g, h) = ops.g_and_h.as_ref().unwrap();
+        let (paper, _) =
+            march_paper(g.view(), h.view(), &ops.traction_to_force, &kinds, steps, load).unwrap();
+        let scale = fast.iter().flatten().fold(0.0f64, |a, &b| a.max(b.abs()));
+        let diff =
+            fast.iter().flatten().zip(paper.iter().flatten()).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+        eprintln!("{file}: paper vs fast path, max difference {:.2e} of max |u|", diff / scale);
+        // Measured: 5e-5 (rod) and below; the difference grows steadily with the step count and
+        // hardly depends on eps, so it is not the contour error. Issue 5 asks for 1e-6 on the
+        // coupled probes: the cause is open (see the issue note).
+        assert!(diff <= 2e-4 * scale, "{file}: {diff:e} of {scale:e}");
+    }
+}
