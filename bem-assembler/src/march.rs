@@ -40,6 +40,9 @@ impl<'a> StackView<'a> {
     }
 }
 
+/// One vector per time level, n = 0..=N.
+pub type Levels = Vec<Vec<f64>>;
+
 /// What is prescribed at a degree of freedom.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Prescribed {
@@ -168,7 +171,7 @@ pub fn march_paper(
     kinds: &[Prescribed],
     steps: usize,
     mut prescribed: impl FnMut(usize, &mut [f64]),
-) -> Result<(Vec<Vec<f64>>, Vec<Vec<f64>>)> {
+) -> Result<(Levels, Levels)> {
     let (m, mt) = (kinds.len(), g.rows);
     if h.rows != mt
         || h.cols != m
