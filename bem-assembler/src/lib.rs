@@ -6,6 +6,7 @@
 //! slices or matrices and return `Result`; files are touched only in [`store`].
 
 pub mod assembly;
+pub mod cli;
 pub mod cq;
 pub mod error;
 pub mod kernels;

@@ -2,8 +2,8 @@
 //! `bem_assembler::march` on the case's CQ operators, probes on boundary nodes (ring,
 //! section) and at internal points (eq. 35).
 
-use crate::analytic::{cavity_step_displacement, normalised_errors, rod_step_displacement};
-use crate::run::{ProbeError, RunResult, RunStats};
+use crate::analytic::{cavity_step_displacement, rod_step_displacement};
+use crate::run::{RunResult, RunStats, errors_against};
 use crate::{Error, Result};
 use bem_assembler::march::{Prescribed, StackView, internal_history, march};
 use bem_assembler::mesh::BoundaryMesh;
@@ -25,7 +25,7 @@ enum BemProbe {
 }
 
 /// Degrees of freedom held at zero: nodes touching a `fixed` element.
-fn kinds(mesh: &BoundaryMesh) -> Vec<Prescribed> {
+pub fn kinds(mesh: &BoundaryMesh) -> Vec<Prescribed> {
     let mut k = vec![Prescribed::Force; 2 * mesh.node_count()];
     for (e, &[a, b]) in mesh.elements.iter().enumerate() {
         if mesh.element_names[e] == "fixed" {
@@ -224,16 +224,7 @@ pub fn run_bem_with(
     let step_seconds = t1.elapsed().as_secs_f64();
     let (analytic, errors) = match analytic_bem(case, &times) {
         Some((exact, scale)) => {
-            let errors = columns
-                .iter()
-                .enumerate()
-                .map(|(k, col)| {
-                    let num: Vec<f64> = rows.iter().map(|r| r[k]).collect();
-                    let ex: Vec<f64> = exact.iter().map(|r| r[k]).collect();
-                    let (rms, max) = normalised_errors(&num, &ex, scale);
-                    ProbeError { column: col.clone(), rms, max, scale }
-                })
-                .collect();
+            let errors = errors_against(&columns, &rows, &exact, scale);
             (Some(exact), errors)
         }
         None => (None, vec![]),

@@ -60,18 +60,7 @@ fn main() -> std::process::ExitCode {
     // Errors are for users: the message chain, not a backtrace.
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
-            // Our error types already show their source; print each cause once.
-            let mut msg = e.to_string();
-            for cause in e.chain().skip(1) {
-                let c = cause.to_string();
-                if !msg.contains(&c) {
-                    msg = format!("{msg}: {c}");
-                }
-            }
-            eprintln!("error: {msg}");
-            std::process::ExitCode::FAILURE
-        }
+        Err(e) => bem_assembler::cli::report(&e),
     }
 }
 

@@ -147,16 +147,7 @@ pub fn run_dem(case: &Case, opts: RunOptions) -> Result<RunResult> {
     let step_seconds = t1.elapsed().as_secs_f64();
     let (analytic, errors) = match analytic_probes(case, &columns, &times) {
         Some((exact, scale)) => {
-            let errors = columns
-                .iter()
-                .enumerate()
-                .map(|(k, col)| {
-                    let num: Vec<f64> = rows.iter().map(|r| r[k]).collect();
-                    let ex: Vec<f64> = exact.iter().map(|r| r[k]).collect();
-                    let (rms, max) = normalised_errors(&num, &ex, scale);
-                    ProbeError { column: col.clone(), rms, max, scale }
-                })
-                .collect();
+            let errors = errors_against(&columns, &rows, &exact, scale);
             (Some(exact), errors)
         }
         None => (None, vec![]),
@@ -185,6 +176,25 @@ pub fn run_dem(case: &Case, opts: RunOptions) -> Result<RunResult> {
         radius: sys.particles.radius.clone(),
         stats,
     })
+}
+
+/// Errors of each probe column against the analytic rows, normalised by `scale`.
+pub fn errors_against(
+    columns: &[String],
+    rows: &[Vec<f64>],
+    exact: &[Vec<f64>],
+    scale: f64,
+) -> Vec<ProbeError> {
+    columns
+        .iter()
+        .enumerate()
+        .map(|(k, col)| {
+            let num: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+            let ex: Vec<f64> = exact.iter().map(|r| r[k]).collect();
+            let (rms, max) = normalised_errors(&num, &ex, scale);
+            ProbeError { column: col.clone(), rms, max, scale }
+        })
+        .collect()
 }
 
 fn progress_bar(steps: usize, show: bool) -> indicatif::ProgressBar {

@@ -173,15 +173,7 @@ fn paper_path_with_g_and_h_agrees_with_the_condensed_stiffness_path() {
             &|_| {},
         )
         .unwrap();
-        let m = 2 * problem.mesh.node_count();
-        let mut kinds = vec![Prescribed::Force; m];
-        for (e, &[a, b]) in problem.mesh.elements.iter().enumerate() {
-            if problem.mesh.element_names[e] == "fixed" {
-                for k in [2 * a, 2 * a + 1, 2 * b, 2 * b + 1] {
-                    kinds[k] = Prescribed::Displacement;
-                }
-            }
-        }
+        let kinds = dem_runner::bem_run::kinds(&problem.mesh);
         // A smooth-in-time load on the loaded boundary's nodes (any force vector will do).
         let steps = problem.contour.steps;
         let load = |n: usize, v: &mut [f64]| {
