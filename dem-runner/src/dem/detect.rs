@@ -25,6 +25,17 @@ impl VerletList {
         Self { pairs: near_pairs(x, radius, skin), anchor: x.to_vec(), skin }
     }
 
+    /// Whether a particle now at `x`, at `anchor` when the list was built, moved more than
+    /// skin/2 since.
+    pub fn moved_too_far(&self, x: V2, anchor: V2) -> bool {
+        (x - anchor).norm_squared() > 0.25 * self.skin * self.skin
+    }
+
+    /// Positions at the last build.
+    pub fn anchor(&self) -> &[V2] {
+        &self.anchor
+    }
+
     /// Whether any particle moved more than skin/2 since the build.
     pub fn stale(&self, x: &[V2]) -> bool {
         use rayon::prelude::{IndexedParallelIterator, IntoParallelRefIterator, ParallelIterator};

@@ -114,6 +114,8 @@ pub struct DemSystem {
     candidates: Vec<(u32, u32)>,
     adjacency: Adjacency,
     rebuild: bool,
+    /// Some particle moved more than skin/2 since the Verlet build (found in the last step).
+    stale: bool,
 }
 
 impl DemSystem {
@@ -142,6 +144,7 @@ impl DemSystem {
             candidates: vec![],
             adjacency,
             rebuild: true,
+            stale: false,
         };
         sys.refresh_neighbours();
         sys
@@ -171,7 +174,9 @@ impl DemSystem {
 
     /// New frictional contacts where near pairs now touch; drops ended contacts.
     fn update_contacts(&mut self) {
-        if self.rebuild || self.verlet.stale(&self.particles.x) {
+        // Coupled particles move after `step` (the interface solve): check them all then.
+        let coupled = self.particles.kinematics.contains(&Kinematics::Coupled);
+        if self.rebuild || self.stale || (coupled && self.verlet.stale(&self.particles.x)) {
             self.contacts.compact_and_sort();
             self.refresh_neighbours();
             self.adjacency = Adjacency::build(self.particles.len(), &self.contacts.props);
@@ -234,40 +239,45 @@ impl DemSystem {
         let unit = &self.load.unit_force;
         let p = &mut self.particles;
         let (mass, inertia, kin, rot_fixed) = (&p.mass, &p.inertia, &p.kinematics, &p.rotation_fixed);
-        p.x.par_iter_mut()
-            .zip(p.v.par_iter_mut())
-            .zip(p.omega.par_iter_mut())
-            .zip(p.force.par_iter_mut())
-            .zip(p.moment.par_iter_mut())
-            .enumerate()
-            .with_min_len(MIN_CHUNK)
-            .for_each(|(q, ((((x, v), omega), force), moment))| {
-                let mut f = unit[q] * g;
-                let mut m = 0.0;
-                for &e in &adj.entries[adj.start[q] as usize..adj.start[q + 1] as usize] {
-                    let o = &out[(e >> 1) as usize];
-                    if e & 1 == 0 {
-                        f += o.force_i;
-                        m += o.moment_i;
-                    } else {
-                        f -= o.force_i;
-                        m += o.moment_j;
+        let verlet = &self.verlet;
+        let anchor = verlet.anchor();
+        self.stale =
+            p.x.par_iter_mut()
+                .zip(p.v.par_iter_mut())
+                .zip(p.omega.par_iter_mut())
+                .zip(p.force.par_iter_mut())
+                .zip(p.moment.par_iter_mut())
+                .enumerate()
+                .with_min_len(MIN_CHUNK)
+                .map(|(q, ((((x, v), omega), force), moment))| {
+                    let mut f = unit[q] * g;
+                    let mut m = 0.0;
+                    for &e in &adj.entries[adj.start[q] as usize..adj.start[q + 1] as usize] {
+                        let o = &out[(e >> 1) as usize];
+                        if e & 1 == 0 {
+                            f += o.force_i;
+                            m += o.moment_i;
+                        } else {
+                            f -= o.force_i;
+                            m += o.moment_j;
+                        }
                     }
-                }
-                *force = f;
-                *moment = m;
-                match kin[q] {
-                    Kinematics::Free => {
-                        *v += f * (dt / mass[q]); // eqs. (7)-(8)
-                        *x += *v * dt; // eq. (9)
+                    *force = f;
+                    *moment = m;
+                    match kin[q] {
+                        Kinematics::Free => {
+                            *v += f * (dt / mass[q]); // eqs. (7)-(8)
+                            *x += *v * dt; // eq. (9)
+                        }
+                        Kinematics::Fixed => *v = V2::zeros(),
+                        Kinematics::Coupled => {}
                     }
-                    Kinematics::Fixed => *v = V2::zeros(),
-                    Kinematics::Coupled => {}
-                }
-                if !rot_fixed[q] && kin[q] != Kinematics::Coupled {
-                    *omega += m * dt / inertia[q]; // eqs. (10)-(11)
-                }
-            });
+                    if !rot_fixed[q] && kin[q] != Kinematics::Coupled {
+                        *omega += m * dt / inertia[q]; // eqs. (10)-(11)
+                    }
+                    anchor.get(q).is_some_and(|&a| verlet.moved_too_far(*x, a))
+                })
+                .reduce(|| false, |a, b| a || b);
         self.step += 1;
     }
 
