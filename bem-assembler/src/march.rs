@@ -292,3 +292,74 @@ mod tests {
         assert!(e[2] < 1e-3 && (order - 2.0).abs() < 0.2, "errors {e:?}, order {order}");
     }
 }
+
+#[cfg(test)]
+mod paper_path_tests {
+    use super::*;
+    use crate::cq::{Contour, Multistep};
+    use num_complex::Complex64 as C64;
+    use rustfft::FftPlanner;
+
+    /// Stacks of the CQ weights of a 2x2 matrix function given entry-wise.
+    fn stack(c: &Contour, f: &dyn Fn(C64) -> [[C64; 2]; 2]) -> Vec<f64> {
+        let samples: Vec<[[C64; 2]; 2]> = (0..c.samples_needed()).map(|l| f(c.frequency(l))).collect();
+        let mut data = vec![0.0; (c.steps + 1) * 4];
+        let mut planner = FftPlanner::new();
+        for i in 0..2 {
+            for j in 0..2 {
+                let v: Vec<C64> = samples.iter().map(|m| m[i][j]).collect();
+                for (k, w) in c.weights(&v, &mut planner, &mut Vec::new()).into_iter().enumerate() {
+                    data[k * 4 + i * 2 + j] = w;
+                }
+            }
+        }
+        data
+    }
+
+    #[test]
+    fn paper_path_equals_the_condensed_path_on_rational_operators() {
+        // G(s), H(s) rational and coupled; N = diag(2, 3); S = N G^-1 H. One DOF held.
+        let steps = 200;
+        let c = Contour::new(Multistep::Bdf2, 0.01, steps, 1e-14);
+        let g = |s: C64| {
+            [
+                [(s + 1.0).inv() + 1.0, C64::new(0.2, 0.0) / (s + 2.0)],
+                [C64::new(0.1, 0.0) / (s + 3.0), (s + 0.5).inv() + 2.0],
+            ]
+        };
+        let h = |s: C64| {
+            [[s / (s + 4.0) + 1.0, C64::new(0.3, 0.0)], [C64::new(-0.1, 0.0) * s / (s + 1.0), s + 2.0]]
+        };
+        let n_diag = [2.0, 3.0];
+        let s_fn = |s: C64| {
+            let (a, b) = (g(s), h(s));
+            let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+            let inv = [[a[1][1] / det, -a[0][1] / det], [-a[1][0] / det, a[0][0] / det]];
+            let mut out = [[C64::new(0.0, 0.0); 2]; 2];
+            for i in 0..2 {
+                for j in 0..2 {
+                    out[i][j] = n_diag[i] * (inv[i][0] * b[0][j] + inv[i][1] * b[1][j]);
+                }
+            }
+            out
+        };
+        let (gs, hs, ss) = (stack(&c, &g), stack(&c, &h), stack(&c, &s_fn));
+        fn view(d: &[f64]) -> StackView<'_> {
+            StackView { rows: 2, cols: 2, data: d }
+        }
+        let kinds = [Prescribed::Force, Prescribed::Displacement];
+        let load = |n: usize, v: &mut [f64]| {
+            let t = n as f64 * 0.01;
+            v[0] = (3.0 * t).sin() * t;
+            v[1] = 0.1 * t * t;
+        };
+        let fast = march(view(&ss), &kinds, steps, load).unwrap();
+        let (paper, _) =
+            march_paper(view(&gs), view(&hs), &[2.0, 0.0, 0.0, 3.0], &kinds, steps, load).unwrap();
+        let scale = fast.iter().flatten().fold(0.0f64, |a, &b| a.max(b.abs()));
+        let diff =
+            fast.iter().flatten().zip(paper.iter().flatten()).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
+        eprintln!("rational operators: paper vs condensed path {:.2e}", diff / scale);
+        assert!(diff < 1e-7 * scale, "{diff:e} of {scale:e}");
+    }
+}
