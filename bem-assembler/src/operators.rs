@@ -162,3 +162,71 @@ pub fn build(
         .collect();
     Ok(Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force })
 }
+
+/// Interface condensation (DESIGN §5, fast path): which boundary nodes are coupled to the DEM
+/// and which are held fixed; the others are traction-free and are eliminated.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Condensation {
+    /// Interface nodes, in the order of the condensed degrees of freedom.
+    pub interface: Vec<usize>,
+    /// Fixed nodes (displacement zero).
+    pub fixed: Vec<usize>,
+}
+
+/// Builds the condensed interface sequence S_c^(k) = CQ of S_II - S_IF S_FF^-1 S_FI and the
+/// probe transfer P_c^(k) = CQ of P_I - P_F S_FF^-1 S_FI (interface displacements -> internal
+/// points), per frequency, so that the runner steps interface-sized operators only.
+pub fn build_condensed(
+    mesh: &BoundaryMesh,
+    mat: &Elastic,
+    thickness: f64,
+    contour: &Contour,
+    points: &[P2],
+    cond: &Condensation,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Operators> {
+    let ts = TractionSpace::new(mesh);
+    let stat = static_operators(mesh, &ts, mat);
+    let n_real = traction_to_force(mesh, &ts, thickness);
+    let n_mat = Mat::<c64>::from_fn(n_real.nrows(), n_real.ncols(), |i, j| c64::new(n_real[(i, j)], 0.0));
+    let geo = Geometry { mesh, ts, stat, n_mat, points };
+    let dofs = |nodes: &[usize]| nodes.iter().flat_map(|&k| [2 * k, 2 * k + 1]).collect::<Vec<usize>>();
+    let idof = dofs(&cond.interface);
+    let mut held = vec![false; mesh.node_count()];
+    for &k in cond.interface.iter().chain(&cond.fixed) {
+        held[k] = true;
+    }
+    let fdof = dofs(&(0..mesh.node_count()).filter(|&k| !held[k]).collect::<Vec<_>>());
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let samples: Vec<(Mat<c64>, Mat<c64>)> = (0..contour.samples_needed())
+        .into_par_iter()
+        .map(|l| {
+            let smp = sample(&geo, mat, contour.frequency(l), Wanted { g_and_h: false })?;
+            let pick = |m: &Mat<c64>, rows: &[usize], cols: &[usize]| {
+                Mat::<c64>::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
+            };
+            let all_p: Vec<usize> = (0..smp.p.nrows()).collect();
+            let (s_ii, p_i) = (pick(&smp.s, &idof, &idof), pick(&smp.p, &all_p, &idof));
+            let out = if fdof.is_empty() {
+                (s_ii, p_i)
+            } else {
+                let lu = DenseLu::factor(pick(&smp.s, &fdof, &fdof).as_ref())?;
+                let x = lu.solve(pick(&smp.s, &fdof, &idof).as_ref()); // S_FF^-1 S_FI
+                (&s_ii - pick(&smp.s, &idof, &fdof) * &x, &p_i - pick(&smp.p, &all_p, &fdof) * &x)
+            };
+            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+            Ok(out)
+        })
+        .collect::<Result<_>>()?;
+    let stiffness = to_stack(contour, &samples.iter().map(|x| &x.0).collect::<Vec<_>>());
+    let probes = if points.is_empty() {
+        Stack { rows: 0, cols: idof.len(), data: vec![] }
+    } else {
+        to_stack(contour, &samples.iter().map(|x| &x.1).collect::<Vec<_>>())
+    };
+    let traction_to_force = (0..n_real.nrows())
+        .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
+        .map(|(i, j)| n_real[(i, j)])
+        .collect();
+    Ok(Operators { contour: *contour, stiffness, probes, g_and_h: None, traction_to_force })
+}

@@ -5,6 +5,7 @@
 
 pub mod analytic;
 pub mod bem_run;
+pub mod coupled;
 pub mod dem;
 pub mod error;
 pub mod output;

@@ -102,10 +102,7 @@ pub fn run_dem(case: &Case, opts: RunOptions) -> Result<RunResult> {
     let spec = case.packing_spec().ok_or_else(|| Error::case("packing", "a DEM run needs [packing]"))?;
     let packing = generate(&region, &spec)?;
     if packing.lining.iter().any(|n| n.on(INTERFACE)) {
-        return Err(Error::case(
-            "geometry",
-            "this case has a DEM-BEM interface: run it with --operators (coupled runs come with the coupling)",
-        ));
+        return crate::coupled::run_coupled(case);
     }
     let mut sys = build_system(case, &packing)?;
     let dt_cr = sys.critical_time_step();
@@ -238,7 +235,11 @@ fn frame(sys: &DemSystem) -> Frame {
 
 /// The exact solution at the probes, with the static displacement that normalises errors:
 /// the rod (x = 0 fixed, end force, step or pulse) at its section probes.
-fn analytic_probes(case: &Case, columns: &[String], times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)> {
+pub(crate) fn analytic_probes(
+    case: &Case,
+    columns: &[String],
+    times: &[f64],
+) -> Option<(Vec<Vec<f64>>, f64)> {
     let Geometry::Rod { length, height, .. } = case.geometry else { return None };
     if case.load.kind != LoadKind::Force || case.load.boundary != "end" || case.material.poisson != 0.0 {
         return None;
