@@ -79,6 +79,17 @@ struct Geometry<'a> {
     points: &'a [P2],
 }
 
+impl<'a> Geometry<'a> {
+    /// Traction space, static operators and N of `mesh`; N also as a real matrix.
+    fn new(mesh: &'a BoundaryMesh, mat: &Elastic, thickness: f64, points: &'a [P2]) -> (Self, Mat<f64>) {
+        let ts = TractionSpace::new(mesh);
+        let stat = static_operators(mesh, &ts, mat);
+        let n_real = traction_to_force(mesh, &ts, thickness);
+        let n_mat = Mat::<c64>::from_fn(n_real.nrows(), n_real.ncols(), |i, j| c64::new(n_real[(i, j)], 0.0));
+        (Self { mesh, ts, stat, n_mat, points }, n_real)
+    }
+}
+
 fn sample(geo: &Geometry<'_>, mat: &Elastic, s: C64, want: Wanted) -> Result<Sample> {
     let (mesh, ts, n_mat, points) = (geo.mesh, &geo.ts, &geo.n_mat, geo.points);
     let inf = assemble(mesh, ts, mat, s, &geo.stat)?;
@@ -129,11 +140,7 @@ pub fn build(
     want: Wanted,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Operators> {
-    let ts = TractionSpace::new(mesh);
-    let stat = static_operators(mesh, &ts, mat);
-    let n_real = traction_to_force(mesh, &ts, thickness);
-    let n_mat = Mat::<c64>::from_fn(n_real.nrows(), n_real.ncols(), |i, j| c64::new(n_real[(i, j)], 0.0));
-    let geo = Geometry { mesh, ts, stat, n_mat, points };
+    let (geo, n_real) = Geometry::new(mesh, mat, thickness, points);
     let done = std::sync::atomic::AtomicUsize::new(0);
     let samples: Vec<Sample> = (0..contour.samples_needed())
         .into_par_iter()
@@ -185,11 +192,7 @@ pub fn build_condensed(
     cond: &Condensation,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Operators> {
-    let ts = TractionSpace::new(mesh);
-    let stat = static_operators(mesh, &ts, mat);
-    let n_real = traction_to_force(mesh, &ts, thickness);
-    let n_mat = Mat::<c64>::from_fn(n_real.nrows(), n_real.ncols(), |i, j| c64::new(n_real[(i, j)], 0.0));
-    let geo = Geometry { mesh, ts, stat, n_mat, points };
+    let (geo, n_real) = Geometry::new(mesh, mat, thickness, points);
     let dofs = |nodes: &[usize]| nodes.iter().flat_map(|&k| [2 * k, 2 * k + 1]).collect::<Vec<usize>>();
     let idof = dofs(&cond.interface);
     let mut held = vec![false; mesh.node_count()];

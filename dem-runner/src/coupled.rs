@@ -8,7 +8,7 @@
 use crate::dem::V2;
 use crate::dem::setup::{INTERFACE, build_system};
 use crate::probe::{Probe, particle_probes};
-use crate::run::{RunResult, RunStats, errors_against};
+use crate::run::{RunResult, RunStats};
 use crate::{Error, Result};
 use bem_assembler::cq::{Contour, Multistep};
 use bem_assembler::kernels::Elastic;
@@ -142,13 +142,7 @@ pub fn run_coupled(case: &Case) -> Result<RunResult> {
         rows.push(sample(&sys));
     }
     let step_seconds = t1.elapsed().as_secs_f64();
-    let (analytic, errors) = match crate::run::analytic_probes(case, &columns, &times) {
-        Some((exact, scale)) => {
-            let errors = errors_against(&columns, &rows, &exact, scale);
-            (Some(exact), errors)
-        }
-        None => (None, vec![]),
-    };
+    let (analytic, errors) = crate::run::analytic_errors(case, &columns, &rows, &times);
     let n = sys.particles.len();
     let stats = RunStats {
         particles: n,

@@ -142,13 +142,7 @@ pub fn run_dem(case: &Case, opts: RunOptions) -> Result<RunResult> {
     }
     bar.finish_and_clear();
     let step_seconds = t1.elapsed().as_secs_f64();
-    let (analytic, errors) = match analytic_probes(case, &columns, &times) {
-        Some((exact, scale)) => {
-            let errors = errors_against(&columns, &rows, &exact, scale);
-            (Some(exact), errors)
-        }
-        None => (None, vec![]),
-    };
+    let (analytic, errors) = analytic_errors(case, &columns, &rows, &times);
     let bonds = sys.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2;
     let intact = sys.contacts.state.iter().filter(|s| s.alive && s.bonded).count();
     let stats = RunStats {
@@ -173,6 +167,23 @@ pub fn run_dem(case: &Case, opts: RunOptions) -> Result<RunResult> {
         radius: sys.particles.radius.clone(),
         stats,
     })
+}
+
+/// The analytic series of a particle run's probes and the errors against them, where the case
+/// has an analytic solution.
+pub(crate) fn analytic_errors(
+    case: &Case,
+    columns: &[String],
+    rows: &[Vec<f64>],
+    times: &[f64],
+) -> (Option<Vec<Vec<f64>>>, Vec<ProbeError>) {
+    match analytic_probes(case, columns, times) {
+        Some((exact, scale)) => {
+            let errors = errors_against(columns, rows, &exact, scale);
+            (Some(exact), errors)
+        }
+        None => (None, vec![]),
+    }
 }
 
 /// Errors of each probe column against the analytic rows, normalised by `scale`.
@@ -235,11 +246,7 @@ fn frame(sys: &DemSystem) -> Frame {
 
 /// The exact solution at the probes, with the static displacement that normalises errors:
 /// the rod (x = 0 fixed, end force, step or pulse) at its section probes.
-pub(crate) fn analytic_probes(
-    case: &Case,
-    columns: &[String],
-    times: &[f64],
-) -> Option<(Vec<Vec<f64>>, f64)> {
+fn analytic_probes(case: &Case, columns: &[String], times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)> {
     let Geometry::Rod { length, height, .. } = case.geometry else { return None };
     if case.load.kind != LoadKind::Force || case.load.boundary != "end" || case.material.poisson != 0.0 {
         return None;
