@@ -32,6 +32,69 @@ pub fn normalised_errors(numeric: &[f64], exact: &[f64], scale: f64) -> (f64, f6
     ((sq / n as f64).sqrt() / scale, max / scale)
 }
 
+use bemdem_model::case::{At, Case, Geometry, HistoryName, LoadKind, ProbeKind};
+
+/// The analytic solution of a case at its probes, one value per probe column, for the cavity (pressure on `inner`) and the rod (end force,
+/// nu = 0), step or pulse histories, with the static displacement that normalises errors
+/// (at r = a for the cavity, at the loaded end for the rod).
+pub fn case_solution(case: &Case, times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)> {
+    let m = &case.material;
+    let pulse = match case.load.history {
+        HistoryName::Step => None,
+        HistoryName::Pulse => Some(case.load.duration?),
+        HistoryName::Table => return None,
+    };
+    let with_pulse = |f: &dyn Fn(f64) -> f64, t: f64| match pulse {
+        Some(d) if t > d => f(t) - f(t - d),
+        _ => f(t),
+    };
+    match case.geometry {
+        Geometry::Cavity { inner_radius: a, .. } if case.load.kind == LoadKind::Pressure => {
+            let p0 = case.load.magnitude;
+            let mu = m.young / (2.0 * (1.0 + m.poisson));
+            let mut rows = vec![vec![]; times.len()];
+            for p in &case.probes {
+                match (p.kind, p.at, p.radius) {
+                    (ProbeKind::Ring, _, Some(r)) => {
+                        for (row, &t) in rows.iter_mut().zip(times) {
+                            row.push(with_pulse(
+                                &|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t),
+                                t,
+                            ));
+                        }
+                    }
+                    (ProbeKind::Point, Some(At::Point([x, y])), _) => {
+                        let r = x.hypot(y);
+                        for (row, &t) in rows.iter_mut().zip(times) {
+                            let ur = with_pulse(
+                                &|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t),
+                                t,
+                            );
+                            row.push(ur * x / r);
+                            row.push(ur * y / r);
+                        }
+                    }
+                    _ => return None,
+                }
+            }
+            Some((rows, (p0 * a / (2.0 * mu)).abs()))
+        }
+        Geometry::Rod { length, height, .. } if case.load.kind == LoadKind::Force && m.poisson == 0.0 => {
+            let k = case.load.magnitude / (m.young * height * case.model.thickness);
+            let c = (m.young / m.density).sqrt();
+            let mut rows = vec![vec![]; times.len()];
+            for p in &case.probes {
+                let (ProbeKind::Section, Some(At::X(x))) = (p.kind, p.at) else { return None };
+                for (row, &t) in rows.iter_mut().zip(times) {
+                    row.push(with_pulse(&|t| rod_step_displacement(x, t, length, c, k), t));
+                }
+            }
+            Some((rows, (k * length).abs()))
+        }
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

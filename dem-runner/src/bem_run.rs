@@ -2,7 +2,6 @@
 //! `bem_assembler::march` on the case's CQ operators, probes on boundary nodes (ring,
 //! section) and at internal points (eq. 35).
 
-use crate::analytic::{cavity_step_displacement, rod_step_displacement};
 use crate::run::{RunResult, RunStats, errors_against};
 use crate::{Error, Result};
 use bem_assembler::march::{Prescribed, StackView, internal_history, march};
@@ -11,7 +10,7 @@ use bem_assembler::operators::{Operators, Wanted, build};
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::OperatorFile;
 use bem_assembler::traction_space::TractionSpace;
-use bemdem_model::case::{At, Case, Geometry, HistoryName, LoadKind, ProbeKind};
+use bemdem_model::case::{At, Case, LoadKind, ProbeKind};
 use std::time::Instant;
 
 /// How a probe reads the BEM solution.
@@ -222,7 +221,7 @@ pub fn run_bem_with(
         .collect();
     let times: Vec<f64> = (0..=steps).map(|n| n as f64 * dt).collect();
     let step_seconds = t1.elapsed().as_secs_f64();
-    let (analytic, errors) = match analytic_bem(case, &times) {
+    let (analytic, errors) = match crate::analytic::case_solution(case, &times) {
         Some((exact, scale)) => {
             let errors = errors_against(&columns, &rows, &exact, scale);
             (Some(exact), errors)
@@ -242,65 +241,4 @@ pub fn run_bem_with(
         particle_steps_per_second: 0.0,
     };
     Ok(RunResult { columns, times, rows, analytic, errors, frames: vec![], radius: vec![], stats })
-}
-
-/// Analytic values per column for the cavity (pressure on `inner`) and the rod (end force,
-/// nu = 0), step or pulse histories, with the static displacement that normalises errors
-/// (at r = a for the cavity, at the loaded end for the rod).
-fn analytic_bem(case: &Case, times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)> {
-    let m = &case.material;
-    let pulse = match case.load.history {
-        HistoryName::Step => None,
-        HistoryName::Pulse => Some(case.load.duration?),
-        HistoryName::Table => return None,
-    };
-    let with_pulse = |f: &dyn Fn(f64) -> f64, t: f64| match pulse {
-        Some(d) if t > d => f(t) - f(t - d),
-        _ => f(t),
-    };
-    match case.geometry {
-        Geometry::Cavity { inner_radius: a, .. } if case.load.kind == LoadKind::Pressure => {
-            let p0 = case.load.magnitude;
-            let mu = m.young / (2.0 * (1.0 + m.poisson));
-            let mut rows = vec![vec![]; times.len()];
-            for p in &case.probes {
-                match (p.kind, p.at, p.radius) {
-                    (ProbeKind::Ring, _, Some(r)) => {
-                        for (row, &t) in rows.iter_mut().zip(times) {
-                            row.push(with_pulse(
-                                &|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t),
-                                t,
-                            ));
-                        }
-                    }
-                    (ProbeKind::Point, Some(At::Point([x, y])), _) => {
-                        let r = x.hypot(y);
-                        for (row, &t) in rows.iter_mut().zip(times) {
-                            let ur = with_pulse(
-                                &|t| cavity_step_displacement(m.young, m.poisson, m.density, a, r, p0, t),
-                                t,
-                            );
-                            row.push(ur * x / r);
-                            row.push(ur * y / r);
-                        }
-                    }
-                    _ => return None,
-                }
-            }
-            Some((rows, (p0 * a / (2.0 * mu)).abs()))
-        }
-        Geometry::Rod { length, height, .. } if case.load.kind == LoadKind::Force && m.poisson == 0.0 => {
-            let k = case.load.magnitude / (m.young * height * case.model.thickness);
-            let c = (m.young / m.density).sqrt();
-            let mut rows = vec![vec![]; times.len()];
-            for p in &case.probes {
-                let (ProbeKind::Section, Some(At::X(x))) = (p.kind, p.at) else { return None };
-                for (row, &t) in rows.iter_mut().zip(times) {
-                    row.push(with_pulse(&|t| rod_step_displacement(x, t, length, c, k), t));
-                }
-            }
-            Some((rows, (k * length).abs()))
-        }
-        _ => None,
-    }
 }

@@ -1,12 +1,12 @@
 //! A DEM-only run of a case: set up, step, record probes and frames, compare with the
 //! analytic solution where the case has one.
 
-use crate::analytic::{normalised_errors, rod_step_displacement};
+use crate::analytic::normalised_errors;
 use crate::dem::setup::{INTERFACE, build_system};
 use crate::dem::{DemSystem, V2};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
-use bemdem_model::case::{Case, Geometry, HistoryName, LoadKind};
+use bemdem_model::case::Case;
 use bemdem_model::packing::generate;
 use std::time::Instant;
 
@@ -177,7 +177,7 @@ pub(crate) fn analytic_errors(
     rows: &[Vec<f64>],
     times: &[f64],
 ) -> (Option<Vec<Vec<f64>>>, Vec<ProbeError>) {
-    match analytic_probes(case, columns, times) {
+    match crate::analytic::case_solution(case, times) {
         Some((exact, scale)) => {
             let errors = errors_against(columns, rows, &exact, scale);
             (Some(exact), errors)
@@ -242,41 +242,4 @@ fn frame(sys: &DemSystem) -> Frame {
         velocity: p.v.clone(),
         damage,
     }
-}
-
-/// The exact solution at the probes, with the static displacement that normalises errors:
-/// the rod (x = 0 fixed, end force, step or pulse) at its section probes.
-fn analytic_probes(case: &Case, columns: &[String], times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)> {
-    let Geometry::Rod { length, height, .. } = case.geometry else { return None };
-    if case.load.kind != LoadKind::Force || case.load.boundary != "end" || case.material.poisson != 0.0 {
-        return None;
-    }
-    let pulse = match case.load.history {
-        HistoryName::Step => None,
-        HistoryName::Pulse => Some(case.load.duration?),
-        HistoryName::Table => return None,
-    };
-    let xs: Vec<f64> = case
-        .probes
-        .iter()
-        .filter_map(|p| match (p.kind, p.at) {
-            (bemdem_model::case::ProbeKind::Section, Some(bemdem_model::case::At::X(x))) => Some(x),
-            _ => None,
-        })
-        .collect();
-    if xs.len() != columns.len() {
-        return None;
-    }
-    let ea = case.material.young * height * case.model.thickness;
-    let k = case.load.magnitude / ea;
-    let c = (case.material.young / case.material.density).sqrt();
-    let u = |x: f64, t: f64| {
-        let step = rod_step_displacement(x, t, length, c, k);
-        match pulse {
-            Some(d) if t > d => step - rod_step_displacement(x, t - d, length, c, k),
-            _ => step,
-        }
-    };
-    let exact = times.iter().map(|&t| xs.iter().map(|&x| u(x, t)).collect()).collect();
-    Some((exact, (k * length).abs()))
 }
