@@ -4,6 +4,7 @@
 use crate::cq::{Contour, Multistep};
 use crate::kernels::Elastic;
 use crate::mesh::{BoundaryMesh, P2};
+use crate::operators::{Operators, Wanted, build};
 use crate::{Error, Result};
 use bemdem_model::case::{At, Case, Geometry, ProbeKind};
 
@@ -91,6 +92,11 @@ impl BemProblem {
             }
         }
         Ok(Self { mesh, material, thickness: case.model.thickness, contour, points })
+    }
+
+    /// Assembles this problem's CQ operators (see [`crate::operators::build`]).
+    pub fn operators(&self, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Operators> {
+        build(&self.mesh, &self.material, self.thickness, &self.contour, &self.points, want, progress)
     }
 
     /// beta = c_p Δt / (smallest element length): CQ-BEM accuracy degrades for small beta

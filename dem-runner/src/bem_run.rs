@@ -6,7 +6,7 @@ use crate::run::{RunResult, RunStats, errors_against};
 use crate::{Error, Result};
 use bem_assembler::march::{Prescribed, StackView, internal_history, march};
 use bem_assembler::mesh::BoundaryMesh;
-use bem_assembler::operators::{Operators, Wanted, build};
+use bem_assembler::operators::{Operators, Wanted};
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::OperatorFile;
 use bem_assembler::traction_space::TractionSpace;
@@ -149,15 +149,7 @@ impl<'a> From<&'a OperatorFile> for OperatorViews<'a> {
 pub fn run_bem(case: &Case) -> Result<RunResult> {
     let t0 = Instant::now();
     let problem = BemProblem::from_case(case)?;
-    let ops = build(
-        &problem.mesh,
-        &problem.material,
-        problem.thickness,
-        &problem.contour,
-        &problem.points,
-        Wanted { g_and_h: false },
-        &|_| {},
-    )?;
+    let ops = problem.operators(Wanted { g_and_h: false }, &|_| {})?;
     run_bem_with(case, &problem, (&ops).into(), t0)
 }
 

@@ -1,7 +1,7 @@
 //! BEM-only runs against the analytic solutions (DESIGN §10), and the operator file round
 //! trip: build -> write -> map -> run gives the run of operators built in memory, bitwise.
 
-use bem_assembler::operators::{Wanted, build};
+use bem_assembler::operators::Wanted;
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::write;
 use bemdem_model::case::Case;
@@ -94,16 +94,7 @@ fn operators_from_the_file_give_the_in_memory_run_bitwise_and_a_mismatch_is_refu
     let path = dir.path().join("ops.h5");
     let c = case("cavity-bem.toml", &["geometry.element_length=0.2", "time.duration=0.05"]);
     let problem = BemProblem::from_case(&c).unwrap();
-    let ops = build(
-        &problem.mesh,
-        &problem.material,
-        problem.thickness,
-        &problem.contour,
-        &problem.points,
-        Wanted { g_and_h: true },
-        &|_| {},
-    )
-    .unwrap();
+    let ops = problem.operators(Wanted { g_and_h: true }, &|_| {}).unwrap();
     write(&path, &problem, &ops, &c.to_toml()).unwrap();
     assert!(!dir.path().join("ops.h5.tmp").exists());
     let from_file = run_bem_from_file(&c, &path).unwrap();
@@ -163,16 +154,7 @@ fn paper_path_with_g_and_h_agrees_with_the_condensed_stiffness_path() {
     ] {
         let c = case(file, &sets);
         let problem = BemProblem::from_case(&c).unwrap();
-        let ops = build(
-            &problem.mesh,
-            &problem.material,
-            problem.thickness,
-            &problem.contour,
-            &problem.points,
-            Wanted { g_and_h: true },
-            &|_| {},
-        )
-        .unwrap();
+        let ops = problem.operators(Wanted { g_and_h: true }, &|_| {}).unwrap();
         let kinds = dem_runner::bem_run::kinds(&problem.mesh);
         // A smooth-in-time load on the loaded boundary's nodes (any force vector will do).
         let steps = problem.contour.steps;

@@ -1,7 +1,7 @@
 //! `bem-assembler`: builds CQ-BEM operator stores from case files (DESIGN §7).
 
 use anyhow::{Context, Result, bail};
-use bem_assembler::operators::{Wanted, build};
+use bem_assembler::operators::Wanted;
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::{OperatorFile, write};
 use bemdem_model::case::Case;
@@ -84,15 +84,8 @@ fn run(cli: Cli) -> Result<()> {
                 indicatif::ProgressBar::hidden()
             };
             let t0 = Instant::now();
-            let ops = build(
-                &problem.mesh,
-                &problem.material,
-                problem.thickness,
-                c,
-                &problem.points,
-                Wanted { g_and_h: !no_g_h },
-                &|done| bar.set_position(done as u64),
-            )?;
+            let ops =
+                problem.operators(Wanted { g_and_h: !no_g_h }, &|done| bar.set_position(done as u64))?;
             bar.finish_and_clear();
             let secs = t0.elapsed().as_secs_f64();
             write(&output, &problem, &ops, &parsed.to_toml())?;

@@ -116,6 +116,8 @@ pub struct DemSystem {
     rebuild: bool,
     /// Some particle moved more than skin/2 since the Verlet build (found in the last step).
     stale: bool,
+    /// Some particles are coupled (fixed at construction: the interface does not change).
+    has_coupled: bool,
 }
 
 impl DemSystem {
@@ -145,7 +147,9 @@ impl DemSystem {
             adjacency,
             rebuild: true,
             stale: false,
+            has_coupled: false,
         };
+        sys.has_coupled = sys.particles.kinematics.contains(&Kinematics::Coupled);
         sys.refresh_neighbours();
         sys
     }
@@ -175,8 +179,7 @@ impl DemSystem {
     /// New frictional contacts where near pairs now touch; drops ended contacts.
     fn update_contacts(&mut self) {
         // Coupled particles move after `step` (the interface solve): check them all then.
-        let coupled = self.particles.kinematics.contains(&Kinematics::Coupled);
-        if self.rebuild || self.stale || (coupled && self.verlet.stale(&self.particles.x)) {
+        if self.rebuild || self.stale || (self.has_coupled && self.verlet.stale(&self.particles.x)) {
             self.contacts.compact_and_sort();
             self.refresh_neighbours();
             self.adjacency = Adjacency::build(self.particles.len(), &self.contacts.props);
