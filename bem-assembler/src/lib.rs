@@ -7,6 +7,8 @@
 
 pub mod assembly;
 pub mod cli;
+pub mod coupled_march;
+pub mod coupled_problem;
 pub mod cq;
 pub mod error;
 pub mod kernels;

@@ -61,11 +61,18 @@ fn gemv_rows(a: &[f64], cols: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
 }
 
 /// Steps per block of the history sums: each S^(j) is read once per block.
-const BLOCK: usize = 32;
+pub(crate) const BLOCK: usize = 32;
 
 /// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels n - j < n0, for n in
 /// [n0, n1): one matrix product per lag j (A^(j) read once).
-fn add_far(stack: StackView<'_>, past: &[Vec<f64>], n0: usize, n1: usize, sign: f64, far: &mut Mat<f64>) {
+pub(crate) fn add_far(
+    stack: StackView<'_>,
+    past: &[Vec<f64>],
+    n0: usize,
+    n1: usize,
+    sign: f64,
+    far: &mut Mat<f64>,
+) {
     let (rows, cols) = (stack.rows, stack.cols);
     for j in 1..n1 {
         let (lo, hi) = (n0.max(j), n1.min(n0 + j));
@@ -79,7 +86,7 @@ fn add_far(stack: StackView<'_>, past: &[Vec<f64>], n0: usize, n1: usize, sign: 
 }
 
 /// out += sign * sum_{k = n0}^{n-1} (A^(n-k) x^(k)) restricted to `rows`.
-fn add_near(
+pub(crate) fn add_near(
     stack: StackView<'_>,
     past: &[Vec<f64>],
     n0: usize,

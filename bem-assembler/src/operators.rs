@@ -129,6 +129,14 @@ fn to_stack(contour: &Contour, samples: &[&Mat<c64>]) -> Stack {
     Stack { rows, cols, data }
 }
 
+fn g_and_h_stacks(contour: &Contour, samples: &[Sample], want: Wanted) -> Option<(Stack, Stack)> {
+    want.g_and_h.then(|| {
+        let g: Vec<&Mat<c64>> = samples.iter().filter_map(|x| x.gh.as_ref().map(|gh| &gh.0)).collect();
+        let h: Vec<&Mat<c64>> = samples.iter().filter_map(|x| x.gh.as_ref().map(|gh| &gh.1)).collect();
+        (to_stack(contour, &g), to_stack(contour, &h))
+    })
+}
+
 /// Builds the operators of `mesh` for `contour`, with internal `points`; `progress` is called
 /// with the number of frequencies done.
 pub fn build(
@@ -156,13 +164,7 @@ pub fn build(
     } else {
         to_stack(contour, &samples.iter().map(|x| &x.p).collect::<Vec<_>>())
     };
-    let g_and_h = if want.g_and_h {
-        let g: Vec<&Mat<c64>> = samples.iter().filter_map(|x| x.gh.as_ref().map(|gh| &gh.0)).collect();
-        let h: Vec<&Mat<c64>> = samples.iter().filter_map(|x| x.gh.as_ref().map(|gh| &gh.1)).collect();
-        Some((to_stack(contour, &g), to_stack(contour, &h)))
-    } else {
-        None
-    };
+    let g_and_h = g_and_h_stacks(contour, &samples, want);
     let traction_to_force = (0..n_real.nrows())
         .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
         .map(|(i, j)| n_real[(i, j)])
@@ -182,7 +184,9 @@ pub struct Condensation {
 
 /// Builds the condensed interface sequence S_c^(k) = CQ of S_II - S_IF S_FF^-1 S_FI and the
 /// probe transfer P_c^(k) = CQ of P_I - P_F S_FF^-1 S_FI (interface displacements -> internal
-/// points), per frequency, so that the runner steps interface-sized operators only.
+/// points), per frequency, so that the runner steps interface-sized operators only. With
+/// `want.g_and_h` the uncondensed G^(k), H^(k) of the whole boundary come too (paper path).
+#[allow(clippy::too_many_arguments)]
 pub fn build_condensed(
     mesh: &BoundaryMesh,
     mat: &Elastic,
@@ -190,6 +194,7 @@ pub fn build_condensed(
     contour: &Contour,
     points: &[P2],
     cond: &Condensation,
+    want: Wanted,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Operators> {
     let (geo, n_real) = Geometry::new(mesh, mat, thickness, points);
@@ -201,16 +206,16 @@ pub fn build_condensed(
     }
     let fdof = dofs(&(0..mesh.node_count()).filter(|&k| !held[k]).collect::<Vec<_>>());
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let samples: Vec<(Mat<c64>, Mat<c64>)> = (0..contour.samples_needed())
+    let samples: Vec<Sample> = (0..contour.samples_needed())
         .into_par_iter()
         .map(|l| {
-            let smp = sample(&geo, mat, contour.frequency(l), Wanted { g_and_h: false })?;
+            let smp = sample(&geo, mat, contour.frequency(l), want)?;
             let pick = |m: &Mat<c64>, rows: &[usize], cols: &[usize]| {
                 Mat::<c64>::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
             };
             let all_p: Vec<usize> = (0..smp.p.nrows()).collect();
             let (s_ii, p_i) = (pick(&smp.s, &idof, &idof), pick(&smp.p, &all_p, &idof));
-            let out = if fdof.is_empty() {
+            let (s, p) = if fdof.is_empty() {
                 (s_ii, p_i)
             } else {
                 let lu = DenseLu::factor(pick(&smp.s, &fdof, &fdof).as_ref())?;
@@ -218,18 +223,19 @@ pub fn build_condensed(
                 (&s_ii - pick(&smp.s, &idof, &fdof) * &x, &p_i - pick(&smp.p, &all_p, &fdof) * &x)
             };
             progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
-            Ok(out)
+            Ok(Sample { s, p, gh: smp.gh })
         })
         .collect::<Result<_>>()?;
-    let stiffness = to_stack(contour, &samples.iter().map(|x| &x.0).collect::<Vec<_>>());
+    let stiffness = to_stack(contour, &samples.iter().map(|x| &x.s).collect::<Vec<_>>());
     let probes = if points.is_empty() {
         Stack { rows: 0, cols: idof.len(), data: vec![] }
     } else {
-        to_stack(contour, &samples.iter().map(|x| &x.1).collect::<Vec<_>>())
+        to_stack(contour, &samples.iter().map(|x| &x.p).collect::<Vec<_>>())
     };
+    let g_and_h = g_and_h_stacks(contour, &samples, want);
     let traction_to_force = (0..n_real.nrows())
         .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
         .map(|(i, j)| n_real[(i, j)])
         .collect();
-    Ok(Operators { contour: *contour, stiffness, probes, g_and_h: None, traction_to_force })
+    Ok(Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force })
 }

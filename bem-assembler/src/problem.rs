@@ -47,47 +47,12 @@ impl BemProblem {
                 return Err(invalid("geometry.kind", "polygon geometries are DEM-only"));
             }
         };
-        let method = Multistep::parse(&case.bem.cq)
-            .ok_or_else(|| invalid("bem.cq", format!("\"{}\" is not bdf1 or bdf2", case.bem.cq)))?;
-        if !(case.bem.cq_eps > 0.0 && case.bem.cq_eps < 1e-2) {
-            return Err(invalid("bem.cq_eps", format!("must be in (0, 0.01), got {}", case.bem.cq_eps)));
-        }
-        let steps = case.time.steps();
-        if let Some(l) = case.bem.cq_points
-            && l < steps + 1
-        {
-            return Err(invalid("bem.cq_points", format!("must be at least N + 1 = {}, got {l}", steps + 1)));
-        }
-        let contour = Contour::with_points(
-            method,
-            case.time.dt,
-            steps,
-            case.bem.cq_eps,
-            case.bem.cq_points.unwrap_or(steps + 1),
-        );
+        let contour = contour_of(case)?;
         let mut points = vec![];
         for (i, p) in case.probes.iter().enumerate() {
             if let (ProbeKind::Point, Some(At::Point([x, y]))) = (p.kind, p.at) {
                 let q = P2::new(x, y);
-                let near = (0..mesh.elements.len())
-                    .map(|e| distance_to_element(&mesh, e, q))
-                    .fold(f64::INFINITY, f64::min);
-                let min_len = (0..mesh.elements.len()).map(|e| mesh.length(e)).fold(f64::INFINITY, f64::min);
-                // Closer than half an element, eq. (35)'s integrals are nearly singular.
-                if near < 0.5 * min_len {
-                    return Err(invalid(
-                        &format!("probe[{i}].at"),
-                        format!(
-                            "({x}, {y}) lies on or next to the boundary; a point probe must be inside the BEM domain (use a ring or section probe on the boundary)"
-                        ),
-                    ));
-                }
-                if !inside(&mesh, q) {
-                    return Err(invalid(
-                        &format!("probe[{i}].at"),
-                        format!("({x}, {y}) is outside the BEM domain"),
-                    ));
-                }
+                point_probe_inside(&mesh, i, q)?;
                 points.push(q);
             }
         }
@@ -106,6 +71,49 @@ impl BemProblem {
             (0..self.mesh.elements.len()).map(|e| self.mesh.length(e)).fold(f64::INFINITY, f64::min);
         self.material.c_p() * self.contour.dt / min_len
     }
+}
+
+/// The CQ contour of a case: method, Δt, N, eps and L from `[bem]` and `[time]`.
+pub fn contour_of(case: &Case) -> Result<Contour> {
+    let method = Multistep::parse(&case.bem.cq)
+        .ok_or_else(|| invalid("bem.cq", format!("\"{}\" is not bdf1 or bdf2", case.bem.cq)))?;
+    if !(case.bem.cq_eps > 0.0 && case.bem.cq_eps < 1e-2) {
+        return Err(invalid("bem.cq_eps", format!("must be in (0, 0.01), got {}", case.bem.cq_eps)));
+    }
+    let steps = case.time.steps();
+    if let Some(l) = case.bem.cq_points
+        && l < steps + 1
+    {
+        return Err(invalid("bem.cq_points", format!("must be at least N + 1 = {}, got {l}", steps + 1)));
+    }
+    Ok(Contour::with_points(
+        method,
+        case.time.dt,
+        steps,
+        case.bem.cq_eps,
+        case.bem.cq_points.unwrap_or(steps + 1),
+    ))
+}
+
+/// Refuses point probe number `i` at `q` unless it lies inside the BEM domain of `mesh`, at
+/// least half an element from its boundary (closer, eq. (35)'s integrals are nearly singular).
+pub fn point_probe_inside(mesh: &BoundaryMesh, i: usize, q: P2) -> Result<()> {
+    let near =
+        (0..mesh.elements.len()).map(|e| distance_to_element(mesh, e, q)).fold(f64::INFINITY, f64::min);
+    let min_len = (0..mesh.elements.len()).map(|e| mesh.length(e)).fold(f64::INFINITY, f64::min);
+    let (x, y) = (q.x, q.y);
+    if near < 0.5 * min_len {
+        return Err(invalid(
+            &format!("probe[{i}].at"),
+            format!(
+                "({x}, {y}) lies on or next to the boundary; a point probe must be inside the BEM domain (use a ring or section probe on the boundary)"
+            ),
+        ));
+    }
+    if !inside(mesh, q) {
+        return Err(invalid(&format!("probe[{i}].at"), format!("({x}, {y}) is outside the BEM domain")));
+    }
+    Ok(())
 }
 
 fn distance_to_element(mesh: &BoundaryMesh, e: usize, q: P2) -> f64 {

@@ -231,6 +231,7 @@ pub fn run_bem_with(
         setup_seconds,
         step_seconds,
         particle_steps_per_second: 0.0,
+        coupled: None,
     };
     Ok(RunResult { columns, times, rows, analytic, errors, frames: vec![], radius: vec![], stats })
 }

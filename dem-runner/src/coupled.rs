@@ -1,160 +1,243 @@
-//! Coupled BEM-DEM runs (paper §3, DESIGN §5), fast path: the BEM region enters through its
-//! condensed interface sequence S_c^(k). One step n -> n+1: the DEM step gives f_D^(n) on the
-//! interface particles and advances the others; then
-//! (S_c^(0) + K_D) u^(n+1) = h_B + h_D (eq. 49), h_D = f_D^(n) + K_D (2 u^(n) - u^(n-1))
-//! (eq. 44), h_B = -sum_{k<=n} S_c^(n+1-k) u^(k), K_D = diag(m_p / Δt^2) (eq. 43).
-//! Operators are assembled in memory here; the operator store for coupled cases comes next.
+//! Coupled BEM-DEM runs (paper §3, DESIGN §5). One step n -> n+1: the DEM step gives
+//! f_D^(n) on the interface particles (contact plus external forces, left in
+//! `particles.force`) and advances all the others; then the BEM stepper of
+//! [`bem_assembler::coupled_march`] solves (S^(0) + K_D) u^(n+1) = h_B + h_D (eq. 49),
+//! h_D = f_D^(n) + K_D (2 u^(n) - u^(n-1)) (eq. 44), K_D = diag(m_p / Δt^2) (eq. 43), and the
+//! interface particles move to u^(n+1) with the velocity of eq. (5).
+//!
+//! The operators come from an operator file (memory-mapped, checked against the case) or
+//! are assembled in memory when no file is given.
 
-use crate::dem::V2;
-use crate::dem::setup::{INTERFACE, build_system};
+use crate::dem::setup::build_system;
+use crate::dem::{DemSystem, V2};
 use crate::probe::{Probe, particle_probes};
-use crate::run::{RunResult, RunStats};
+use crate::run::{CouplingPath, RunOptions, RunResult, RunStats, analytic_errors, frame, progress_bar};
 use crate::{Error, Result};
-use bem_assembler::cq::{Contour, Multistep};
-use bem_assembler::kernels::Elastic;
+use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, PaperCoupling};
+use bem_assembler::coupled_problem::{CoupledProblem, coupled_matrix};
 use bem_assembler::linalg::DenseLu;
-use bem_assembler::mesh::{BoundaryMesh, P2};
-use bem_assembler::operators::{Condensation, build_condensed};
-use bemdem_model::case::{Case, Geometry};
-use bemdem_model::packing::{Packing, generate};
-use faer::Mat;
+use bem_assembler::march::{StackView, internal_history};
+use bem_assembler::operators::{Operators, Wanted};
+use bem_assembler::store::operator_file::OperatorFile;
+use bemdem_model::case::Case;
+use bemdem_model::packing::Packing;
 use std::time::Instant;
 
-/// The BEM mesh of a coupled case, with the interface particles in the order of its
-/// interface nodes.
-fn bem_mesh(case: &Case, packing: &Packing) -> Result<(BoundaryMesh, Vec<usize>, Condensation)> {
-    let mut iface: Vec<usize> = packing.lining_on(INTERFACE).map(|n| n.particle).collect();
-    match case.geometry {
-        Geometry::Rod { length, height, dem_length: Some(d), element_length } => {
-            let x0 = length - d;
-            let h_el = element_length.unwrap_or(packing.radius[iface[0]] * 2.0);
-            iface.sort_by(|&a, &b| packing.centre[a].y.total_cmp(&packing.centre[b].y));
-            // Counter-clockwise: bottom (0,0)->(x0,0), interface up, top back, fixed down.
-            let mut pts = vec![];
-            let mut names = vec![];
-            let nb = ((x0 / h_el).round() as usize).max(1);
-            for j in 0..nb {
-                pts.push(P2::new(x0 * j as f64 / nb as f64, 0.0));
-                names.push("bottom".to_owned());
-            }
-            let first_iface = pts.len();
-            for &p in &iface[..iface.len() - 1] {
-                pts.push(packing.centre[p]);
-                names.push(INTERFACE.to_owned());
-            }
-            for j in 0..nb {
-                pts.push(P2::new(x0 * (1.0 - j as f64 / nb as f64), height));
-                names.push("top".to_owned());
-            }
-            let nl = ((height / h_el).round() as usize).max(1);
-            let first_fixed = pts.len(); // index of (0, h)
-            for j in 0..nl {
-                pts.push(P2::new(0.0, height * (1.0 - j as f64 / nl as f64)));
-                names.push("fixed".to_owned());
-            }
-            let mesh = BoundaryMesh::from_loops(vec![(pts, names)], false)?;
-            let mut interface: Vec<usize> = (first_iface..first_iface + iface.len() - 1).collect();
-            interface.push(first_iface + iface.len() - 1); // the corner (x0, h) starts the top edge
-            let fixed: Vec<usize> = (first_fixed..mesh.node_count()).chain(std::iter::once(0)).collect();
-            Ok((mesh, iface, Condensation { interface, fixed }))
+/// Where the BEM operators of a run live.
+enum Source {
+    Memory(Box<Operators>),
+    File(Box<OperatorFile>),
+}
+
+/// Borrowed views of the operators a coupled run steps.
+struct Views<'a> {
+    s: StackView<'a>,
+    p: StackView<'a>,
+    g_and_h: Option<(StackView<'a>, StackView<'a>)>,
+    n_mat: &'a [f64],
+}
+
+impl Source {
+    fn views(&self) -> Views<'_> {
+        match self {
+            Self::Memory(ops) => Views {
+                s: ops.stiffness.view(),
+                p: ops.probes.view(),
+                g_and_h: ops.g_and_h.as_ref().map(|(g, h)| (g.view(), h.view())),
+                n_mat: &ops.traction_to_force,
+            },
+            Self::File(f) => Views {
+                s: f.stiffness_view(),
+                p: f.probes_view(),
+                g_and_h: f.g_and_h_views(),
+                n_mat: &f.traction_to_force,
+            },
         }
-        Geometry::Cavity { .. } => {
-            // The exterior of the interface ring, clockwise: reverse the lining's order.
-            iface.reverse();
-            let pts: Vec<P2> = iface.iter().map(|&p| packing.centre[p]).collect();
-            let n = pts.len();
-            let mesh = BoundaryMesh::from_loops(vec![(pts, vec![INTERFACE.to_owned(); n])], true)?;
-            Ok((mesh, iface, Condensation { interface: (0..n).collect(), fixed: vec![] }))
-        }
-        _ => Err(Error::case(
-            "geometry",
-            "coupled runs need a rod with dem_length < length or a cavity with outer_radius",
-        )),
     }
 }
 
-/// Runs a coupled case with operators assembled in memory.
-pub fn run_coupled(case: &Case) -> Result<RunResult> {
-    let t0 = Instant::now();
-    let region = case.region()?.ok_or_else(|| Error::case("geometry", "no DEM region"))?;
-    let spec = case.packing_spec().ok_or_else(|| Error::case("packing", "a coupled run needs [packing]"))?;
-    let packing = generate(&region, &spec)?;
-    let mut sys = build_system(case, &packing)?;
+/// Timings of a coupled run, s.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct CoupledTimings {
+    /// Reading or assembling the operators (and refactorising K when needed).
+    pub operators: f64,
+    /// DEM steps (contacts, leapfrog) of all particles.
+    pub dem: f64,
+    /// BEM history sums and the eq. (49) solves.
+    pub bem: f64,
+}
+
+/// Opens the operator file of a coupled case, or assembles the operators, and returns them
+/// with the factors of K for the case's interface masses.
+fn operators(cp: &CoupledProblem, opts: &RunOptions) -> Result<(Source, DenseLu<f64>)> {
+    let dt = cp.bem.contour.dt;
+    match &opts.operators {
+        Some(path) => {
+            let file = OperatorFile::open(path)?;
+            file.check_matches_coupled(cp)?;
+            let stored = file.coupling.as_ref().expect("checked: a coupled file");
+            let worst = stored
+                .masses
+                .iter()
+                .zip(&cp.masses)
+                .map(|(a, b)| (a - b).abs() / a.abs().max(b.abs()))
+                .fold(0.0, f64::max);
+            let k = if worst == 0.0 {
+                stored.k_lu.clone()
+            } else {
+                eprintln!(
+                    "notice: the interface masses differ from those of {} (largest relative difference {worst:.2e}): refactorising K = S^(0) + K_D",
+                    path.display()
+                );
+                coupled_matrix(file.stiffness_view().matrix(0), &cp.masses, dt)?
+            };
+            if opts.coupling == CouplingPath::Paper && file.g_and_h.is_none() {
+                return Err(Error::case(
+                    "--coupling paper",
+                    format!("{} has no G, H stacks (it was built with --no-g-h)", path.display()),
+                ));
+            }
+            Ok((Source::File(Box::new(file)), k))
+        }
+        None => {
+            let want = Wanted { g_and_h: opts.coupling == CouplingPath::Paper };
+            let ops = cp.operators(want, &|_| {})?;
+            let k = coupled_matrix(ops.stiffness.view().matrix(0), &cp.masses, dt)?;
+            Ok((Source::Memory(Box::new(ops)), k))
+        }
+    }
+}
+
+/// A probe of a coupled run: over particles, or at an internal point of the BEM region.
+enum CoupledProbe {
+    Particles(Probe),
+    Bem { name: String, point: usize },
+}
+
+/// Runs a coupled case on its packing.
+pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instant) -> Result<RunResult> {
+    let cp = CoupledProblem::from_case(case, packing)?;
+    let mut sys = build_system(case, packing)?;
     let dt_cr = sys.critical_time_step();
-    let (mesh, iface, cond) = bem_mesh(case, &packing)?;
-    let m = &case.material;
-    let mat = Elastic::from_young(m.young, m.poisson, m.density);
-    let method = Multistep::parse(&case.bem.cq).ok_or_else(|| Error::case("bem.cq", "not bdf1 or bdf2"))?;
-    let steps = case.time.steps();
     let dt = case.time.dt;
-    let contour = Contour::new(method, dt, steps, case.bem.cq_eps);
-    let ops = build_condensed(&mesh, &mat, case.model.thickness, &contour, &[], &cond, &|_| {})?;
-    let sc = ops.stiffness.view();
-    let mi = 2 * iface.len();
-    // K = S_c^(0) + K_D, factorised once (eq. 49).
-    let kd: Vec<f64> = iface.iter().flat_map(|&p| [sys.particles.mass[p] / (dt * dt); 2]).collect();
-    let k = Mat::<f64>::from_fn(mi, mi, |i, j| sc.matrix(0)[i * mi + j] + if i == j { kd[i] } else { 0.0 });
-    let lu = DenseLu::factor(k.as_ref())?;
-    let probes = particle_probes(case, &sys.particles)?;
-    let columns: Vec<String> = probes.iter().flat_map(Probe::columns).collect();
+    if dt > dt_cr && !opts.allow_unstable {
+        return Err(Error::Unstable { dt, dt_cr, ratio: dt / dt_cr });
+    }
+    debug_assert!(cp.particles.iter().zip(&cp.masses).all(|(&p, &m)| sys.particles.mass[p] == m));
+    let mut probes = vec![];
+    let dem_probes = particle_probes(case, &sys.particles, &cp.point_probes)?;
+    let mut dem_probes = dem_probes.into_iter();
+    for (i, p) in case.probes.iter().enumerate() {
+        match cp.point_probes.iter().position(|&k| k == i) {
+            Some(point) => probes.push(CoupledProbe::Bem { name: p.name.clone(), point }),
+            None => probes.push(CoupledProbe::Particles(dem_probes.next().expect("one per DEM probe"))),
+        }
+    }
+    let columns: Vec<String> = probes
+        .iter()
+        .flat_map(|p| match p {
+            CoupledProbe::Particles(p) => p.columns(),
+            CoupledProbe::Bem { name, .. } => vec![format!("{name}.ux"), format!("{name}.uy")],
+        })
+        .collect();
+    let t_ops = Instant::now();
+    let (source, k) = operators(&cp, opts)?;
+    let views = source.views();
+    let mut timings = CoupledTimings { operators: t_ops.elapsed().as_secs_f64(), ..Default::default() };
+    let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
+        (CouplingPath::Fast, _) => Box::new(FastCoupling::new(views.s, k)?),
+        (CouplingPath::Paper, Some((g, h))) => {
+            Box::new(PaperCoupling::new(g, h, views.n_mat, &cp.condensation, &cp.masses, dt)?)
+        }
+        (CouplingPath::Paper, None) => unreachable!("checked when the operators were loaded"),
+    };
+    let steps = case.time.steps();
+    let frame_every =
+        if case.output.frames == 0 { usize::MAX } else { steps.div_ceil(case.output.frames).max(1) };
     let setup_seconds = t0.elapsed().as_secs_f64();
-    let t1 = Instant::now();
-    let mut u: Vec<Vec<f64>> = vec![vec![0.0; mi]];
-    let (mut times, mut rows) = (vec![0.0], vec![]);
-    let sample = |sys: &crate::dem::DemSystem| {
+    let iface = &cp.particles;
+    let kd: Vec<f64> = cp.masses.iter().flat_map(|&m| [m / (dt * dt); 2]).collect();
+    let sample = |sys: &DemSystem, rows: &mut Vec<Vec<f64>>| {
         let mut row = vec![];
         for p in &probes {
-            p.sample(&sys.particles, &mut row);
+            match p {
+                CoupledProbe::Particles(p) => p.sample(&sys.particles, &mut row),
+                CoupledProbe::Bem { .. } => row.extend([0.0, 0.0]), // filled in after the run
+            }
         }
-        row
+        rows.push(row);
     };
-    rows.push(sample(&sys));
+    let (mut times, mut rows, mut frames) = (vec![0.0], vec![], vec![frame(&sys)]);
+    sample(&sys, &mut rows);
+    let bar = progress_bar(steps, opts.progress);
+    let mut u_prev = vec![0.0; kd.len()];
     for n in 0..steps {
-        sys.step(); // f_D^(n) of the interface particles is in particles.force
-        let un = &u[n];
-        let uprev = if n == 0 { vec![0.0; mi] } else { u[n - 1].clone() };
-        let mut rhs = vec![0.0; mi];
+        let t_dem = Instant::now();
+        sys.step();
+        timings.dem += t_dem.elapsed().as_secs_f64();
+        let t_bem = Instant::now();
+        let un = stepper.interface_levels()[n].clone();
+        let mut h_d = vec![0.0; kd.len()];
         for (a, &p) in iface.iter().enumerate() {
             let f = sys.particles.force[p];
-            for c in 0..2 {
-                let i = 2 * a + c;
-                rhs[i] = [f.x, f.y][c] + kd[i] * (2.0 * un[i] - uprev[i]);
-            }
+            h_d[2 * a] = f.x + kd[2 * a] * (2.0 * un[2 * a] - u_prev[2 * a]);
+            h_d[2 * a + 1] = f.y + kd[2 * a + 1] * (2.0 * un[2 * a + 1] - u_prev[2 * a + 1]);
         }
-        // h_B = -sum_{k=0}^{n} S_c^(n+1-k) u^(k).
-        for (kk, uk) in u.iter().enumerate() {
-            let s = sc.matrix(n + 1 - kk);
-            for i in 0..mi {
-                rhs[i] -= s[i * mi..(i + 1) * mi].iter().zip(uk).map(|(a, b)| a * b).sum::<f64>();
-            }
-        }
-        let mut x = Mat::<f64>::from_fn(mi, 1, |i, _| rhs[i]);
-        lu.solve_in_place(x.as_mut());
-        let next: Vec<f64> = (0..mi).map(|i| x[(i, 0)]).collect();
+        let next = stepper.step(&h_d);
+        timings.bem += t_bem.elapsed().as_secs_f64();
         for (a, &p) in iface.iter().enumerate() {
             let du = V2::new(next[2 * a], next[2 * a + 1]);
             let old = sys.particles.displacement(p);
             sys.particles.x[p] = sys.particles.x0[p] + du;
             sys.particles.v[p] = (du - old) / dt;
         }
-        u.push(next);
+        u_prev = un;
         times.push(sys.time());
-        rows.push(sample(&sys));
+        sample(&sys, &mut rows);
+        if (n + 1) % frame_every == 0 || n + 1 == steps {
+            frames.push(frame(&sys));
+        }
+        if n % 16 == 0 {
+            bar.set_position(n as u64);
+        }
     }
-    let step_seconds = t1.elapsed().as_secs_f64();
-    let (analytic, errors) = crate::run::analytic_errors(case, &columns, &rows, &times);
+    bar.finish_and_clear();
+    // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).
+    if !cp.point_probes.is_empty() {
+        let t_bem = Instant::now();
+        let u_int = internal_history(views.p, stepper.interface_levels());
+        let mut col = 0;
+        for p in &probes {
+            match p {
+                CoupledProbe::Particles(p) => col += p.columns().len(),
+                CoupledProbe::Bem { point, .. } => {
+                    for (row, ui) in rows.iter_mut().zip(&u_int) {
+                        row[col] = ui[2 * point];
+                        row[col + 1] = ui[2 * point + 1];
+                    }
+                    col += 2;
+                }
+            }
+        }
+        timings.bem += t_bem.elapsed().as_secs_f64();
+    }
+    let step_seconds = timings.dem + timings.bem;
+    let (analytic, errors) = analytic_errors(case, &columns, &rows, &times);
     let n = sys.particles.len();
+    let bonds = sys.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2;
+    let intact = sys.contacts.state.iter().filter(|s| s.alive && s.bonded).count();
     let stats = RunStats {
         particles: n,
-        bonds: sys.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2,
-        broken_bonds: 0,
+        bonds,
+        broken_bonds: bonds - intact,
         steps,
         dt,
         dt_critical: dt_cr,
         dt_ratio: dt / dt_cr,
         setup_seconds,
         step_seconds,
-        particle_steps_per_second: (n * steps) as f64 / step_seconds.max(1e-12),
+        particle_steps_per_second: (n * steps) as f64 / timings.dem.max(1e-12),
+        coupled: Some(timings),
     };
     Ok(RunResult {
         columns,
@@ -162,7 +245,7 @@ pub fn run_coupled(case: &Case) -> Result<RunResult> {
         rows,
         analytic,
         errors,
-        frames: vec![],
+        frames,
         radius: sys.particles.radius.clone(),
         stats,
     })

@@ -5,10 +5,13 @@
 
 pub mod analytic;
 pub mod bem_run;
+pub mod calibrate;
 pub mod coupled;
 pub mod dem;
+pub mod demo;
 pub mod error;
 pub mod output;
+pub mod plot;
 pub mod probe;
 pub mod run;
 #[cfg(feature = "server")]

@@ -1,10 +1,12 @@
 //! `dem-runner`: runs DEM, BEM-only and coupled cases against cached operators (DESIGN §7).
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use bemdem_model::case::Case;
 use clap::{Parser, Subcommand};
+use dem_runner::calibrate::{Calibration, calibrate};
+use dem_runner::demo::{Example, run_demo};
 use dem_runner::output::write_outputs;
-use dem_runner::run::{RunOptions, run_dem};
+use dem_runner::run::{CouplingPath, RunOptions, run_dem};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -32,6 +34,9 @@ enum Command {
         /// Run even when Δt exceeds the critical time step of eq. (13).
         #[arg(long)]
         allow_unstable: bool,
+        /// Coupled algorithm: fast (condensed S^(k)) or paper (G^(k), H^(k), eqs. 36-39).
+        #[arg(long, value_enum, default_value = "fast")]
+        coupling: CouplingPath,
     },
     /// Benchmark the DEM on a bonded square lattice: prints particle-steps per second and the
     /// peak resident memory of this process (run one size per process for a clean peak).
@@ -46,14 +51,50 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         threads: usize,
     },
-    /// Run one of the paper's examples end to end.
+    /// Find the value of one parameter (e.g. contact.f_e) in LO..HI that minimises the RMS
+    /// error of a probe against the case's analytic solution (golden-section search); the
+    /// value is printed last.
+    Calibrate {
+        /// The case file (TOML).
+        case: PathBuf,
+        /// Operator file of the case (assembled in memory when absent).
+        #[arg(long)]
+        operators: Option<PathBuf>,
+        /// Dotted key of the parameter.
+        #[arg(long, default_value = "contact.f_e")]
+        param: String,
+        /// Bracket LO,HI.
+        #[arg(long, value_name = "LO,HI", value_parser = parse_range)]
+        range: (f64, f64),
+        /// Probe whose error is minimised.
+        #[arg(long)]
+        probe: String,
+        /// Relative width of the final bracket.
+        #[arg(long, default_value_t = 1e-3)]
+        tolerance: f64,
+        /// Override a case key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+    },
+    /// Run one of the paper's examples end to end: assemble (or reuse) the operators, run,
+    /// write the outputs and plots/*.png.
     Demo {
-        /// Which example: cavity, rod or fracture.
-        example: String,
-        /// Output directory.
+        /// Which example.
+        #[arg(value_enum)]
+        example: Example,
+        /// Output directory (default out/demo-EXAMPLE).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Operator cache directory.
+        #[arg(long, default_value = "out/operator-cache")]
+        cache: PathBuf,
     },
+}
+
+fn parse_range(s: &str) -> std::result::Result<(f64, f64), String> {
+    let (a, b) = s.split_once(',').ok_or_else(|| format!("expected LO,HI, got \"{s}\""))?;
+    let num = |x: &str| x.trim().parse::<f64>().map_err(|_| format!("\"{x}\" is not a number"));
+    Ok((num(a)?, num(b)?))
 }
 
 fn main() -> std::process::ExitCode {
@@ -66,15 +107,14 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Run { case, out, operators, set, allow_unstable } => {
+        Command::Run { case, out, operators, set, allow_unstable, coupling } => {
             let parsed = Case::load(&case, &set)?;
             if let Some(note) = parsed.time.rounding_note() {
                 eprintln!("notice: {note}");
             }
             let result = match (parsed.has_dem(), &operators) {
-                (true, None) => run_dem(&parsed, RunOptions { allow_unstable, progress: true }),
-                (true, Some(_)) => {
-                    bail!("{}: coupled BEM-DEM runs are not implemented yet (issue 5)", case.display())
+                (true, _) => {
+                    run_dem(&parsed, &RunOptions { allow_unstable, progress: true, operators, coupling })
                 }
                 (false, Some(ops)) => dem_runner::bem_run::run_bem_from_file(&parsed, ops),
                 (false, None) => dem_runner::bem_run::run_bem(&parsed),
@@ -114,8 +154,60 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::BenchDem { particles, steps, threads } => bench_dem(particles, steps, threads),
-        Command::Demo { example, .. } => {
-            bail!("demo {example}: not implemented yet; the coupled examples land with issue 5")
+        Command::Calibrate { case, operators, param, range, probe, tolerance, set } => {
+            // Each evaluation is assembled in memory without a file: say what it costs.
+            if operators.is_none() {
+                eprintln!("notice: no --operators: the BEM operators are assembled for every evaluation");
+            }
+            let c =
+                Calibration { case: &case, overrides: &set, param: &param, range, probe: &probe, tolerance };
+            let opts = RunOptions { operators, ..Default::default() };
+            let evals = calibrate(&c, &opts, &mut |e| {
+                eprintln!(
+                    "{param} = {:.6}: {probe} RMS {:.3} %, max {:.3} %",
+                    e.value,
+                    100.0 * e.rms,
+                    100.0 * e.max
+                )
+            })
+            .with_context(|| format!("calibrating {}", case.display()))?;
+            let best = evals.iter().min_by(|a, b| a.rms.total_cmp(&b.rms)).expect("at least two evaluations");
+            eprintln!(
+                "best after {} runs: {param} = {:.6} ({probe} RMS {:.3} %, max {:.3} %)",
+                evals.len(),
+                best.value,
+                100.0 * best.rms,
+                100.0 * best.max
+            );
+            println!("{}", best.value);
+            Ok(())
+        }
+        Command::Demo { example, out, cache } => {
+            let name = format!("{example:?}").to_lowercase();
+            let out = out.unwrap_or_else(|| PathBuf::from(format!("out/demo-{name}")));
+            let r = run_demo(example, &out, &cache).with_context(|| format!("demo {name}"))?;
+            let s = &r.stats;
+            if let Some(t) = &s.coupled {
+                eprintln!(
+                    "{} particles, {} steps: DEM {:.2} s, BEM history and solve {:.2} s; {} of {} bonds broken",
+                    s.particles, s.steps, t.dem, t.bem, s.broken_bonds, s.bonds
+                );
+            }
+            if example == Example::Fracture {
+                eprintln!("(summary.json compares with the elastic solution, which fracture leaves)");
+            } else {
+                for e in &r.errors {
+                    eprintln!(
+                        "{}: RMS {:.3} %, max {:.3} % of the static displacement",
+                        e.column,
+                        100.0 * e.rms,
+                        100.0 * e.max
+                    );
+                }
+            }
+            eprintln!("plots in {}", out.join("plots").display());
+            println!("{}", out.display());
+            Ok(())
         }
     }
 }

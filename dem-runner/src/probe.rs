@@ -64,11 +64,13 @@ impl Probe {
     }
 }
 
-/// The case's probes, resolved against the particles at t = 0.
-pub fn particle_probes(case: &Case, p: &Particles) -> Result<Vec<Probe>> {
+/// The case's probes, resolved against the particles at t = 0, except those numbered in
+/// `elsewhere` (read by the BEM).
+pub fn particle_probes(case: &Case, p: &Particles, elsewhere: &[usize]) -> Result<Vec<Probe>> {
     case.probes
         .iter()
         .enumerate()
+        .filter(|(i, _)| !elsewhere.contains(i))
         .map(|(i, spec)| {
             let select = match (spec.kind, spec.at, spec.radius) {
                 (ProbeKind::Section, Some(At::X(x)), _) => {

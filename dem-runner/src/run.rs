@@ -7,16 +7,30 @@ use crate::dem::{DemSystem, V2};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
 use bemdem_model::case::Case;
-use bemdem_model::packing::generate;
+use bemdem_model::packing::{Packing, generate};
 use std::time::Instant;
 
+/// Which of the two equivalent coupled algorithms of DESIGN §5 steps the BEM region.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum CouplingPath {
+    /// Interface-condensed S^(k) (default).
+    #[default]
+    Fast,
+    /// The paper's G^(k), H^(k) of the whole boundary (eqs. 34, 36-39).
+    Paper,
+}
+
 /// Options of a run that are not part of the case.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Default)]
 pub struct RunOptions {
     /// Run even when Δt exceeds the critical step.
     pub allow_unstable: bool,
     /// Show a progress bar (on a terminal).
     pub progress: bool,
+    /// Operator file of a coupled case (assembled in memory when absent).
+    pub operators: Option<std::path::PathBuf>,
+    /// Coupled algorithm.
+    pub coupling: CouplingPath,
 }
 
 /// A snapshot of the particles for ParaView.
@@ -93,24 +107,39 @@ pub struct RunStats {
     pub step_seconds: f64,
     /// Particle-steps per second of the stepping.
     pub particle_steps_per_second: f64,
+    /// Split of a coupled run's time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coupled: Option<crate::coupled::CoupledTimings>,
 }
 
 /// Runs a DEM-only case.
-pub fn run_dem(case: &Case, opts: RunOptions) -> Result<RunResult> {
+pub fn run_dem(case: &Case, opts: &RunOptions) -> Result<RunResult> {
     let t0 = Instant::now();
+    let packing = packing_of(case)?;
+    run_on_packing(case, &packing, opts, t0)
+}
+
+/// The packing of a case's DEM region.
+pub fn packing_of(case: &Case) -> Result<Packing> {
     let region = case.region()?.ok_or_else(|| Error::case("geometry", "a DEM run needs a DEM region"))?;
     let spec = case.packing_spec().ok_or_else(|| Error::case("packing", "a DEM run needs [packing]"))?;
-    let packing = generate(&region, &spec)?;
+    Ok(generate(&region, &spec)?)
+}
+
+/// Runs a case with a DEM region on `packing` (which must be the case's own, or one with the
+/// same geometry and packing keys); coupled when the packing has interface particles.
+/// `t0` is when the set-up began (for the timings).
+pub fn run_on_packing(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instant) -> Result<RunResult> {
     if packing.lining.iter().any(|n| n.on(INTERFACE)) {
-        return crate::coupled::run_coupled(case);
+        return crate::coupled::run_coupled(case, packing, opts, t0);
     }
-    let mut sys = build_system(case, &packing)?;
+    let mut sys = build_system(case, packing)?;
     let dt_cr = sys.critical_time_step();
     let ratio = case.time.dt / dt_cr;
     if ratio > 1.0 && !opts.allow_unstable {
         return Err(Error::Unstable { dt: case.time.dt, dt_cr, ratio });
     }
-    let probes = particle_probes(case, &sys.particles)?;
+    let probes = particle_probes(case, &sys.particles, &[])?;
     let columns: Vec<String> = probes.iter().flat_map(Probe::columns).collect();
     let steps = case.time.steps();
     let frame_every =
@@ -156,6 +185,7 @@ pub fn run_dem(case: &Case, opts: RunOptions) -> Result<RunResult> {
         setup_seconds,
         step_seconds,
         particle_steps_per_second: (sys.particles.len() * steps) as f64 / step_seconds.max(1e-12),
+        coupled: None,
     };
     Ok(RunResult {
         columns,
@@ -205,7 +235,7 @@ pub fn errors_against(
         .collect()
 }
 
-fn progress_bar(steps: usize, show: bool) -> indicatif::ProgressBar {
+pub(crate) fn progress_bar(steps: usize, show: bool) -> indicatif::ProgressBar {
     use std::io::IsTerminal;
     if !show || !std::io::stderr().is_terminal() {
         return indicatif::ProgressBar::hidden();
@@ -219,7 +249,7 @@ fn progress_bar(steps: usize, show: bool) -> indicatif::ProgressBar {
     bar
 }
 
-fn frame(sys: &DemSystem) -> Frame {
+pub(crate) fn frame(sys: &DemSystem) -> Frame {
     let p = &sys.particles;
     let mut intact = vec![0u32; p.len()];
     for (c, s) in sys.contacts.props.iter().zip(&sys.contacts.state) {

@@ -66,3 +66,39 @@ fn bad_case_values_fail_with_file_and_key_and_no_panic() {
         assert!(!out.path().join("probes.csv").exists());
     }
 }
+
+#[test]
+fn calibrate_recovers_the_exact_f_e_of_a_regular_lattice() {
+    // A regular square lattice is the continuum (E = kn / t_h) at f_e = 2 / D = 80 1/m: the
+    // golden-section search against the exact rod solution must land next to it. 1 ms.
+    let out = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+        .args(["calibrate", rod_case().to_str().unwrap(), "--range", "40,160", "--probe", "tip"])
+        .args(["--tolerance", "1e-3", "--set", "time.duration=1e-3"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let best: f64 = stdout.lines().last().unwrap().trim().parse().unwrap();
+    eprintln!("{stderr}");
+    assert!((best / 80.0 - 1.0).abs() < 0.02, "calibrated f_e = {best}");
+    // A probe that does not exist is named.
+    let out = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+        .args(["calibrate", rod_case().to_str().unwrap(), "--range", "40,160", "--probe", "nope"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("nope") && stderr.contains("tip"), "{stderr}");
+}
+
+#[test]
+fn demo_plots_are_written_as_png() {
+    use dem_runner::demo::{Example, write_plots};
+    use dem_runner::run::{RunOptions, run_dem};
+    let case = bemdem_model::case::Case::load(&rod_case(), &["time.duration=2e-4".to_string()]).unwrap();
+    let r = run_dem(&case, &RunOptions::default()).unwrap();
+    let out = tempfile::tempdir().unwrap();
+    write_plots(out.path(), &case, &r, Example::Rod).unwrap();
+    let bytes = std::fs::read(out.path().join("plots/probes.png")).unwrap();
+    assert_eq!(&bytes[1..4], b"PNG");
+}

@@ -150,9 +150,24 @@ pub struct PackingSection {
     /// Seed of the irregular fill. Default 1.
     #[serde(default = "default_seed")]
     pub seed: u64,
-    /// Target solid fraction of the irregular fill. Default 0.84.
+    /// Target solid fraction of the "relax" fill. Default 0.84.
     #[serde(default = "default_solid_fraction")]
     pub solid_fraction: f64,
+    /// How an irregular pack is filled: "relax" (random disks relaxed towards `solid_fraction`,
+    /// default) or "front" (advancing front from the lining).
+    #[serde(default)]
+    pub fill: FillName,
+}
+
+/// Irregular fill methods as written in case files.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FillName {
+    /// Advancing front.
+    Front,
+    /// Random fill relaxed towards a solid fraction.
+    #[default]
+    Relax,
 }
 
 fn default_spread() -> f64 {
@@ -256,13 +271,15 @@ pub struct ContactSection {
     #[serde(default)]
     pub stiffness_scaling: StiffnessScaling,
     /// Bonds are made at t = 0 between particles whose gap is below this fraction of the
-    /// smaller radius. Default 0.05.
+    /// smaller radius. Default 0.4, about YADE's interaction radius factor 1.2 for cohesive
+    /// samples: with 0.05 an irregular annulus keeps 3.2-3.7 bonds per particle and behaves
+    /// 2.4 times too soft; a square lattice bonds the same either way (diagonal gap 0.83 r).
     #[serde(default = "default_bond_gap")]
     pub bond_gap: f64,
 }
 
 fn default_bond_gap() -> f64 {
-    0.05
+    0.4
 }
 
 /// `[time]`.
@@ -612,6 +629,10 @@ impl Case {
             spread: p.spread,
             seed: p.seed,
             solid_fraction: p.solid_fraction,
+            fill: match p.fill {
+                FillName::Front => crate::packing::FillMethod::Front,
+                FillName::Relax => crate::packing::FillMethod::Relax,
+            },
         })
     }
 

@@ -41,9 +41,21 @@ pub struct PackingSpec {
     pub spread: f64,
     /// Seed of the irregular fill.
     pub seed: u64,
-    /// Target area fraction of the whole region covered by disks (irregular only). Default
+    /// Target area fraction of the whole region covered by disks (relax fill only). Default
     /// 0.84; the relaxation removes what does not fit, so the result may be a little lower.
     pub solid_fraction: f64,
+    /// How the irregular interior is filled.
+    pub fill: FillMethod,
+}
+
+/// Irregular fill methods.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum FillMethod {
+    /// Advancing front from the lining ([`crate::front_fill`]): every disk touches two others.
+    Front,
+    /// Random disks relaxed towards `solid_fraction`, jammed ones removed.
+    #[default]
+    Relax,
 }
 
 /// One boundary segment next to a lining node: half of it is the node's tributary share.
@@ -103,6 +115,15 @@ impl Packing {
         self.radius.iter().zip(&self.alpha).map(|(r, a)| a * PI * r * r).sum()
     }
 
+    /// Particle masses m_p = rho_bar alpha_p pi r_p^2 t_h, with the effective density of eqs.
+    /// (50), (52), rho_bar = rho * area / sum(alpha_p pi r_p^2), so that the particles carry
+    /// the continuum's mass. The assembler needs the interface masses for K (eq. 49) and the
+    /// DEM needs all of them: both call this.
+    pub fn masses(&self, region_area: f64, density: f64, thickness: f64) -> Vec<f64> {
+        let rho_bar = density * region_area / self.counted_area();
+        self.radius.iter().zip(&self.alpha).map(|(r, a)| rho_bar * a * PI * r * r * thickness).collect()
+    }
+
     /// Particles lining the boundary called `name`, in order along it.
     pub fn lining_on<'a>(&'a self, name: &'a str) -> impl Iterator<Item = &'a LiningNode> + 'a {
         self.lining.iter().filter(move |n| n.on(name))
@@ -128,6 +149,17 @@ pub fn generate(region: &Region, spec: &PackingSpec) -> Result<Packing> {
     let (mut centre, mut radius, lining) = line_boundaries(region, spec.d_ref);
     let (ic, ir) = match spec.kind {
         PackingKind::Regular => fill_regular(region, spec.d_ref, &centre, &radius),
+        PackingKind::Irregular if spec.fill == FillMethod::Front => {
+            let half = |f: f64| f * spec.d_ref / 2.0;
+            let mut rng = SplitMix64::new(spec.seed);
+            crate::front_fill::fill_front(
+                region,
+                &centre,
+                &radius,
+                (half(1.0 - spec.spread), half(1.0 + spec.spread)),
+                &mut rng,
+            )
+        }
         PackingKind::Irregular => fill_irregular(region, spec, &centre, &radius)?,
     };
     centre.extend(ic);
@@ -297,6 +329,232 @@ fn project_inside(region: &Region, p: P2, r: f64) -> P2 {
     p
 }
 
+/// Gap (relative to the smaller radius) within which a lining disk counts as attached to an
+/// interior disk: the default bond tolerance (`contact.bond_gap`).
+const ATTACH_GAP: f64 = 0.4;
+
+/// Gives every lining disk an interior neighbour. A random fill leaves a few lining disks
+/// with none (4 of the 31 on the cavity wall for one seed at D_ref = 20 cm): bonded only to
+/// their lining neighbours, they swing under the load and the wall's response is far off.
+/// For each such disk a disk is put in a dent next to it, touching it and a touching lining
+/// neighbour, inside the region and clear of every other disk: the largest radius of the
+/// distribution that fits, down to half the smallest (such patch disks are the only ones
+/// outside the distribution, a handful per pack); failing that, the nearest interior disk is
+/// moved towards it.
+fn patch_lining(
+    region: &Region,
+    lc: &[P2],
+    lr: &[f64],
+    lining_grid: &Grid,
+    centre: &mut Vec<P2>,
+    radius: &mut Vec<f64>,
+    (rmin, rmax): (f64, f64),
+) {
+    let (lo, hi) = region.bounding_box();
+    let grid = Grid::new(lo, hi, lining_grid.cell, centre);
+    let n_fill = centre.len();
+    for i in 0..lc.len() {
+        let attached = |centre: &[P2], radius: &[f64]| {
+            let mut yes = false;
+            let mut check = |q: usize| {
+                let gap = (lc[i] - centre[q]).norm() - lr[i] - radius[q];
+                yes |= gap < ATTACH_GAP * lr[i].min(radius[q]);
+            };
+            grid.near(lc[i], &mut check);
+            (n_fill..centre.len()).for_each(check);
+            yes
+        };
+        if attached(centre, radius) {
+            continue;
+        }
+        let mut partners = vec![];
+        lining_grid.near(lc[i], |j| {
+            if j != i && (lc[i] - lc[j]).norm() <= (lr[i] + lr[j]) * (1.0 + 1e-9) {
+                partners.push(j);
+            }
+        });
+        partners.sort_unstable();
+        let ctx = PatchContext { region, lc, lr, lining_grid, grid: &grid, n_fill };
+        if !ctx.insert_in_dent(centre, radius, i, &partners, (rmin, rmax)) {
+            ctx.pull_nearest(centre, radius, i);
+        }
+    }
+}
+
+/// What the lining patches look at: the region, the lining, and the fill (the first `n_fill`
+/// disks of the fill are in `grid`, later ones are checked one by one).
+#[derive(Clone, Copy)]
+struct PatchContext<'a> {
+    region: &'a Region,
+    lc: &'a [P2],
+    lr: &'a [f64],
+    lining_grid: &'a Grid,
+    grid: &'a Grid,
+    n_fill: usize,
+}
+
+impl PatchContext<'_> {
+    /// Moves one of the three interior disks nearest to lining disk i towards it, as far as it
+    /// goes without overlapping anything (bisection on the distance), until the gap is within
+    /// [`ATTACH_GAP`]: the fallback of [`patch_lining`] for a hole too small for a new disk.
+    fn pull_nearest(&self, centre: &mut [P2], radius: &[f64], i: usize) {
+        let Self { region, lc, lr, lining_grid, grid, n_fill } = *self;
+        let mut near = vec![];
+        grid.near(lc[i], |q| near.push(q));
+        near.extend(n_fill..centre.len());
+        let gap = |centre: &[P2], q: usize| (lc[i] - centre[q]).norm() - lr[i] - radius[q];
+        near.sort_by(|&a, &b| gap(centre, a).total_cmp(&gap(centre, b)).then(a.cmp(&b)));
+        for &q in near.iter().take(3) {
+            let (c0, r) = (centre[q], radius[q]);
+            let dir = (lc[i] - c0) / (lc[i] - c0).norm();
+            let g0 = gap(centre, q);
+            let slack = OVERLAP_TOLERANCE * r;
+            let fits = |c: P2| {
+                if !region.contains(c) || region.nearest_boundary(c).0 < r * (1.0 - 1e-9) {
+                    return false;
+                }
+                // No overlap may grow beyond the tolerance or beyond what it is now.
+                let allowed = |other: P2, ro: f64| slack.max(ro + r - (c0 - other).norm());
+                let mut clear = true;
+                lining_grid.near(c, |k| clear &= (c - lc[k]).norm() >= lr[k] + r - allowed(lc[k], lr[k]));
+                let mut check = |k: usize| {
+                    clear &= k == q || (c - centre[k]).norm() >= radius[k] + r - allowed(centre[k], radius[k])
+                };
+                grid.near(c, &mut check);
+                (n_fill..centre.len()).for_each(check);
+                clear
+            };
+            let (mut lo, mut hi) = (0.0, g0);
+            for _ in 0..30 {
+                let mid = 0.5 * (lo + hi);
+                if fits(c0 + dir * mid) {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            if g0 - lo < ATTACH_GAP * lr[i].min(r) {
+                centre[q] = c0 + dir * lo;
+                return;
+            }
+        }
+    }
+
+    /// Puts a new disk in a dent next to lining disk i (see [`patch_lining`]); false if none fits.
+    fn insert_in_dent(
+        &self,
+        centre: &mut Vec<P2>,
+        radius: &mut Vec<f64>,
+        i: usize,
+        partners: &[usize],
+        (rmin, rmax): (f64, f64),
+    ) -> bool {
+        let Self { region, lc, lr, lining_grid, grid, n_fill } = *self;
+        {
+            // The distribution's radii first, then smaller ones down to half the smallest: a
+            // small disk in a wedge beats a lining disk bonded to nothing inside.
+            for k in 0..=8 {
+                let r = if k <= 4 {
+                    rmax - (rmax - rmin) * k as f64 / 4.0
+                } else {
+                    rmin * (1.0 - 0.125 * (k - 4) as f64)
+                };
+                for &j in partners {
+                    let (a, b) = (lr[i] + r, lr[j] + r);
+                    let v = lc[j] - lc[i];
+                    let dist = v.norm();
+                    let x = (a * a - b * b + dist * dist) / (2.0 * dist);
+                    let h2 = a * a - x * x;
+                    if h2 <= 0.0 {
+                        continue;
+                    }
+                    let (e, n) = (v / dist, P2::new(-v.y, v.x) / dist);
+                    for sign in [1.0, -1.0] {
+                        let c = lc[i] + e * x + n * (sign * h2.sqrt());
+                        if !region.contains(c) || region.nearest_boundary(c).0 < r * (1.0 - 1e-9) {
+                            continue;
+                        }
+                        let slack = OVERLAP_TOLERANCE * r;
+                        let mut clear = true;
+                        lining_grid.near(c, |q| {
+                            clear &= q == i || q == j || (c - lc[q]).norm() >= lr[q] + r - slack
+                        });
+                        let mut check = |q: usize| clear &= (c - centre[q]).norm() >= radius[q] + r - slack;
+                        grid.near(c, &mut check);
+                        (n_fill..centre.len()).for_each(check);
+                        if clear {
+                            centre.push(c);
+                            radius.push(r);
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+/// The fixed disks the fill relaxes against (the lining) and the region.
+struct Walls<'a> {
+    region: &'a Region,
+    centre: &'a [P2],
+    radius: &'a [f64],
+    grid: &'a Grid,
+}
+
+/// One Gauss-Seidel sweep: each live fill disk (radius `lambda * radius`) moves at once out
+/// of its overlaps, in index order (deterministic), then back inside the region. Returns the
+/// largest overlap met, relative to the smaller radius; `worst` gets it per disk.
+fn relax_sweep(
+    walls: &Walls<'_>,
+    grid: &Grid,
+    centre: &mut [P2],
+    radius: &[f64],
+    lambda: f64,
+    alive: &[bool],
+    worst: &mut [f64],
+) -> f64 {
+    let mut max_rel = 0.0f64;
+    for p in 0..centre.len() {
+        worst[p] = 0.0;
+        if !alive[p] {
+            continue;
+        }
+        let (cp, rp) = (centre[p], lambda * radius[p]);
+        let mut disp = P2::zeros();
+        let mut w = 0.0f64;
+        let mut push = |d: P2, o: f64, share: f64, rq: f64| {
+            let dist = d.norm();
+            let dir = if dist > 0.0 { d / dist } else { P2::new(1.0, 0.0) };
+            disp += dir * (share * o);
+            w = w.max(o / rp.min(rq));
+        };
+        grid.near(cp, |q| {
+            if q != p && alive[q] {
+                let d = cp - centre[q];
+                let o = rp + lambda * radius[q] - d.norm();
+                if o > 0.0 {
+                    push(d, o, 0.5, lambda * radius[q]);
+                }
+            }
+        });
+        walls.grid.near(cp, |q| {
+            let d = cp - walls.centre[q];
+            let o = rp + walls.radius[q] - d.norm();
+            if o > 0.0 {
+                push(d, o, 1.0, walls.radius[q]);
+            }
+        });
+        worst[p] = w;
+        max_rel = max_rel.max(w);
+        if w > 0.0 {
+            centre[p] = project_inside(walls.region, cp + disp, rp);
+        }
+    }
+    max_rel
+}
+
 /// Sweeps over which the radii grow from 70 % to full size.
 const GROW_SWEEPS: usize = 1500;
 /// Sweeps at full size before jammed particles start being removed.
@@ -324,6 +582,8 @@ fn fill_irregular(region: &Region, spec: &PackingSpec, lc: &[P2], lr: &[f64]) ->
     // Larger disks first: they are the hardest to place late.
     radius.sort_by(|a, b| b.total_cmp(a));
     let (lo, hi) = region.bounding_box();
+    let cell = 2.0 * lr.iter().copied().fold(rmax, f64::max);
+    let lining_grid = Grid::new(lo, hi, cell, lc);
     let mut centre: Vec<P2> = Vec::with_capacity(radius.len());
     for &r in &radius {
         let mut p;
@@ -335,57 +595,18 @@ fn fill_irregular(region: &Region, spec: &PackingSpec, lc: &[P2], lr: &[f64]) ->
         }
         centre.push(project_inside(region, p, 0.5 * r));
     }
-    let cell = 2.0 * lr.iter().copied().fold(rmax, f64::max);
-    let lining_grid = Grid::new(lo, hi, cell, lc);
     let (grow, settle) = (GROW_SWEEPS, SETTLE_SWEEPS);
     let mut alive = vec![true; radius.len()];
     let mut worst = vec![0.0f64; radius.len()];
     let mut sweep = 0usize;
+    let walls = Walls { region, centre: lc, radius: lr, grid: &lining_grid };
     let mut grid = Grid::new(lo, hi, cell, &centre);
     loop {
         let lambda = (0.7 + 0.3 * sweep as f64 / grow as f64).min(1.0);
         if sweep.is_multiple_of(8) {
             grid = Grid::new(lo, hi, cell, &centre);
         }
-        let mut max_rel = 0.0f64;
-        // Gauss-Seidel sweep: each particle moves at once out of its overlaps, in index order
-        // (deterministic), then back inside the region.
-        for p in 0..centre.len() {
-            worst[p] = 0.0;
-            if !alive[p] {
-                continue;
-            }
-            let (cp, rp) = (centre[p], lambda * radius[p]);
-            let mut disp = P2::zeros();
-            let push = |d: P2, o: f64, share: f64, rq: f64, disp: &mut P2, w: &mut f64| {
-                let dist = d.norm();
-                let dir = if dist > 0.0 { d / dist } else { P2::new(1.0, 0.0) };
-                *disp += dir * (share * o);
-                *w = w.max(o / rp.min(rq));
-            };
-            let mut w = 0.0f64;
-            grid.near(cp, |q| {
-                if q != p && alive[q] {
-                    let d = cp - centre[q];
-                    let o = rp + lambda * radius[q] - d.norm();
-                    if o > 0.0 {
-                        push(d, o, 0.5, lambda * radius[q], &mut disp, &mut w);
-                    }
-                }
-            });
-            lining_grid.near(cp, |q| {
-                let d = cp - lc[q];
-                let o = rp + lr[q] - d.norm();
-                if o > 0.0 {
-                    push(d, o, 1.0, lr[q], &mut disp, &mut w);
-                }
-            });
-            worst[p] = w;
-            max_rel = max_rel.max(w);
-            if w > 0.0 {
-                centre[p] = project_inside(region, cp + disp, rp);
-            }
-        }
+        let max_rel = relax_sweep(&walls, &grid, &mut centre, &radius, lambda, &alive, &mut worst);
         if lambda >= 1.0 && max_rel <= OVERLAP_TOLERANCE {
             break;
         }
@@ -406,7 +627,20 @@ fn fill_irregular(region: &Region, spec: &PackingSpec, lc: &[P2], lr: &[f64]) ->
     if std::env::var_os("BEMDEM_PACKING_DEBUG").is_some() {
         eprintln!("fill: {} sweeps, {} of {} kept", sweep, kept.len(), radius.len());
     }
-    Ok((kept.iter().map(|&i| centre[i]).collect(), kept.iter().map(|&i| radius[i]).collect()))
+    let (mut centre, mut radius): (Vec<P2>, Vec<f64>) =
+        (kept.iter().map(|&i| centre[i]).collect(), kept.iter().map(|&i| radius[i]).collect());
+    // Removing jammed disks leaves holes; fill every hole that takes a disk of the
+    // distribution with the advancing front, started from all the disks placed so far.
+    let placed_c: Vec<P2> = lc.iter().chain(&centre).copied().collect();
+    let placed_r: Vec<f64> = lr.iter().chain(&radius).copied().collect();
+    let (hc, hr) = crate::front_fill::fill_front(region, &placed_c, &placed_r, (rmin, rmax), &mut rng);
+    if std::env::var_os("BEMDEM_PACKING_DEBUG").is_some() {
+        eprintln!("fill: {} disks put in holes", hc.len());
+    }
+    centre.extend(hc);
+    radius.extend(hr);
+    patch_lining(region, lc, lr, &lining_grid, &mut centre, &mut radius, (rmin, rmax));
+    Ok((centre, radius))
 }
 
 #[cfg(test)]
@@ -428,7 +662,7 @@ mod tests {
     }
 
     fn spec(kind: PackingKind, d_ref: f64, seed: u64) -> PackingSpec {
-        PackingSpec { kind, d_ref, spread: 0.25, seed, solid_fraction: 0.84 }
+        PackingSpec { kind, d_ref, spread: 0.25, seed, solid_fraction: 0.84, fill: FillMethod::Relax }
     }
 
     /// Largest overlap between any two disks, relative to the smaller radius (brute force).
@@ -476,7 +710,15 @@ mod tests {
         let d = 0.025;
         let p = generate(&region, &spec(PackingKind::Irregular, d, 3)).unwrap();
         let interior = &p.radius[p.lining.len()..];
-        assert!(interior.iter().all(|&r| r >= 0.75 * d / 2.0 && r <= 1.25 * d / 2.0));
+        let in_distribution =
+            interior.iter().filter(|&&r| r >= 0.75 * d / 2.0 && r <= 1.25 * d / 2.0).count();
+        // Patch disks next to the lining may be down to half the smallest size.
+        assert!(interior.iter().all(|&r| r >= 0.375 * d / 2.0 && r <= 1.25 * d / 2.0));
+        assert!(
+            in_distribution as f64 >= 0.99 * interior.len() as f64,
+            "{in_distribution} of {}",
+            interior.len()
+        );
         assert!(worst_overlap(&p) <= OVERLAP_TOLERANCE * 1.0001, "overlap {}", worst_overlap(&p));
         for node in &p.lining {
             let c = p.centre[node.particle];
@@ -525,6 +767,24 @@ mod tests {
         let phi = fraction_in(&p, &band);
         eprintln!("irregular annulus: {} particles, interior solid fraction {phi:.4}", p.len());
         assert!(phi >= 0.80, "interior solid fraction {phi}");
+    }
+
+    #[test]
+    fn both_irregular_fills_attach_the_lining_to_the_interior_without_overlaps() {
+        let region = annulus(1.0, 2.0);
+        for fill in [FillMethod::Relax, FillMethod::Front] {
+            let p = generate(&region, &PackingSpec { fill, ..spec(PackingKind::Irregular, 0.2, 1) }).unwrap();
+            assert!(worst_overlap(&p) <= OVERLAP_TOLERANCE, "{fill:?}: overlap {}", worst_overlap(&p));
+            let n = p.lining.len();
+            let attached = |i: usize| {
+                (n..p.len()).any(|j| {
+                    let gap = (p.centre[i] - p.centre[j]).norm() - p.radius[i] - p.radius[j];
+                    gap < ATTACH_GAP * p.radius[i].min(p.radius[j])
+                })
+            };
+            let loose: Vec<usize> = p.lining.iter().map(|l| l.particle).filter(|&i| !attached(i)).collect();
+            assert!(loose.is_empty(), "{fill:?}: lining disks {loose:?} have no interior neighbour");
+        }
     }
 
     #[test]
@@ -583,6 +843,7 @@ mod polygon_tests {
             spread: 0.25,
             seed: 4,
             solid_fraction: 0.84,
+            fill: FillMethod::Relax,
         };
         let p = generate(&region, &spec).unwrap();
         for i in 0..p.len() {

@@ -95,7 +95,7 @@ fn operators_from_the_file_give_the_in_memory_run_bitwise_and_a_mismatch_is_refu
     let c = case("cavity-bem.toml", &["geometry.element_length=0.2", "time.duration=0.05"]);
     let problem = BemProblem::from_case(&c).unwrap();
     let ops = problem.operators(Wanted { g_and_h: true }, &|_| {}).unwrap();
-    write(&path, &problem, &ops, &c.to_toml()).unwrap();
+    write(&path, &problem, None, &ops, &c.to_toml()).unwrap();
     assert!(!dir.path().join("ops.h5.tmp").exists());
     let from_file = run_bem_from_file(&c, &path).unwrap();
     let in_memory = run_bem(&c).unwrap();

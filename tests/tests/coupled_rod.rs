@@ -11,7 +11,7 @@ use std::path::Path;
 fn coupled_rod_matches_the_exact_solution_through_the_interface() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/rod-coupled.toml");
     let case = Case::load(&path, &["time.duration=1e-3".to_string()]).unwrap();
-    let r = run_dem(&case, RunOptions::default()).unwrap();
+    let r = run_dem(&case, &RunOptions::default()).unwrap();
     assert_eq!(r.columns, ["tip.ux", "interface.ux"]);
     for e in &r.errors {
         eprintln!("coupled rod {}: RMS {:.3} %, max {:.3} %", e.column, 100.0 * e.rms, 100.0 * e.max);

@@ -15,7 +15,7 @@ fn rod_case(overrides: &[&str]) -> Case {
 #[test]
 fn dem_rod_end_matches_the_exact_solution() {
     let case = rod_case(&[]);
-    let r = run_dem(&case, RunOptions::default()).unwrap();
+    let r = run_dem(&case, &RunOptions::default()).unwrap();
     assert_eq!(r.columns, ["tip.ux"]);
     assert_eq!(r.times.len(), 5001);
     let e = &r.errors[0];
@@ -31,7 +31,7 @@ fn probes_are_bitwise_identical_on_one_and_two_threads() {
     let case = rod_case(&["packing.d_ref=0.0125", "contact.f_e=160", "time.duration=4e-4", "time.dt=5e-7"]);
     let run = |threads| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| probes_csv(&run_dem(&case, RunOptions::default()).unwrap()))
+        pool.install(|| probes_csv(&run_dem(&case, &RunOptions::default()).unwrap()))
     };
     let (one, two) = (run(1), run(2));
     assert!(one.lines().count() > 100);
@@ -41,14 +41,14 @@ fn probes_are_bitwise_identical_on_one_and_two_threads() {
 #[test]
 fn unstable_time_step_is_refused_with_the_ratio() {
     let case = rod_case(&["time.dt=5e-6", "time.duration=1e-4"]);
-    let e = run_dem(&case, RunOptions::default()).unwrap_err().to_string();
+    let e = run_dem(&case, &RunOptions::default()).unwrap_err().to_string();
     assert!(e.contains("time.dt") && e.contains("--allow-unstable"), "{e}");
-    assert!(run_dem(&case, RunOptions { allow_unstable: true, progress: false }).is_ok());
+    assert!(run_dem(&case, &RunOptions { allow_unstable: true, ..Default::default() }).is_ok());
 }
 
 #[test]
 fn unknown_load_boundary_lists_the_boundaries() {
     let case = rod_case(&["load.boundary=tip", "time.duration=1e-5"]);
-    let e = run_dem(&case, RunOptions::default()).unwrap_err().to_string();
+    let e = run_dem(&case, &RunOptions::default()).unwrap_err().to_string();
     assert!(e.starts_with("load.boundary:") && e.contains("end"), "{e}");
 }

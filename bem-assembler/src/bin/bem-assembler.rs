@@ -2,8 +2,8 @@
 
 use anyhow::{Context, Result, bail};
 use bem_assembler::operators::Wanted;
-use bem_assembler::problem::BemProblem;
-use bem_assembler::store::operator_file::{OperatorFile, write};
+use bem_assembler::store::build::{assemble_problem, problem_of};
+use bem_assembler::store::operator_file::OperatorFile;
 use bemdem_model::case::Case;
 use clap::{Parser, Subcommand};
 use std::io::IsTerminal;
@@ -24,8 +24,14 @@ enum Command {
         /// The case file (TOML).
         case: PathBuf,
         /// Output operator file.
-        #[arg(short, long)]
-        output: PathBuf,
+        #[arg(short, long, required_unless_present = "store", conflicts_with = "store")]
+        output: Option<PathBuf>,
+        /// Operator store directory: the file is DIR/ID.h5, ID the fingerprint, printed last.
+        #[arg(long)]
+        store: Option<PathBuf>,
+        /// Rebuild even when the store already holds this ID.
+        #[arg(long)]
+        force: bool,
         /// Override a case key, e.g. --set time.dt=5e-4 (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
@@ -50,19 +56,26 @@ fn main() -> std::process::ExitCode {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Build { case, output, set, no_g_h } => {
+        Command::Build { case, output, store, force, set, no_g_h } => {
             let parsed = Case::load(&case, &set)?;
             if let Some(note) = parsed.time.rounding_note() {
                 eprintln!("notice: {note}");
             }
-            if parsed.has_dem() {
-                bail!(
-                    "{}: coupled cases ([packing]) are assembled with the coupling (issue 5)",
-                    case.display()
-                );
+            let (problem, coupled, id) =
+                problem_of(&parsed).with_context(|| format!("reading {}", case.display()))?;
+            let output = match (output, &store) {
+                (Some(o), _) => o,
+                (None, Some(dir)) => {
+                    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+                    dir.join(format!("{id}.h5"))
+                }
+                (None, None) => bail!("give -o FILE or --store DIR"),
+            };
+            if store.is_some() && output.exists() && !force {
+                eprintln!("{} is already in the store (--force rebuilds it)", output.display());
+                println!("{id}");
+                return Ok(());
             }
-            let problem =
-                BemProblem::from_case(&parsed).with_context(|| format!("reading {}", case.display()))?;
             let c = &problem.contour;
             eprintln!(
                 "{} nodes, {} elements, N = {} steps of {:e} s, {} frequencies; beta = c_p Δt / element length = {:.3}",
@@ -73,6 +86,13 @@ fn run(cli: Cli) -> Result<()> {
                 c.samples_needed(),
                 problem.beta()
             );
+            if let Some(cp) = &coupled {
+                eprintln!(
+                    "coupled: {} interface nodes, {} fixed",
+                    cp.particles.len(),
+                    cp.condensation.fixed.len()
+                );
+            }
             if problem.beta() < 0.1 {
                 eprintln!(
                     "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)"
@@ -84,18 +104,19 @@ fn run(cli: Cli) -> Result<()> {
                 indicatif::ProgressBar::hidden()
             };
             let t0 = Instant::now();
-            let ops =
-                problem.operators(Wanted { g_and_h: !no_g_h }, &|done| bar.set_position(done as u64))?;
+            let progress = |done: usize| bar.set_position(done as u64);
+            let built =
+                assemble_problem(problem, coupled, id.clone(), Wanted { g_and_h: !no_g_h }, &progress)?;
             bar.finish_and_clear();
             let secs = t0.elapsed().as_secs_f64();
-            write(&output, &problem, &ops, &parsed.to_toml())?;
+            built.write(&output, &parsed)?;
             let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
             eprintln!(
                 "assembled in {secs:.2} s; wrote {} ({:.1} MiB)",
                 output.display(),
                 size as f64 / 1048576.0
             );
-            println!("{}", output.display());
+            println!("{}", if store.is_some() { id } else { output.display().to_string() });
             Ok(())
         }
         Command::Info { operators } => {
@@ -123,6 +144,21 @@ fn run(cli: Cli) -> Result<()> {
                 f.points.iter().map(|p| format!("({}, {})", p.x, p.y)).collect::<Vec<_>>().join(" ")
             );
             println!("stacks         S {:?}, P {:?}", f.stiffness.shape(), f.probes.shape());
+            match f.g_and_h_views() {
+                Some((g, h)) => {
+                    println!("paper path     G {}x{}, H {}x{} per step", g.rows, g.cols, h.rows, h.cols)
+                }
+                None => println!("paper path     no G, H stacks (built with --no-g-h)"),
+            }
+            if let Some(c) = &f.coupling {
+                let total: f64 = c.masses.iter().sum();
+                println!(
+                    "coupling       {} interface nodes, {} fixed; interface mass {total:.6e} kg; K factorised ({} DOFs)",
+                    c.interface.len(),
+                    c.fixed.len(),
+                    c.k_lu.dim()
+                );
+            }
             Ok(())
         }
     }

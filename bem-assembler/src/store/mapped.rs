@@ -72,7 +72,9 @@ impl MappedF64 {
                 what: format!("opening dataset {name}"),
                 source,
             })?;
-            if ds.layout() != Layout::Contiguous {
+            let empty = ds.shape().iter().product::<usize>() == 0;
+            // An empty dataset has no storage to map (HDF5 makes zero extents chunked).
+            if !empty && ds.layout() != Layout::Contiguous {
                 return Err(bad(format!("layout is {:?}, the store needs contiguous", ds.layout())));
             }
             if !ds.filters().is_empty() {

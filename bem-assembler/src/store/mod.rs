@@ -1,5 +1,6 @@
 //! The HDF5 operator store (DESIGN §6): writer and memory-mapped reader.
 
+pub mod build;
 mod mapped;
 pub mod operator_file;
 
@@ -10,4 +11,4 @@ pub use mapped::{MappedF64, create_aligned, write_contiguous_f64};
 pub const DATA_ALIGNMENT: u64 = 64;
 
 /// Schema version of the operator store; bumped whenever the layout of a file changes.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;

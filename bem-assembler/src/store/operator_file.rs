@@ -15,9 +15,12 @@
 
 use super::SCHEMA_VERSION;
 use super::mapped::{MappedF64, create_aligned, write_contiguous_f64};
+use crate::coupled_problem::CoupledProblem;
 use crate::cq::Multistep;
+use crate::linalg::DenseLu;
 use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2};
+use crate::operators::Condensation;
 use crate::operators::Operators;
 use crate::problem::BemProblem;
 use crate::traction_space::TractionSpace;
@@ -30,6 +33,15 @@ pub const FORMAT: &str = "bemdem-operators";
 
 /// Fingerprint of what the operators depend on: mesh, material, thickness, contour, points.
 pub fn fingerprint(problem: &BemProblem) -> String {
+    fingerprint_with(problem, None)
+}
+
+/// The fingerprint of a coupled problem: that of its BEM region and its condensation.
+pub fn coupled_fingerprint(cp: &CoupledProblem) -> String {
+    fingerprint_with(&cp.bem, Some(&cp.condensation))
+}
+
+fn fingerprint_with(problem: &BemProblem, cond: Option<&Condensation>) -> String {
     use sha2::{Digest, Sha256};
     let mut h = Sha256::new();
     let mut f = |x: f64| h.update(x.to_bits().to_le_bytes());
@@ -59,6 +71,15 @@ pub fn fingerprint(problem: &BemProblem) -> String {
     }
     h.update(problem.mesh.element_names.join("\n").as_bytes());
     h.update([problem.mesh.exterior as u8, problem.contour.method as u8]);
+    if let Some(c) = cond {
+        h.update(b"coupled");
+        for list in [&c.interface, &c.fixed] {
+            h.update((list.len() as u64).to_le_bytes());
+            for &k in list {
+                h.update((k as u64).to_le_bytes());
+            }
+        }
+    }
     h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect()
 }
 
@@ -86,10 +107,31 @@ fn attr_str(loc: &hdf5::Location, path: &Path, name: &str, v: &str) -> Result<()
         .map_err(h5err(path, &format!("writing attribute {name}")))
 }
 
-/// Writes `ops` of `problem` to `path` (through `path.tmp`).
-pub fn write(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &str) -> Result<()> {
+/// What a coupled operator file holds beyond a BEM-only one.
+#[derive(Debug, Clone)]
+pub struct CouplingData {
+    /// Interface nodes, in the order of the condensed DOFs.
+    pub interface: Vec<usize>,
+    /// Fixed nodes.
+    pub fixed: Vec<usize>,
+    /// DEM particle of each interface node.
+    pub particles: Vec<usize>,
+    /// Interface masses used for K_D, kg.
+    pub masses: Vec<f64>,
+    /// LU factors of K = S^(0) + K_D (eq. 49).
+    pub k_lu: DenseLu<f64>,
+}
+
+/// Writes `ops` of `problem` to `path` (through `path.tmp`); `coupling` for coupled cases.
+pub fn write(
+    path: &Path,
+    problem: &BemProblem,
+    coupling: Option<&CouplingData>,
+    ops: &Operators,
+    case_toml: &str,
+) -> Result<()> {
     let tmp = PathBuf::from(format!("{}.tmp", path.display()));
-    let result = write_inner(&tmp, problem, ops, case_toml);
+    let result = write_inner(&tmp, problem, coupling, ops, case_toml);
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
         return result;
@@ -101,7 +143,13 @@ pub fn write(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &str
     })
 }
 
-fn write_inner(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &str) -> Result<()> {
+fn write_inner(
+    path: &Path,
+    problem: &BemProblem,
+    coupling: Option<&CouplingData>,
+    ops: &Operators,
+    case_toml: &str,
+) -> Result<()> {
     let file = create_aligned(path)?;
     let c = &problem.contour;
     let m = &problem.material;
@@ -129,7 +177,15 @@ fn write_inner(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &s
             Multistep::Bdf2 => "bdf2",
         },
     )?;
-    attr_str(&file, path, "fingerprint", &fingerprint(problem))?;
+    let fp = match coupling {
+        Some(c) => fingerprint_with(
+            problem,
+            Some(&Condensation { interface: c.interface.clone(), fixed: c.fixed.clone() }),
+        ),
+        None => fingerprint(problem),
+    };
+    attr_str(&file, path, "fingerprint", &fp)?;
+    attr_str(&file, path, "kind", if coupling.is_some() { "coupled" } else { "bem" })?;
     attr_str(&file, path, "crate_version", env!("CARGO_PKG_VERSION"))?;
     attr_str(&file, path, "case_toml", case_toml)?;
     let mesh_g = file.create_group("mesh").map_err(h5err(path, "creating /mesh"))?;
@@ -163,6 +219,19 @@ fn write_inner(path: &Path, problem: &BemProblem, ops: &Operators, case_toml: &s
         &[dofs, ops.traction_to_force.len() / dofs],
         &ops.traction_to_force,
     )?;
+    if let Some(c) = coupling {
+        let g = file.create_group("coupling").map_err(h5err(path, "creating /coupling"))?;
+        let as_f64 = |v: &[usize]| v.iter().map(|&k| k as f64).collect::<Vec<f64>>();
+        write_contiguous_f64(&g, path, "interface", &[c.interface.len()], &as_f64(&c.interface))?;
+        write_contiguous_f64(&g, path, "fixed", &[c.fixed.len()], &as_f64(&c.fixed))?;
+        write_contiguous_f64(&g, path, "particles", &[c.particles.len()], &as_f64(&c.particles))?;
+        write_contiguous_f64(&g, path, "masses", &[c.masses.len()], &c.masses)?;
+        let lu = c.k_lu.packed();
+        let n = lu.nrows();
+        let packed: Vec<f64> = (0..n).flat_map(|i| (0..n).map(move |j| lu[(i, j)])).collect();
+        write_contiguous_f64(&g, path, "K_lu", &[n, n], &packed)?;
+        write_contiguous_f64(&g, path, "K_perm", &[n], &as_f64(c.k_lu.row_perm()))?;
+    }
     file.flush().map_err(h5err(path, "flushing"))?;
     Ok(())
 }
@@ -188,6 +257,8 @@ pub struct Metadata {
     pub crate_version: String,
     /// The resolved case it was built from.
     pub case_toml: String,
+    /// "bem" or "coupled".
+    pub kind: String,
 }
 
 /// An operator file opened for a run: metadata in memory, stacks memory-mapped.
@@ -207,6 +278,10 @@ pub struct OperatorFile {
     pub probes: MappedF64,
     /// N, row-major.
     pub traction_to_force: Vec<f64>,
+    /// G^(k), H^(k), mapped, when the file has them (paper path).
+    pub g_and_h: Option<(MappedF64, MappedF64)>,
+    /// The coupling data of a coupled file.
+    pub coupling: Option<CouplingData>,
 }
 
 fn read_attr_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<f64> {
@@ -252,6 +327,7 @@ impl OperatorFile {
             fingerprint: read_attr_str(&file, path, "fingerprint")?,
             crate_version: read_attr_str(&file, path, "crate_version")?,
             case_toml: read_attr_str(&file, path, "case_toml")?,
+            kind: read_attr_str(&file, path, "kind")?,
         };
         let read = |name: &str| -> Result<Vec<f64>> {
             file.dataset(name)
@@ -277,13 +353,57 @@ impl OperatorFile {
         };
         let points = read("/probes/points")?.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect::<Vec<_>>();
         let traction_to_force = read("/N")?;
+        let coupling = match meta.kind.as_str() {
+            "bem" => None,
+            "coupled" => {
+                let index = |name: &str| -> Result<Vec<usize>> {
+                    let v = read(name)?;
+                    if v.iter().any(|&x| !(x >= 0.0 && x.fract() == 0.0)) {
+                        return Err(bad(format!("{name} holds a value that is not an index")));
+                    }
+                    Ok(v.iter().map(|&x| x as usize).collect())
+                };
+                let interface = index("/coupling/interface")?;
+                let fixed = index("/coupling/fixed")?;
+                let particles = index("/coupling/particles")?;
+                let masses = read("/coupling/masses")?;
+                let packed = read("/coupling/K_lu")?;
+                let perm = index("/coupling/K_perm")?;
+                let m2 = 2 * interface.len();
+                if interface.iter().chain(&fixed).any(|&k| k >= n)
+                    || particles.len() != interface.len()
+                    || masses.len() != interface.len()
+                    || packed.len() != m2 * m2
+                {
+                    return Err(bad("/coupling datasets are inconsistent".into()));
+                }
+                let packed = faer::Mat::<f64>::from_fn(m2, m2, |i, j| packed[i * m2 + j]);
+                let k_lu =
+                    DenseLu::from_parts(packed, perm).map_err(|e| bad(format!("/coupling/K_lu: {e}")))?;
+                Some(CouplingData { interface, fixed, particles, masses, k_lu })
+            }
+            other => return Err(bad(format!("kind is \"{other}\", expected \"bem\" or \"coupled\""))),
+        };
+        let has_g = file.link_exists("/cq/G");
         drop(file);
         let stiffness = MappedF64::open(path, "/cq/S")?;
         let probes = MappedF64::open(path, "/cq/P")?;
-        let (dofs, steps) = (2 * n, meta.steps + 1);
+        let g_and_h = if has_g {
+            Some((MappedF64::open(path, "/cq/G")?, MappedF64::open(path, "/cq/H")?))
+        } else {
+            None
+        };
+        let steps = meta.steps + 1;
+        let dofs = coupling.as_ref().map_or(2 * n, |c| 2 * c.interface.len());
+        let nt2 = 2 * TractionSpace::new(&mesh).len();
+        if let Some((g, h)) = &g_and_h
+            && (g.shape() != [steps, nt2, nt2] || h.shape() != [steps, nt2, 2 * n])
+        {
+            return Err(bad(format!("G / H shapes {:?} / {:?} do not match the mesh", g.shape(), h.shape())));
+        }
         if stiffness.shape() != [steps, dofs, dofs]
             || probes.shape() != [steps, 2 * points.len(), dofs]
-            || traction_to_force.len() != dofs * 2 * TractionSpace::new(&mesh).len()
+            || traction_to_force.len() != 2 * n * nt2
         {
             return Err(bad(format!(
                 "stack shapes {:?} / {:?} do not match {n} nodes and N = {}",
@@ -292,11 +412,63 @@ impl OperatorFile {
                 meta.steps
             )));
         }
-        Ok(Self { path: path.to_path_buf(), meta, mesh, points, stiffness, probes, traction_to_force })
+        Ok(Self {
+            path: path.to_path_buf(),
+            meta,
+            mesh,
+            points,
+            stiffness,
+            probes,
+            traction_to_force,
+            g_and_h,
+            coupling,
+        })
+    }
+
+    /// Refuses operators built for something else than the coupled `cp`, naming the field.
+    pub fn check_matches_coupled(&self, cp: &CoupledProblem) -> Result<()> {
+        if self.coupling.is_none() {
+            return Err(Error::Mismatch {
+                path: self.path.clone(),
+                field: "kind".into(),
+                file: self.meta.kind.clone(),
+                case: "coupled".into(),
+            });
+        }
+        self.check_scalars(&cp.bem)?;
+        self.check_fingerprint(
+            coupled_fingerprint(cp),
+            "geometry (interface nodes, mesh, probes or CQ options)",
+        )
     }
 
     /// Refuses operators built for something else than `problem`, naming the field.
     pub fn check_matches(&self, problem: &BemProblem) -> Result<()> {
+        if self.coupling.is_some() {
+            return Err(Error::Mismatch {
+                path: self.path.clone(),
+                field: "kind".into(),
+                file: "coupled".into(),
+                case: "bem".into(),
+            });
+        }
+        self.check_scalars(problem)?;
+        self.check_fingerprint(fingerprint(problem), "geometry (mesh, probes or CQ options)")
+    }
+
+    fn check_fingerprint(&self, fp: String, field: &str) -> Result<()> {
+        if self.meta.fingerprint != fp {
+            return Err(Error::Mismatch {
+                path: self.path.clone(),
+                field: field.to_owned(),
+                file: self.meta.fingerprint.clone(),
+                case: fp,
+            });
+        }
+        Ok(())
+    }
+
+    fn check_scalars(&self, problem: &BemProblem) -> Result<()> {
         let m = &self.meta;
         let mismatch = |field: &str, file: String, case: String| {
             Err(Error::Mismatch { path: self.path.clone(), field: field.to_owned(), file, case })
@@ -323,10 +495,6 @@ impl OperatorFile {
         if !close(m.thickness, problem.thickness) {
             return mismatch("model.thickness", m.thickness.to_string(), problem.thickness.to_string());
         }
-        let fp = fingerprint(problem);
-        if m.fingerprint != fp {
-            return mismatch("geometry (mesh, probes or CQ options)", m.fingerprint.clone(), fp);
-        }
         Ok(())
     }
 
@@ -334,6 +502,17 @@ impl OperatorFile {
     pub fn stiffness_view(&self) -> StackView<'_> {
         let s = self.stiffness.shape();
         StackView { rows: s[1], cols: s[2], data: self.stiffness.as_slice() }
+    }
+
+    /// The G^(k), H^(k) stacks, when the file has them.
+    pub fn g_and_h_views(&self) -> Option<(StackView<'_>, StackView<'_>)> {
+        self.g_and_h.as_ref().map(|(g, h)| {
+            let (sg, sh) = (g.shape(), h.shape());
+            (
+                StackView { rows: sg[1], cols: sg[2], data: g.as_slice() },
+                StackView { rows: sh[1], cols: sh[2], data: h.as_slice() },
+            )
+        })
     }
 
     /// The probe sequence.

@@ -10,7 +10,6 @@ use super::system::{DemSystem, ExternalLoad, StiffnessRule};
 use crate::{Error, Result};
 use bemdem_model::case::{Case, LoadKind, StiffnessScaling};
 use bemdem_model::packing::Packing;
-use std::f64::consts::PI;
 
 /// Name of the boundary whose particles are coupled to the BEM.
 pub const INTERFACE: &str = "interface";
@@ -25,12 +24,10 @@ pub fn build_system(case: &Case, packing: &Packing) -> Result<DemSystem> {
     let region = case.region()?.ok_or_else(|| Error::case("geometry", "this geometry has no DEM region"))?;
     let th = case.model.thickness;
     let mat = &case.material;
-    // Eqs. (50), (52): the particles carry the continuum's mass.
-    let rho_bar = mat.density * region.area() / packing.counted_area();
+    let masses = packing.masses(region.area(), mat.density, th);
     let mut particles = Particles::default();
-    for q in 0..packing.len() {
-        let (c, r, a) = (packing.centre[q], packing.radius[q], packing.alpha[q]);
-        particles.push(c, r, rho_bar * a * PI * r * r * th, a);
+    for (q, &m) in masses.iter().enumerate() {
+        particles.push(packing.centre[q], packing.radius[q], m, packing.alpha[q]);
     }
     let fixed = case.fixed_boundaries();
     for node in &packing.lining {

@@ -1,0 +1,182 @@
+//! The BEM side of a coupled case (paper §3, DESIGN §5): the boundary of the BEM region, whose
+//! interface nodes are the centres of the DEM particles lining the interface, which nodes are
+//! coupled and which are held, the interface masses of K_D (eq. 43) and the internal points
+//! of the point probes that lie in the BEM region.
+//!
+//! The assembler and the runner both derive this from the case and its packing, so an operator
+//! file can be checked against a case node by node.
+
+use crate::cq::Multistep;
+use crate::kernels::Elastic;
+use crate::linalg::DenseLu;
+use crate::mesh::{BoundaryMesh, P2};
+use crate::operators::{Condensation, Operators, Wanted, build_condensed};
+use crate::problem::{BemProblem, contour_of, point_probe_inside};
+use crate::store::operator_file::CouplingData;
+use crate::{Error, Result};
+use bemdem_model::case::{At, Case, Geometry, ProbeKind};
+use bemdem_model::packing::{Packing, generate};
+use faer::Mat;
+
+/// Name of the boundary whose particles are coupled to the BEM.
+pub const INTERFACE: &str = "interface";
+
+/// A coupled case's BEM region.
+#[derive(Debug, Clone)]
+pub struct CoupledProblem {
+    /// Mesh, material, contour and the BEM-region probe points.
+    pub bem: BemProblem,
+    /// Which nodes are coupled (in the order of the condensed DOFs) and which are held.
+    pub condensation: Condensation,
+    /// Particle index of each interface node, in the same order.
+    pub particles: Vec<usize>,
+    /// Mass of each interface particle, kg (the DEM's m_p, eqs. 50-52).
+    pub masses: Vec<f64>,
+    /// Indices (in case order) of the probes that are BEM internal points, one per point.
+    pub point_probes: Vec<usize>,
+}
+
+/// The LU factors of K = S^(0) + K_D (eq. 49), K_D = diag(m_p / Δt^2) per interface DOF
+/// (eq. 43); `s0` is S^(0), 2m x 2m row-major, `masses` one per interface node.
+pub fn coupled_matrix(s0: &[f64], masses: &[f64], dt: f64) -> Result<DenseLu<f64>> {
+    let n = 2 * masses.len();
+    let k = Mat::<f64>::from_fn(n, n, |i, j| {
+        s0[i * n + j] + if i == j { masses[i / 2] / (dt * dt) } else { 0.0 }
+    });
+    DenseLu::factor(k.as_ref())
+}
+
+fn invalid(key: &str, problem: impl Into<String>) -> Error {
+    Error::Case { key: key.to_owned(), problem: problem.into() }
+}
+
+impl CoupledProblem {
+    /// The BEM region of `case`, whose DEM region was packed as `packing`.
+    pub fn from_case(case: &Case, packing: &Packing) -> Result<Self> {
+        let (mesh, particles, condensation) = interface_mesh(case, packing)?;
+        let region = case
+            .region()
+            .map_err(|e| invalid("geometry", e.to_string()))?
+            .ok_or_else(|| invalid("geometry", "a coupled case needs a DEM region"))?;
+        let m = &case.material;
+        let all = packing.masses(region.area(), m.density, case.model.thickness);
+        let masses = particles.iter().map(|&p| all[p]).collect();
+        let mut points = vec![];
+        let mut point_probes = vec![];
+        for (i, p) in case.probes.iter().enumerate() {
+            if let (ProbeKind::Point, Some(At::Point([x, y]))) = (p.kind, p.at) {
+                let q = P2::new(x, y);
+                if region.contains(q) {
+                    continue; // read from the nearest particle
+                }
+                point_probe_inside(&mesh, i, q)?;
+                points.push(q);
+                point_probes.push(i);
+            }
+        }
+        let material = Elastic::from_young(m.young, m.poisson, m.density);
+        let contour = contour_of(case)?;
+        let bem = BemProblem { mesh, material, thickness: case.model.thickness, contour, points };
+        Ok(Self { bem, condensation, particles, masses, point_probes })
+    }
+
+    /// Packs the case's DEM region and derives its BEM region.
+    pub fn generate(case: &Case) -> Result<(Self, Packing)> {
+        let region = case
+            .region()
+            .map_err(|e| invalid("geometry", e.to_string()))?
+            .ok_or_else(|| invalid("geometry", "a coupled case needs a DEM region"))?;
+        let spec = case.packing_spec().ok_or_else(|| invalid("packing", "a coupled case needs [packing]"))?;
+        let packing = generate(&region, &spec).map_err(|e| invalid("packing", e.to_string()))?;
+        Ok((Self::from_case(case, &packing)?, packing))
+    }
+
+    /// What the operator file stores for this coupling, with K factorised from S^(0).
+    pub fn coupling_data(&self, s0: &[f64]) -> Result<CouplingData> {
+        Ok(CouplingData {
+            interface: self.condensation.interface.clone(),
+            fixed: self.condensation.fixed.clone(),
+            particles: self.particles.clone(),
+            masses: self.masses.clone(),
+            k_lu: coupled_matrix(s0, &self.masses, self.bem.contour.dt)?,
+        })
+    }
+
+    /// Assembles the condensed sequences S_c^(k), P_c^(k) (and G^(k), H^(k) of the whole
+    /// boundary when `want.g_and_h`, for the paper path).
+    pub fn operators(&self, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Operators> {
+        let b = &self.bem;
+        build_condensed(
+            &b.mesh,
+            &b.material,
+            b.thickness,
+            &b.contour,
+            &b.points,
+            &self.condensation,
+            want,
+            progress,
+        )
+    }
+
+    /// The CQ method name.
+    pub fn method(&self) -> Multistep {
+        self.bem.contour.method
+    }
+}
+
+/// The BEM mesh of a coupled case, the interface particles in the order of the interface
+/// nodes, and the condensation.
+fn interface_mesh(case: &Case, packing: &Packing) -> Result<(BoundaryMesh, Vec<usize>, Condensation)> {
+    let mut iface: Vec<usize> = packing.lining_on(INTERFACE).map(|n| n.particle).collect();
+    if iface.len() < 3 {
+        return Err(invalid("geometry", "the interface has fewer than 3 particles: d_ref is too large"));
+    }
+    match case.geometry {
+        Geometry::Rod { length, height, dem_length: Some(d), element_length } => {
+            // BEM on [0, length - d], DEM beyond; the interface is the line x = length - d.
+            let x0 = length - d;
+            let h_el = element_length.unwrap_or(packing.radius[iface[0]] * 2.0);
+            iface.sort_by(|&a, &b| packing.centre[a].y.total_cmp(&packing.centre[b].y));
+            // Counter-clockwise: bottom (0,0)->(x0,0), interface up, top back, fixed down.
+            let mut pts = vec![];
+            let mut names = vec![];
+            let nb = ((x0 / h_el).round() as usize).max(1);
+            for j in 0..nb {
+                pts.push(P2::new(x0 * j as f64 / nb as f64, 0.0));
+                names.push("bottom".to_owned());
+            }
+            let first_iface = pts.len();
+            for &p in &iface[..iface.len() - 1] {
+                pts.push(packing.centre[p]);
+                names.push(INTERFACE.to_owned());
+            }
+            for j in 0..nb {
+                pts.push(P2::new(x0 * (1.0 - j as f64 / nb as f64), height));
+                names.push("top".to_owned());
+            }
+            let nl = ((height / h_el).round() as usize).max(1);
+            let first_fixed = pts.len(); // index of (0, h)
+            for j in 0..nl {
+                pts.push(P2::new(0.0, height * (1.0 - j as f64 / nl as f64)));
+                names.push("fixed".to_owned());
+            }
+            let mesh = BoundaryMesh::from_loops(vec![(pts, names)], false)?;
+            let mut interface: Vec<usize> = (first_iface..first_iface + iface.len() - 1).collect();
+            interface.push(first_iface + iface.len() - 1); // the corner (x0, h) starts the top edge
+            let fixed: Vec<usize> = (first_fixed..mesh.node_count()).chain(std::iter::once(0)).collect();
+            Ok((mesh, iface, Condensation { interface, fixed }))
+        }
+        Geometry::Cavity { .. } => {
+            // The exterior of the interface ring, clockwise: reverse the lining's order.
+            iface.reverse();
+            let pts: Vec<P2> = iface.iter().map(|&p| packing.centre[p]).collect();
+            let n = pts.len();
+            let mesh = BoundaryMesh::from_loops(vec![(pts, vec![INTERFACE.to_owned(); n])], true)?;
+            Ok((mesh, iface, Condensation { interface: (0..n).collect(), fixed: vec![] }))
+        }
+        _ => Err(invalid(
+            "geometry",
+            "coupled runs need a rod with dem_length < length or a cavity with outer_radius",
+        )),
+    }
+}

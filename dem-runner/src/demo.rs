@@ -1,0 +1,130 @@
+//! `dem-runner demo cavity|rod|fracture`: the paper's examples end to end (DESIGN §7). The
+//! case file is written into the output directory (rerun it with `dem-runner run`), the
+//! operators are assembled into a cache directory unless they are there already (the store
+//! id is the fingerprint of what they depend on), the case runs against them, and the outputs
+//! of a run plus plots/*.png are written.
+
+use crate::output::write_outputs;
+use crate::plot::{PALETTE, Series, line_plot, particle_picture};
+use crate::run::{RunOptions, RunResult, run_dem};
+use crate::{Error, Result};
+use bem_assembler::operators::Wanted;
+use bem_assembler::store::build::{assemble_problem, problem_of};
+use bemdem_model::case::Case;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The paper's examples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Example {
+    /// §4.2: cavity under a sudden pressure, D_ref = 10 cm (data/cases/cavity-coupled-10.toml).
+    Cavity,
+    /// §4.1: rod, regular pack D_ref = 2.5 cm (data/cases/rod-coupled.toml).
+    Rod,
+    /// §4.3: cavity fracturing under a 10 ms pulse (data/cases/cavity-fracture.toml).
+    Fracture,
+}
+
+impl Example {
+    fn case_text(self) -> (&'static str, &'static str) {
+        match self {
+            Self::Cavity => {
+                ("cavity-coupled-10.toml", include_str!("../../data/cases/cavity-coupled-10.toml"))
+            }
+            Self::Rod => ("rod-coupled.toml", include_str!("../../data/cases/rod-coupled.toml")),
+            Self::Fracture => ("cavity-fracture.toml", include_str!("../../data/cases/cavity-fracture.toml")),
+        }
+    }
+}
+
+fn io(path: &Path, what: &str) -> impl FnOnce(std::io::Error) -> Error {
+    let (path, what) = (path.to_path_buf(), what.to_owned());
+    move |source| Error::Io { path, what, source }
+}
+
+/// The operator file of `case` in `cache`, assembled first when it is not there.
+pub fn cached_operators(case: &Case, cache: &Path) -> Result<PathBuf> {
+    let (problem, coupled, id) = problem_of(case)?;
+    let path = cache.join(format!("{id}.h5"));
+    if path.exists() {
+        eprintln!("operators: {} (cached)", path.display());
+        return Ok(path);
+    }
+    std::fs::create_dir_all(cache).map_err(io(cache, "creating the operator cache"))?;
+    eprintln!(
+        "operators: assembling {} frequencies for {} boundary nodes into {} ...",
+        problem.contour.samples_needed(),
+        problem.mesh.node_count(),
+        path.display()
+    );
+    let t0 = Instant::now();
+    let built = assemble_problem(problem, coupled, id, Wanted { g_and_h: false }, &|_| {})?;
+    built.write(&path, case)?;
+    eprintln!("operators: assembled in {:.1} s", t0.elapsed().as_secs_f64());
+    Ok(path)
+}
+
+/// Runs `example` into `out`, with operators cached in `cache`.
+pub fn run_demo(example: Example, out: &Path, cache: &Path) -> Result<RunResult> {
+    std::fs::create_dir_all(out).map_err(io(out, "creating the output directory"))?;
+    let (name, text) = example.case_text();
+    let case_path = out.join(name);
+    crate::output::write_atomic(&case_path, text.as_bytes())?;
+    let case = Case::load(&case_path, &[]).map_err(|e| Error::case("(demo case)", e.to_string()))?;
+    let ops = cached_operators(&case, cache)?;
+    let result = run_dem(&case, &RunOptions { operators: Some(ops), progress: true, ..Default::default() })?;
+    write_outputs(out, &case, &result)?;
+    write_plots(out, &case, &result, example)?;
+    Ok(result)
+}
+
+/// plots/probes.png (every probe column, with the analytic solution dashed where there is
+/// one) and, for the fracture example, velocity and damage pictures of the frames.
+pub fn write_plots(out: &Path, case: &Case, r: &RunResult, example: Example) -> Result<()> {
+    let dir = out.join("plots");
+    std::fs::create_dir_all(&dir).map_err(io(&dir, "creating the plot directory"))?;
+    let mut series = vec![];
+    for (k, col) in r.columns.iter().enumerate() {
+        // The transverse component of a point probe on a symmetry line is noise: skip it.
+        if col.ends_with(".uy") && example != Example::Fracture {
+            continue;
+        }
+        let colour = PALETTE[series.len() / 2 % PALETTE.len()];
+        series.push(Series {
+            name: col.clone(),
+            x: &r.times,
+            y: r.rows.iter().map(|row| row[k]).collect(),
+            colour,
+            dashed: false,
+        });
+        if let Some(exact) = &r.analytic {
+            series.push(Series {
+                name: format!("{col} analytic"),
+                x: &r.times,
+                y: exact.iter().map(|row| row[k]).collect(),
+                colour,
+                dashed: true,
+            });
+        }
+    }
+    let title = format!("{}: probes", case.model.name);
+    line_plot(&title, "t [s]", "u [m]", &series).save(&dir.join("probes.png"))?;
+    if example == Example::Fracture {
+        for f in &r.frames {
+            let centre: Vec<[f64; 2]> = f.position.iter().map(|p| [p.x, p.y]).collect();
+            let speed: Vec<f64> = f.velocity.iter().map(|v| v.norm()).collect();
+            // Each picture on its own scale: late fragments are much faster than the wave.
+            let vmax = speed.iter().copied().fold(1e-300, f64::max);
+            let ms = (f.time * 1e3).round();
+            let title = format!("velocity at {ms} ms");
+            particle_picture(&title, &centre, &r.radius, &speed, vmax, "m/s")
+                .save(&dir.join(format!("velocity-{:05}.png", f.step)))?;
+            // As in the paper's Fig. 17: yellow intact, dark blue all bonds broken.
+            let intact: Vec<f64> = f.damage.iter().map(|d| 1.0 - d).collect();
+            let title = format!("damage at {ms} ms (dark = broken)");
+            particle_picture(&title, &centre, &r.radius, &intact, 1.0, "intact")
+                .save(&dir.join(format!("damage-{:05}.png", f.step)))?;
+        }
+    }
+    Ok(())
+}
