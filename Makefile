@@ -6,7 +6,7 @@
 CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: test demo deps bench
+.PHONY: test demo deps bench pyenv
 
 deps:
 	@if ! command -v pkg-config >/dev/null 2>&1 || ! pkg-config --exists hdf5; then \
@@ -21,7 +21,17 @@ deps:
 	  fi; \
 	fi
 
+# Best effort: a private Python environment with grpcio for the Python client example's test
+# (examples/python); the test says it skipped when there is none.
+pyenv:
+	@[ -x target/pyenv/bin/python ] && target/pyenv/bin/python -c "import grpc, grpc_tools" 2>/dev/null || { \
+	  python3 -m venv target/pyenv >/dev/null 2>&1 && \
+	  timeout 300 target/pyenv/bin/pip install --quiet grpcio grpcio-tools >/dev/null 2>&1 && \
+	  echo "Python client example: grpcio installed in target/pyenv"; } || \
+	  echo "Python client example: no grpcio (python3 -m venv or pip unavailable); its test will skip"
+
 test: deps
+	-@$(MAKE) --no-print-directory pyenv
 	$(CARGO) test --workspace --release
 
 demo: deps

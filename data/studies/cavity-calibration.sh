@@ -8,7 +8,7 @@ set -eu
 store=${STORE:-out/operator-cache}
 bin=target/release
 for d in 35 30 25 20 15 10; do
-  case=data/cases/cavity-coupled-$d.toml
+  case=data/cases/cavity-coupled-${d}cm.toml
   id=$($bin/bem-assembler build "$case" --store "$store" --no-g-h 2>/dev/null | tail -n 1)
   for seed in 1 2 3; do
     best=$($bin/dem-runner calibrate "$case" --operators "$store/$id.h5" --range 3,50 --probe A \

@@ -17,9 +17,9 @@ use std::time::Instant;
 /// The paper's examples.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Example {
-    /// §4.2: cavity under a sudden pressure, D_ref = 10 cm (data/cases/cavity-coupled-10.toml).
+    /// §4.2: cavity under a sudden pressure, D_ref = 10 cm (data/cases/cavity-coupled-10cm.toml).
     Cavity,
-    /// §4.1: rod, regular pack D_ref = 2.5 cm (data/cases/rod-coupled.toml).
+    /// §4.1: rod, regular pack D_ref = 2.5 cm (data/cases/rod-coupled-regular-2.5cm.toml).
     Rod,
     /// §4.3: cavity fracturing under a 10 ms pulse (data/cases/cavity-fracture.toml).
     Fracture,
@@ -29,9 +29,12 @@ impl Example {
     fn case_text(self) -> (&'static str, &'static str) {
         match self {
             Self::Cavity => {
-                ("cavity-coupled-10.toml", include_str!("../../data/cases/cavity-coupled-10.toml"))
+                ("cavity-coupled-10cm.toml", include_str!("../../data/cases/cavity-coupled-10cm.toml"))
             }
-            Self::Rod => ("rod-coupled.toml", include_str!("../../data/cases/rod-coupled.toml")),
+            Self::Rod => (
+                "rod-coupled-regular-2.5cm.toml",
+                include_str!("../../data/cases/rod-coupled-regular-2.5cm.toml"),
+            ),
             Self::Fracture => ("cavity-fracture.toml", include_str!("../../data/cases/cavity-fracture.toml")),
         }
     }
@@ -102,7 +105,7 @@ pub fn write_plots(out: &Path, case: &Case, r: &RunResult, example: Example) -> 
                 name: format!("{col} analytic"),
                 x: &r.times,
                 y: exact.iter().map(|row| row[k]).collect(),
-                colour,
+                colour: colour.map(|c| (f64::from(c) * 0.55) as u8),
                 dashed: true,
             });
         }

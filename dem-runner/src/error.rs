@@ -32,6 +32,9 @@ pub enum Error {
         /// dt / dt_cr.
         ratio: f64,
     },
+    /// The run was stopped by its monitor (a cancelled job).
+    #[error("cancelled")]
+    Cancelled,
     /// An I/O error on a named file or directory.
     #[error("{path}: {what}: {source}")]
     Io {

@@ -6,6 +6,8 @@
 pub mod analytic;
 pub mod bem_run;
 pub mod calibrate;
+#[cfg(feature = "server")]
+pub mod client;
 pub mod coupled;
 pub mod dem;
 pub mod demo;

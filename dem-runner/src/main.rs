@@ -6,7 +6,7 @@ use clap::{Parser, Subcommand};
 use dem_runner::calibrate::{Calibration, calibrate};
 use dem_runner::demo::{Example, run_demo};
 use dem_runner::output::write_outputs;
-use dem_runner::run::{CouplingPath, RunOptions, run_dem};
+use dem_runner::run::{CouplingPath, RunOptions, run_case};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -76,6 +76,72 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
+    /// Serve the gRPC job service over the operator sets of a store directory.
+    #[cfg(feature = "server")]
+    Serve {
+        /// Store directory (operator files DIR/ID.h5 from `bem-assembler build --store`).
+        #[arg(long)]
+        store: PathBuf,
+        /// Address to listen on (port 0: any free port; the address is printed).
+        #[arg(long, default_value = "127.0.0.1:50051")]
+        listen: String,
+        /// Jobs run at once.
+        #[arg(long, default_value_t = 1)]
+        workers: usize,
+        /// Jobs that may wait in the queue.
+        #[arg(long, default_value_t = 64)]
+        queue: usize,
+        /// File holding a bearer token that every call must carry.
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+    },
+    /// Submit a case to a server; prints the job id last.
+    #[cfg(feature = "server")]
+    Submit {
+        /// Server URL, e.g. http://127.0.0.1:50051.
+        #[arg(long)]
+        server: String,
+        /// The case file (TOML).
+        case: PathBuf,
+        /// Operator set id on the server (see `dem-runner operators`).
+        #[arg(long)]
+        operators: String,
+        /// Override a case key (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Follow the job and, when it is done, write its outputs to --out.
+        #[arg(long)]
+        wait: bool,
+        /// Output directory for --wait.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// File holding the server's bearer token.
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+    },
+    /// List, show or cancel jobs on a server.
+    #[cfg(feature = "server")]
+    Jobs {
+        /// Server URL.
+        #[arg(long)]
+        server: String,
+        /// File holding the server's bearer token.
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+        /// list | show ID | cancel ID
+        #[arg(num_args = 1..=2, value_names = ["ACTION", "ID"])]
+        action: Vec<String>,
+    },
+    /// List the operator sets of a server.
+    #[cfg(feature = "server")]
+    Operators {
+        /// Server URL.
+        #[arg(long)]
+        server: String,
+        /// File holding the server's bearer token.
+        #[arg(long)]
+        token_file: Option<PathBuf>,
+    },
     /// Run one of the paper's examples end to end: assemble (or reuse) the operators, run,
     /// write the outputs and plots/*.png.
     Demo {
@@ -89,6 +155,22 @@ enum Command {
         #[arg(long, default_value = "out/operator-cache")]
         cache: PathBuf,
     },
+}
+
+/// Connects to a server and runs one client call on a fresh runtime.
+#[cfg(feature = "server")]
+fn client_call(
+    server: &str,
+    token_file: Option<&std::path::Path>,
+    f: impl AsyncFnOnce(&mut dem_runner::client::Client) -> std::result::Result<(), String>,
+) -> Result<()> {
+    let token = token_file.map(dem_runner::client::read_token).transpose().map_err(anyhow::Error::msg)?;
+    let rt = tokio::runtime::Runtime::new()?;
+    rt.block_on(async {
+        let mut c = dem_runner::client::Client::connect(server, token).await?;
+        f(&mut c).await
+    })
+    .map_err(anyhow::Error::msg)
 }
 
 fn parse_range(s: &str) -> std::result::Result<(f64, f64), String> {
@@ -112,14 +194,9 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(note) = parsed.time.rounding_note() {
                 eprintln!("notice: {note}");
             }
-            let result = match (parsed.has_dem(), &operators) {
-                (true, _) => {
-                    run_dem(&parsed, &RunOptions { allow_unstable, progress: true, operators, coupling })
-                }
-                (false, Some(ops)) => dem_runner::bem_run::run_bem_from_file(&parsed, ops),
-                (false, None) => dem_runner::bem_run::run_bem(&parsed),
-            }
-            .with_context(|| format!("running {}", case.display()))?;
+            let opts =
+                RunOptions { allow_unstable, progress: true, operators, coupling, ..Default::default() };
+            let result = run_case(&parsed, &opts).with_context(|| format!("running {}", case.display()))?;
             write_outputs(&out, &parsed, &result)?;
             let s = &result.stats;
             if parsed.has_dem() {
@@ -154,6 +231,114 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::BenchDem { particles, steps, threads } => bench_dem(particles, steps, threads),
+        #[cfg(feature = "server")]
+        Command::Serve { store, listen, workers, queue, token_file } => {
+            let token = token_file
+                .as_deref()
+                .map(dem_runner::client::read_token)
+                .transpose()
+                .map_err(anyhow::Error::msg)?;
+            if !store.is_dir() {
+                anyhow::bail!("{}: the store directory does not exist", store.display());
+            }
+            let rt = tokio::runtime::Runtime::new()?;
+            rt.block_on(async {
+                let listener = tokio::net::TcpListener::bind(&listen)
+                    .await
+                    .with_context(|| format!("listening on {listen}"))?;
+                let addr = listener.local_addr()?;
+                eprintln!(
+                    "serving {} with {workers} workers, queue {queue}{}",
+                    store.display(),
+                    if token.is_some() { ", token required" } else { "" }
+                );
+                println!("listening on {addr}");
+                use std::io::Write;
+                std::io::stdout().flush()?;
+                let config = dem_runner::server::ServeConfig { store, workers, queue, token };
+                dem_runner::server::serve(config, listener, dem_runner::server::shutdown_signal())
+                    .await
+                    .map_err(anyhow::Error::msg)?;
+                eprintln!("stopped");
+                Ok(())
+            })
+        }
+        #[cfg(feature = "server")]
+        Command::Submit { server, case, operators, set, wait, out, token_file } => {
+            let text =
+                std::fs::read_to_string(&case).with_context(|| format!("reading {}", case.display()))?;
+            // Checked here first, so that a typo is reported with the file's name.
+            Case::from_toml(&text, &set).map_err(|e| anyhow::anyhow!("{}: {e}", case.display()))?;
+            if wait && out.is_none() {
+                anyhow::bail!("--wait needs --out DIR for the outputs");
+            }
+            client_call(&server, token_file.as_deref(), async move |c| {
+                let id = c.submit(text, operators, set).await?;
+                if wait {
+                    eprintln!("job {id} accepted");
+                    let last = c.watch(&id, |s| eprintln!("{}", dem_runner::client::job_line(s))).await?;
+                    if last.state != bemdem_proto::v1::JobState::Done as i32 {
+                        return Err(format!(
+                            "job {id} ended {}: {}",
+                            dem_runner::client::state_name(last.state),
+                            last.reason
+                        ));
+                    }
+                    let dir = out.expect("checked");
+                    c.fetch(&id, &dir).await?;
+                    eprintln!("outputs in {}", dir.display());
+                }
+                println!("{id}");
+                Ok(())
+            })
+        }
+        #[cfg(feature = "server")]
+        Command::Jobs { server, token_file, action } => {
+            let action: Vec<String> = action;
+            client_call(&server, token_file.as_deref(), async move |c| {
+                match action.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
+                    ["list"] => {
+                        for j in c.list().await? {
+                            println!("{}", dem_runner::client::job_line(&j));
+                        }
+                    }
+                    ["show", id] => {
+                        let j = c.show(id).await?;
+                        println!("{}", dem_runner::client::job_line(&j));
+                        println!(
+                            "case {}, operators {}, step {} of {}, attempts {}",
+                            j.case_name, j.operator_id, j.step, j.steps, j.attempts
+                        );
+                    }
+                    ["cancel", id] => println!("{}", dem_runner::client::job_line(&c.cancel(id).await?)),
+                    other => {
+                        return Err(format!("expected list, show ID or cancel ID, got {}", other.join(" ")));
+                    }
+                }
+                Ok(())
+            })
+        }
+        #[cfg(feature = "server")]
+        Command::Operators { server, token_file } => {
+            client_call(&server, token_file.as_deref(), async move |c| {
+                for o in c.operators().await? {
+                    println!(
+                        "{} {} {} dt={:e} N={} E={:e} nu={} rho={} {} ({:.1} MiB)",
+                        o.id,
+                        o.kind,
+                        o.case_name,
+                        o.dt,
+                        o.steps,
+                        o.young,
+                        o.poisson,
+                        o.density,
+                        o.geometry,
+                        o.size_bytes as f64 / 1048576.0
+                    );
+                }
+                Ok(())
+            })
+        }
         Command::Calibrate { case, operators, param, range, probe, tolerance, set } => {
             // Each evaluation is assembled in memory without a file: say what it costs.
             if operators.is_none() {

@@ -293,8 +293,8 @@ pub fn line_plot(title: &str, x_label: &str, y_label: &str, series: &[Series<'_>
     let tw = Canvas::text_width(x_label, 2);
     cv.text(left as i64 + (pw as i64 - tw) / 2, h as i64 - 30, x_label, 2, black);
     cv.text(10, 20, y_label, 2, black);
-    // Legend, top right inside the plot.
-    let mut ly = top as i64 + 10;
+    // Legend, bottom right inside the plot.
+    let mut ly = (top + ph) as i64 - 12 - 22 * series.len() as i64;
     let lx = (left + pw) as i64
         - 20
         - series.iter().map(|s| Canvas::text_width(&s.name, 2)).max().unwrap_or(0)

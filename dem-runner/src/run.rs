@@ -20,6 +20,50 @@ pub enum CouplingPath {
     Paper,
 }
 
+/// What a caller (the job service) watches in a run: progress, and whether to stop.
+pub trait RunMonitor: Send + Sync {
+    /// Called every few steps with the steps done and the steps in all.
+    fn progress(&self, step: usize, steps: usize);
+    /// Whether the run should stop now (checked with each progress call).
+    fn cancelled(&self) -> bool;
+}
+
+/// A shared [`RunMonitor`].
+#[derive(Clone)]
+pub struct Monitor(pub std::sync::Arc<dyn RunMonitor>);
+
+impl std::fmt::Debug for Monitor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Monitor")
+    }
+}
+
+impl Monitor {
+    /// Reports progress and fails with [`Error::Cancelled`] when the run should stop.
+    pub(crate) fn check(&self, step: usize, steps: usize) -> Result<()> {
+        self.0.progress(step, steps);
+        if self.0.cancelled() { Err(Error::Cancelled) } else { Ok(()) }
+    }
+}
+
+/// Reports to the monitor, if any, every 16 steps and at the end.
+pub(crate) fn checkpoint(opts: &RunOptions, step: usize, steps: usize) -> Result<()> {
+    match &opts.monitor {
+        Some(m) if step.is_multiple_of(16) || step == steps => m.check(step, steps),
+        _ => Ok(()),
+    }
+}
+
+/// Runs any case: DEM-only or coupled when it has `[packing]`, BEM-only otherwise (on
+/// `opts.operators` when given, else on operators assembled in memory).
+pub fn run_case(case: &Case, opts: &RunOptions) -> Result<RunResult> {
+    match (case.has_dem(), &opts.operators) {
+        (true, _) => run_dem(case, opts),
+        (false, Some(ops)) => crate::bem_run::run_bem_from_file(case, ops),
+        (false, None) => crate::bem_run::run_bem(case),
+    }
+}
+
 /// Options of a run that are not part of the case.
 #[derive(Debug, Clone, Default)]
 pub struct RunOptions {
@@ -31,6 +75,8 @@ pub struct RunOptions {
     pub operators: Option<std::path::PathBuf>,
     /// Coupled algorithm.
     pub coupling: CouplingPath,
+    /// Progress and cancellation hooks.
+    pub monitor: Option<Monitor>,
 }
 
 /// A snapshot of the particles for ParaView.
@@ -160,6 +206,7 @@ pub fn run_on_packing(case: &Case, packing: &Packing, opts: &RunOptions, t0: Ins
     frames.push(frame(&sys));
     let t1 = Instant::now();
     for n in 0..steps {
+        checkpoint(opts, n, steps)?;
         sys.step();
         record(&sys, &mut times, &mut rows);
         if (n + 1) % frame_every == 0 || n + 1 == steps {

@@ -26,7 +26,7 @@ fn column(r: &RunResult, name: &str) -> Vec<f64> {
 #[test]
 fn coupled_cavity_matches_the_analytic_solution_and_improves_with_smaller_particles() {
     let mut worst = vec![];
-    for file in ["cavity-coupled-20.toml", "cavity-coupled-10.toml"] {
+    for file in ["cavity-coupled-20cm.toml", "cavity-coupled-10cm.toml"] {
         let r = run_dem(&case(file, &["output.frames=0"]), &RunOptions::default()).unwrap();
         for col in ["A.ur", "B.ur", "C.ux"] {
             let (rms, max) = error(&r, col);
@@ -50,7 +50,7 @@ fn the_far_field_of_the_coupled_cavity_is_that_of_the_bem_alone() {
     // The same problem in the BEM alone (boundary at r = 1, element 0.1 m): where the DEM-BEM
     // interface reflected, C would see the echo.
     let coupled =
-        run_dem(&case("cavity-coupled-10.toml", &["output.frames=0"]), &RunOptions::default()).unwrap();
+        run_dem(&case("cavity-coupled-10cm.toml", &["output.frames=0"]), &RunOptions::default()).unwrap();
     let bem = run_bem(&case("cavity-bem.toml", &["geometry.element_length=0.1"])).unwrap();
     let (a, b) = (column(&coupled, "C.ux"), column(&bem, "C.ux"));
     let scale = 1.0e3 * 1.0 / (2.0 * 5.0e4); // static displacement at A, p a / (2 mu)

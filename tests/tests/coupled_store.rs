@@ -9,7 +9,7 @@ use dem_runner::run::{CouplingPath, RunOptions, RunResult, run_dem};
 use std::path::{Path, PathBuf};
 
 fn rod(overrides: &[&str]) -> Case {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/rod-coupled.toml");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/rod-coupled-regular-2.5cm.toml");
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
     Case::load(&path, &o).unwrap()
 }
@@ -81,6 +81,22 @@ fn a_mismatched_operator_file_is_refused_naming_the_field() {
     // The paper path needs G and H.
     let e = run(&rod(&[SHORT]), Some(&ops), CouplingPath::Paper).unwrap_err().to_string();
     assert!(e.contains("--no-g-h"), "{e}");
+    // A file of another schema version is refused with the versions named.
+    let old = dir.path().join("old.h5");
+    std::fs::copy(&ops, &old).unwrap();
+    {
+        let f = hdf5::File::open_rw(&old).unwrap();
+        f.attr("schema_version").unwrap().write_scalar(&1.0f64).unwrap();
+    }
+    let e = run(&rod(&[SHORT]), Some(&old), CouplingPath::Fast).unwrap_err().to_string();
+    assert!(e.contains("old.h5") && e.contains("schema version 1"), "{e}");
+    // A BEM-only case against a coupled file is refused by kind.
+    let bem_case = {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/rod-bem.toml");
+        Case::load(&path, &[]).unwrap()
+    };
+    let e = dem_runner::bem_run::run_bem_from_file(&bem_case, &ops).unwrap_err().to_string();
+    assert!(e.contains("kind"), "{e}");
     // A truncated coupled file is an error, not a panic.
     let cut = dir.path().join("cut.h5");
     let bytes = std::fs::read(&ops).unwrap();
@@ -93,7 +109,7 @@ fn a_mismatched_operator_file_is_refused_naming_the_field() {
 fn other_interface_masses_refactorise_k_and_still_match_memory() {
     // The irregular cavity: another interior seed keeps the interface ring (the BEM nodes)
     // but changes rho_bar, so the interface masses differ and K is refactorised.
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-35.toml");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-35cm.toml");
     let load = |o: &[&str]| {
         let o: Vec<String> = o.iter().map(|s| s.to_string()).collect();
         Case::load(&path, &o).unwrap()

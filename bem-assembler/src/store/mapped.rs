@@ -62,7 +62,7 @@ impl MappedF64 {
         let bad =
             |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: name.to_owned(), problem };
         let (offset, shape) = {
-            let file = hdf5::File::open(path).map_err(|source| Error::Hdf5 {
+            let file = open_read_only(path).map_err(|source| Error::Hdf5 {
                 path: path.to_path_buf(),
                 what: "opening file".into(),
                 source,
@@ -131,6 +131,14 @@ impl MappedF64 {
         // SAFETY: `open` checked bounds and 8-byte alignment; any bit pattern is a valid f64.
         unsafe { std::slice::from_raw_parts(bytes.as_ptr().cast::<f64>(), self.len) }
     }
+}
+
+/// Opens an operator file read-only without HDF5's file lock. Store files are written under a
+/// temporary name and never change after the rename, so readers need no lock; and a lock can
+/// be held by a descriptor that a child process inherited from a concurrent writer (HDF5 opens
+/// files without close-on-exec), which made readers fail with EAGAIN.
+pub fn open_read_only(path: &Path) -> hdf5::Result<hdf5::File> {
+    hdf5::File::with_options().with_fapl(|p| p.file_locking(false)).open(path)
 }
 
 /// Creates a new HDF5 file whose datasets are aligned to [`DATA_ALIGNMENT`] bytes.

@@ -4,7 +4,7 @@ pub mod build;
 mod mapped;
 pub mod operator_file;
 
-pub use mapped::{MappedF64, create_aligned, write_contiguous_f64};
+pub use mapped::{MappedF64, create_aligned, open_read_only, write_contiguous_f64};
 
 /// Byte alignment of every dataset written by bemdem, so that a memory map can view the
 /// data as `&[f64]` in place (HDF5's default is no alignment at all).

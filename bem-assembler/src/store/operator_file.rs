@@ -301,7 +301,7 @@ impl OperatorFile {
     /// Opens and checks an operator file: format, schema version, shapes.
     pub fn open(path: &Path) -> Result<Self> {
         let bad = |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: "/".into(), problem };
-        let file = hdf5::File::open(path).map_err(h5err(path, "opening operator file"))?;
+        let file = super::open_read_only(path).map_err(h5err(path, "opening operator file"))?;
         let format = read_attr_str(&file, path, "format")
             .map_err(|_| bad("not a bemdem operator file (no `format` attribute)".into()))?;
         if format != FORMAT {

@@ -1,62 +1,388 @@
-//! The gRPC job service (DESIGN §9), built on the same library calls as `dem-runner run`.
+//! The gRPC job service (DESIGN §9), built on the same library call as `dem-runner run`
+//! ([`crate::run::run_case`]).
 //!
-//! Wire types (`bemdem_proto::v1`) are converted to domain types here and only here.
+//! Wire types (`bemdem_proto::v1`) are converted to domain types here and only here; the one
+//! mapping from the service's errors to `tonic::Status` is [`ServiceError`]'s `From` impl.
 
-use bemdem_proto::v1::bemdem_server::{Bemdem, BemdemServer};
-use bemdem_proto::v1::{GetServerInfoRequest, ServerInfo};
-use tonic::{Request, Response, Status};
+pub mod jobs;
+pub mod store;
 
 use bem_assembler::store::SCHEMA_VERSION as STORE_SCHEMA_VERSION;
+use bemdem_proto::v1 as pb;
+use bemdem_proto::v1::bemdem_server::{Bemdem, BemdemServer};
+use jobs::{JobRecord, JobState, Jobs};
+use std::path::{Path, PathBuf};
+use std::pin::Pin;
+use std::sync::Arc;
+use store::Store;
+use tokio_stream::Stream;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Request, Response, Status};
+
+/// What can go wrong in a request.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ServiceError {
+    /// A bad case, override, id or an operator mismatch.
+    #[error("{0}")]
+    Invalid(String),
+    /// An unknown operator set or job.
+    #[error("{0}")]
+    NotFound(String),
+    /// The queue is full.
+    #[error("{0}")]
+    Full(String),
+    /// The job is not in a state for this request.
+    #[error("{0}")]
+    NotReady(String),
+    /// The server's own failure (disk, corrupt store).
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl From<ServiceError> for Status {
+    fn from(e: ServiceError) -> Self {
+        match e {
+            ServiceError::Invalid(m) => Status::invalid_argument(m),
+            ServiceError::NotFound(m) => Status::not_found(m),
+            ServiceError::Full(m) => Status::resource_exhausted(m),
+            ServiceError::NotReady(m) => Status::failed_precondition(m),
+            ServiceError::Internal(m) => Status::internal(m),
+        }
+    }
+}
+
+impl From<JobState> for pb::JobState {
+    fn from(s: JobState) -> Self {
+        match s {
+            JobState::Queued => Self::Queued,
+            JobState::Running => Self::Running,
+            JobState::Done => Self::Done,
+            JobState::Failed => Self::Failed,
+            JobState::Cancelled => Self::Cancelled,
+        }
+    }
+}
+
+impl From<&JobRecord> for pb::JobStatus {
+    fn from(r: &JobRecord) -> Self {
+        Self {
+            job_id: r.id.clone(),
+            state: pb::JobState::from(r.state) as i32,
+            progress: if r.steps == 0 { 0.0 } else { r.step as f64 / r.steps as f64 },
+            step: r.step,
+            steps: r.steps,
+            reason: r.reason.clone(),
+            operator_id: r.operator_id.clone(),
+            case_name: r.case_name.clone(),
+            submitted_unix_ms: r.submitted_unix_ms,
+            attempts: r.attempts,
+        }
+    }
+}
+
+/// Server settings (`dem-runner serve`).
+#[derive(Debug, Clone)]
+pub struct ServeConfig {
+    /// Store directory: operator files and job records.
+    pub store: PathBuf,
+    /// Workers running jobs at once (0: accept and queue only).
+    pub workers: usize,
+    /// Jobs that may wait in the queue.
+    pub queue: usize,
+    /// Bearer token every Bemdem call must carry, if any.
+    pub token: Option<String>,
+}
 
 /// The service implementation.
-#[derive(Debug, Default)]
-pub struct BemdemService;
+pub struct BemdemService {
+    store: Store,
+    jobs: Arc<Jobs>,
+}
+
+type Stream2<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send>>;
+
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> Result<T, ServiceError> + Send + 'static,
+) -> Result<T, Status> {
+    tokio::task::spawn_blocking(f)
+        .await
+        .map_err(|e| Status::internal(format!("worker task failed: {e}")))?
+        .map_err(Status::from)
+}
+
+/// Chunk size of GetResult's files.
+const CHUNK: usize = 1 << 20;
+
+/// The output files of a job, relative paths in a fixed order.
+fn output_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = vec![];
+    let mut stack = vec![PathBuf::new()];
+    while let Some(rel) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(dir.join(&rel)) else { continue };
+        let mut names: Vec<_> = entries.filter_map(|e| e.ok()).collect();
+        names.sort_by_key(|e| e.file_name());
+        for e in names {
+            let p = rel.join(e.file_name());
+            if e.file_type().map(|t| t.is_dir()).unwrap_or(false) {
+                stack.push(p);
+            } else {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The probe series of a probes.csv.
+fn read_probes(path: &Path) -> Result<(Vec<f64>, Vec<pb::ProbeSeries>), ServiceError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| ServiceError::Internal(format!("{}: {e}", path.display())))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let mut times = vec![];
+    let mut probes: Vec<pb::ProbeSeries> =
+        header.iter().skip(1).map(|n| pb::ProbeSeries { name: (*n).to_owned(), values: vec![] }).collect();
+    for line in lines {
+        let mut it = line.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN));
+        times.push(it.next().unwrap_or(f64::NAN));
+        for (p, v) in probes.iter_mut().zip(it) {
+            p.values.push(v);
+        }
+    }
+    Ok((times, probes))
+}
 
 #[tonic::async_trait]
 impl Bemdem for BemdemService {
     async fn get_server_info(
         &self,
-        _request: Request<GetServerInfoRequest>,
-    ) -> Result<Response<ServerInfo>, Status> {
-        Ok(Response::new(ServerInfo {
+        _r: Request<pb::GetServerInfoRequest>,
+    ) -> Result<Response<pb::ServerInfo>, Status> {
+        Ok(Response::new(pb::ServerInfo {
             name: env!("CARGO_PKG_NAME").into(),
             version: env!("CARGO_PKG_VERSION").into(),
             store_schema_version: STORE_SCHEMA_VERSION,
         }))
     }
+
+    async fn list_operators(
+        &self,
+        _r: Request<pb::ListOperatorsRequest>,
+    ) -> Result<Response<pb::ListOperatorsResponse>, Status> {
+        let store = self.store.clone();
+        let list = blocking(move || Ok(store.list())).await?;
+        let operators = list
+            .into_iter()
+            .map(|o| pb::OperatorSet {
+                id: o.id,
+                fingerprint: o.meta.fingerprint,
+                dt: o.meta.dt,
+                steps: o.meta.steps as u32,
+                cq_method: o.meta.cq_method,
+                young: o.meta.material.0,
+                poisson: o.meta.material.1,
+                density: o.meta.material.2,
+                thickness: o.meta.thickness,
+                kind: o.meta.kind,
+                geometry: o.geometry,
+                case_name: o.case_name,
+                size_bytes: o.size_bytes,
+            })
+            .collect();
+        Ok(Response::new(pb::ListOperatorsResponse { operators }))
+    }
+
+    async fn submit_job(
+        &self,
+        r: Request<pb::SubmitJobRequest>,
+    ) -> Result<Response<pb::SubmitJobResponse>, Status> {
+        let r = r.into_inner();
+        let jobs = self.jobs.clone();
+        let job_id = blocking(move || jobs.submit(&r.case_toml, &r.operator_id, &r.overrides)).await?;
+        Ok(Response::new(pb::SubmitJobResponse { job_id }))
+    }
+
+    type WatchJobStream = Stream2<pb::JobStatus>;
+
+    async fn watch_job(
+        &self,
+        r: Request<pb::WatchJobRequest>,
+    ) -> Result<Response<Self::WatchJobStream>, Status> {
+        let mut rx = self.jobs.watch(&r.into_inner().job_id)?;
+        let (tx, out) = tokio::sync::mpsc::channel(16);
+        tokio::spawn(async move {
+            loop {
+                let record = rx.borrow_and_update().clone();
+                if tx.send(Ok(pb::JobStatus::from(&record))).await.is_err() || record.state.is_final() {
+                    return;
+                }
+                if rx.changed().await.is_err() {
+                    return;
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(out))))
+    }
+
+    type GetResultStream = Stream2<pb::ResultPart>;
+
+    async fn get_result(
+        &self,
+        r: Request<pb::GetResultRequest>,
+    ) -> Result<Response<Self::GetResultStream>, Status> {
+        let r = r.into_inner();
+        let record = self.jobs.get(&r.job_id)?;
+        if record.state != JobState::Done {
+            return Err(ServiceError::NotReady(format!(
+                "job {} is {:?}, not done{}",
+                record.id,
+                record.state,
+                if record.reason.is_empty() { String::new() } else { format!(": {}", record.reason) }
+            ))
+            .into());
+        }
+        let out = self.jobs.job_dir(&record.id).join("out");
+        let (tx, rx) = tokio::sync::mpsc::channel(4);
+        tokio::task::spawn_blocking(move || {
+            let send = |m: Result<pb::ResultPart, Status>| tx.blocking_send(m).is_ok();
+            let summary = read_probes(&out.join("probes.csv")).and_then(|(times, probes)| {
+                let summary_json = std::fs::read_to_string(out.join("summary.json"))
+                    .map_err(|e| ServiceError::Internal(format!("summary.json: {e}")))?;
+                Ok(pb::RunSummary { times, probes, summary_json })
+            });
+            match summary {
+                Ok(s) => {
+                    if !send(Ok(pb::ResultPart { part: Some(pb::result_part::Part::Summary(s)) })) {
+                        return;
+                    }
+                }
+                Err(e) => {
+                    send(Err(e.into()));
+                    return;
+                }
+            }
+            if !r.include_files {
+                return;
+            }
+            for rel in output_files(&out) {
+                let bytes = match std::fs::read(out.join(&rel)) {
+                    Ok(b) => b,
+                    Err(e) => {
+                        send(Err(Status::internal(format!("{}: {e}", rel.display()))));
+                        return;
+                    }
+                };
+                let path = rel.to_string_lossy().replace('\\', "/");
+                let mut offset = 0;
+                loop {
+                    let end = (offset + CHUNK).min(bytes.len());
+                    let chunk = pb::FileChunk {
+                        path: path.clone(),
+                        offset: offset as u64,
+                        data: bytes[offset..end].to_vec(),
+                        last: end == bytes.len(),
+                    };
+                    if !send(Ok(pb::ResultPart { part: Some(pb::result_part::Part::File(chunk)) })) {
+                        return;
+                    }
+                    offset = end;
+                    if offset == bytes.len() {
+                        break;
+                    }
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+
+    async fn cancel_job(&self, r: Request<pb::CancelJobRequest>) -> Result<Response<pb::JobStatus>, Status> {
+        let record = self.jobs.cancel(&r.into_inner().job_id)?;
+        Ok(Response::new(pb::JobStatus::from(&record)))
+    }
+
+    async fn list_jobs(
+        &self,
+        _r: Request<pb::ListJobsRequest>,
+    ) -> Result<Response<pb::ListJobsResponse>, Status> {
+        let jobs = self.jobs.list().iter().map(pb::JobStatus::from).collect();
+        Ok(Response::new(pb::ListJobsResponse { jobs }))
+    }
 }
 
-/// The service wrapped for a tonic router.
-pub fn service() -> BemdemServer<BemdemService> {
-    BemdemServer::new(BemdemService)
+/// Checks the bearer token of every call, in constant time over the token's length.
+#[derive(Clone)]
+struct TokenCheck(Option<Arc<str>>);
+
+impl tonic::service::Interceptor for TokenCheck {
+    fn call(&mut self, r: Request<()>) -> Result<Request<()>, Status> {
+        let Some(token) = &self.0 else { return Ok(r) };
+        let given = r.metadata().get("authorization").and_then(|v| v.to_str().ok()).unwrap_or("");
+        let expected = format!("Bearer {token}");
+        let same = given.len() == expected.len()
+            && given.bytes().zip(expected.bytes()).fold(0u8, |acc, (a, b)| acc | (a ^ b)) == 0;
+        if same { Ok(r) } else { Err(Status::unauthenticated("missing or wrong bearer token")) }
+    }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use bemdem_proto::v1::bemdem_client::BemdemClient;
-    use tokio::net::TcpListener;
-    use tokio_stream::wrappers::TcpListenerStream;
+/// Serves the job service, health and reflection on `listener` until `shutdown` resolves;
+/// starts `config.workers` workers. Jobs that were queued or running when the server last
+/// stopped are queued again first.
+pub async fn serve(
+    config: ServeConfig,
+    listener: tokio::net::TcpListener,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), ServiceError> {
+    let store = Store::new(&config.store);
+    let jobs = Jobs::open(store.clone(), config.queue)?;
+    let mut workers = vec![];
+    for _ in 0..config.workers {
+        workers.push(tokio::spawn(jobs.clone().work()));
+    }
+    let service = BemdemService { store, jobs };
+    let (health_reporter, health) = tonic_health::server::health_reporter();
+    health_reporter.set_serving::<BemdemServer<BemdemService>>().await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(bemdem_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| ServiceError::Internal(format!("reflection: {e}")))?;
+    let guarded = tonic::service::interceptor::InterceptedService::new(
+        BemdemServer::new(service),
+        TokenCheck(config.token.map(Arc::from)),
+    );
+    let result = tonic::transport::Server::builder()
+        .add_service(health)
+        .add_service(reflection)
+        .add_service(guarded)
+        .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
+        .await
+        .map_err(|e| ServiceError::Internal(format!("transport: {e}")));
+    for w in workers {
+        w.abort();
+    }
+    result
+}
 
-    #[tokio::test]
-    async fn server_info_round_trips_over_loopback() {
-        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let addr = listener.local_addr().unwrap();
-        let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-        let server = tokio::spawn(
-            tonic::transport::Server::builder().add_service(service()).serve_with_incoming_shutdown(
-                TcpListenerStream::new(listener),
-                async {
-                    let _ = stop_rx.await;
-                },
-            ),
-        );
-        let mut client = BemdemClient::connect(format!("http://{addr}")).await.unwrap();
-        let info = client.get_server_info(GetServerInfoRequest {}).await.unwrap().into_inner();
-        assert_eq!(info.name, "dem-runner");
-        assert_eq!(info.version, env!("CARGO_PKG_VERSION"));
-        assert_eq!(info.store_schema_version, STORE_SCHEMA_VERSION);
-        stop_tx.send(()).unwrap();
-        server.await.unwrap().unwrap();
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(s) => s,
+            Err(_) => {
+                let _ = ctrl_c.await;
+                return;
+            }
+        };
+        tokio::select! {
+            _ = ctrl_c => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = ctrl_c.await;
     }
 }
