@@ -72,7 +72,17 @@ pub fn calibrate(
     let mut evals = vec![];
     let mut eval = |v: f64| -> Result<f64> {
         let case = load(v)?;
-        let r = run_on_packing(&case, &packing, opts, Instant::now())?;
+        let r = match run_on_packing(&case, &packing, opts, Instant::now()) {
+            Ok(r) => r,
+            // A value that makes the run diverge is as bad as can be: the search moves away.
+            Err(Error::Diverged { .. }) => {
+                let e = Evaluation { value: v, rms: f64::INFINITY, max: f64::INFINITY };
+                report(&e);
+                evals.push(e);
+                return Ok(f64::INFINITY);
+            }
+            Err(e) => return Err(e),
+        };
         let prefix = format!("{}.", c.probe);
         let errs: Vec<_> = r.errors.iter().filter(|e| e.column.starts_with(&prefix)).collect();
         if errs.is_empty() {

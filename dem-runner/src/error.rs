@@ -32,6 +32,18 @@ pub enum Error {
         /// dt / dt_cr.
         ratio: f64,
     },
+    /// Positions or velocities stopped being finite.
+    #[error(
+        "the run diverged at step {step} (particle {particle} is no longer finite; Δt / Δt_cr = {dt_ratio:.3}): lower time.dt"
+    )]
+    Diverged {
+        /// Step at which it was found.
+        step: usize,
+        /// A particle that diverged.
+        particle: usize,
+        /// Δt / Δt_cr of eq. (13).
+        dt_ratio: f64,
+    },
     /// The run was stopped by its monitor (a cancelled job).
     #[error("cancelled")]
     Cancelled,

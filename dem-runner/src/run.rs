@@ -46,6 +46,17 @@ impl Monitor {
     }
 }
 
+/// Stops a run whose particles are no longer finite (checked every 16 steps).
+pub(crate) fn check_finite(sys: &DemSystem, step: usize, dt_ratio: f64) -> Result<()> {
+    if !step.is_multiple_of(16) {
+        return Ok(());
+    }
+    match sys.first_non_finite() {
+        Some(particle) => Err(Error::Diverged { step, particle, dt_ratio }),
+        None => Ok(()),
+    }
+}
+
 /// Reports to the monitor, if any, every 16 steps and at the end.
 pub(crate) fn checkpoint(opts: &RunOptions, step: usize, steps: usize) -> Result<()> {
     match &opts.monitor {
@@ -207,6 +218,7 @@ pub fn run_on_packing(case: &Case, packing: &Packing, opts: &RunOptions, t0: Ins
     let t1 = Instant::now();
     for n in 0..steps {
         checkpoint(opts, n, steps)?;
+        check_finite(&sys, n, ratio)?;
         sys.step();
         record(&sys, &mut times, &mut rows);
         if (n + 1) % frame_every == 0 || n + 1 == steps {

@@ -47,6 +47,15 @@ fn unstable_time_step_is_refused_with_the_ratio() {
 }
 
 #[test]
+fn a_run_forced_past_the_stability_limit_stops_with_an_error_not_a_panic() {
+    // Δt = 4 Δt_cr, allowed: the leapfrog blows up to infinity within a few hundred steps.
+    let case = rod_case(&["time.dt=7e-6", "time.duration=5e-3"]);
+    let e =
+        run_dem(&case, &RunOptions { allow_unstable: true, ..Default::default() }).unwrap_err().to_string();
+    assert!(e.contains("diverged at step") && e.contains("lower time.dt"), "{e}");
+}
+
+#[test]
 fn unknown_load_boundary_lists_the_boundaries() {
     let case = rod_case(&["load.boundary=tip", "time.duration=1e-5"]);
     let e = run_dem(&case, &RunOptions::default()).unwrap_err().to_string();

@@ -48,19 +48,30 @@ impl VerletList {
     }
 }
 
+/// Most cells of the contact grid.
+const MAX_CELLS: usize = 1 << 22;
+/// Most cells along one side.
+const MAX_SIDE: usize = 1 << 16;
+
 /// All pairs i < j with |x_i - x_j| < r_i + r_j + skin, sorted, by a cell list of cell size
-/// 2 r_max + skin.
+/// 2 r_max + skin (larger when the particles spread over more than [`MAX_CELLS`] cells).
 pub fn near_pairs(x: &[V2], radius: &[f64], skin: f64) -> Vec<(u32, u32)> {
     let n = x.len();
     if n < 2 {
         return vec![];
     }
     let rmax = radius.iter().copied().fold(0.0, f64::max);
-    let cell = 2.0 * rmax + skin;
-    let lo = x.iter().fold(V2::repeat(f64::INFINITY), |m, p| m.inf(p));
-    let hi = x.iter().fold(V2::repeat(f64::NEG_INFINITY), |m, p| m.sup(p));
-    let nx = (((hi.x - lo.x) / cell).floor() as usize + 1).max(1);
-    let ny = (((hi.y - lo.y) / cell).floor() as usize + 1).max(1);
+    // Only finite positions span the grid; a diverged particle (the runner stops the run on
+    // the next check) must not make the grid overflow. At most MAX_CELLS cells: a run whose
+    // particles fly far apart gets larger cells, not an allocation failure.
+    let finite = x.iter().filter(|p| p.x.is_finite() && p.y.is_finite());
+    let lo = finite.clone().fold(V2::repeat(f64::INFINITY), |m, p| m.inf(p));
+    let hi = finite.fold(V2::repeat(f64::NEG_INFINITY), |m, p| m.sup(p));
+    let (lo, hi) = if lo.x <= hi.x { (lo, hi) } else { (V2::zeros(), V2::zeros()) };
+    let area_cell = ((hi.x - lo.x) * (hi.y - lo.y) / MAX_CELLS as f64).sqrt();
+    let cell = (2.0 * rmax + skin).max(area_cell).max((hi.x - lo.x).max(hi.y - lo.y) / MAX_SIDE as f64);
+    let nx = (((hi.x - lo.x) / cell).floor() as usize + 1).clamp(1, MAX_SIDE + 1);
+    let ny = (((hi.y - lo.y) / cell).floor() as usize + 1).clamp(1, MAX_SIDE + 1);
     let key = |p: &V2| {
         let ix = (((p.x - lo.x) / cell) as usize).min(nx - 1);
         let iy = (((p.y - lo.y) / cell) as usize).min(ny - 1);

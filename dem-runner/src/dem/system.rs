@@ -295,6 +295,14 @@ impl DemSystem {
             .sum()
     }
 
+    /// The first particle whose position or velocity is not finite: the run has diverged.
+    pub fn first_non_finite(&self) -> Option<usize> {
+        let p = &self.particles;
+        (0..p.len()).find(|&q| {
+            !(p.x[q].x.is_finite() && p.x[q].y.is_finite() && p.v[q].x.is_finite() && p.v[q].y.is_finite())
+        })
+    }
+
     /// Critical time step of eq. (13), with the equivalent stiffness of each degree of
     /// freedom bounded by Gershgorin's theorem on M^-1/2 K M^-1/2 (translations and rotations,
     /// held degrees of freedom removed): Δt_cr = 2 / sqrt(lambda_max bound). It is a lower
