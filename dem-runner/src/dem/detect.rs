@@ -54,7 +54,7 @@ const MAX_CELLS: usize = 1 << 22;
 const MAX_SIDE: usize = 1 << 16;
 
 /// All pairs i < j with |x_i - x_j| < r_i + r_j + skin, sorted, by a cell list of cell size
-/// 2 r_max + skin (larger when the particles spread over more than [`MAX_CELLS`] cells).
+/// 2 r_max + skin (larger when the particles spread over more than `MAX_CELLS` cells).
 pub fn near_pairs(x: &[V2], radius: &[f64], skin: f64) -> Vec<(u32, u32)> {
     let n = x.len();
     if n < 2 {
