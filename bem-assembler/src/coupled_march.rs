@@ -41,6 +41,8 @@ pub struct FastCoupling<'a> {
     /// far[:, n - n0] = sum_{k < n0} S^(n-k) u^(k) for the levels n of the current block.
     far: Mat<f64>,
     n0: usize,
+    /// 0..rows of S, the rows every history sum covers.
+    rows: Vec<usize>,
 }
 
 impl<'a> FastCoupling<'a> {
@@ -57,7 +59,14 @@ impl<'a> FastCoupling<'a> {
                 ),
             });
         }
-        Ok(Self { s, k, u: vec![vec![0.0; s.rows]], far: Mat::zeros(s.rows, 0), n0: 1 })
+        Ok(Self {
+            s,
+            k,
+            u: vec![vec![0.0; s.rows]],
+            far: Mat::zeros(s.rows, 0),
+            n0: 1,
+            rows: (0..s.rows).collect(),
+        })
     }
 }
 
@@ -71,9 +80,8 @@ impl InterfaceStepper for FastCoupling<'_> {
             self.far = Mat::zeros(m, n1 - n);
             add_far(self.s, &self.u, n, n1, 1.0, &mut self.far);
         }
-        let all: Vec<usize> = (0..m).collect();
         let mut hist: Vec<f64> = (0..m).map(|r| self.far[(r, n - self.n0)]).collect();
-        add_near(self.s, &self.u, self.n0, n, &all, 1.0, &mut hist);
+        add_near(self.s, &self.u, self.n0, n, &self.rows, 1.0, &mut hist);
         let rhs: Vec<f64> = h_d.iter().zip(&hist).map(|(d, b)| d - b).collect();
         let next = solve(&self.k, &rhs);
         self.u.push(next.clone());
@@ -105,6 +113,8 @@ pub struct PaperCoupling<'a> {
     ui: Levels,
     far: Mat<f64>,
     n0: usize,
+    /// 0..rows of G and H.
+    rows: Vec<usize>,
 }
 
 fn dofs(nodes: &[usize]) -> Vec<usize> {
@@ -174,6 +184,7 @@ impl<'a> PaperCoupling<'a> {
             ui: vec![vec![0.0; idof.len()]],
             far: Mat::zeros(mt, 0),
             n0: 1,
+            rows: (0..mt).collect(),
         })
     }
 }
@@ -191,12 +202,10 @@ impl InterfaceStepper for PaperCoupling<'_> {
         }
         // hist = sum_{k<n} (H^(n-k) u^(k) - G^(n-k) t^(k)); b = G0^-1 hist; r = N b, so that
         // the boundary forces are f = N t = K_B u + r (eqs. 37-39).
-        let all: Vec<usize> = (0..mt).collect();
         let mut hist: Vec<f64> = (0..mt).map(|r| self.far[(r, n - self.n0)]).collect();
-        add_near(self.h, &self.u, self.n0, n, &all, 1.0, &mut hist);
-        add_near(self.g, &self.t, self.n0, n, &all, -1.0, &mut hist);
-        let b = Mat::<f64>::from_fn(mt, 1, |r, _| hist[r]);
-        let mut b = b;
+        add_near(self.h, &self.u, self.n0, n, &self.rows, 1.0, &mut hist);
+        add_near(self.g, &self.t, self.n0, n, &self.rows, -1.0, &mut hist);
+        let mut b = Mat::<f64>::from_fn(mt, 1, |r, _| hist[r]);
         self.g0.solve_in_place(b.as_mut());
         let r = &self.n_mat * &b;
         // Free DOFs carry no force: u_F = -K_FF^-1 (K_FI u_I + r_F); the interface sees

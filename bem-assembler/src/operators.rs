@@ -137,6 +137,41 @@ fn g_and_h_stacks(contour: &Contour, samples: &[Sample], want: Wanted) -> Option
     })
 }
 
+/// `f` at every distinct CQ frequency, in parallel (each call sequential inside, so the result
+/// does not depend on the thread count); `progress` gets the number done.
+fn sample_all<T: Send>(
+    contour: &Contour,
+    progress: &(dyn Fn(usize) + Sync),
+    f: impl Fn(C64) -> Result<T> + Sync,
+) -> Result<Vec<T>> {
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    (0..contour.samples_needed())
+        .into_par_iter()
+        .map(|l| {
+            let r = f(contour.frequency(l));
+            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
+            r
+        })
+        .collect()
+}
+
+/// The weight stacks of the per-frequency samples; `cols` is the column count of S and P
+/// (all boundary DOFs, or the interface DOFs when condensed).
+fn finish(contour: &Contour, samples: &[Sample], cols: usize, want: Wanted, n_real: &Mat<f64>) -> Operators {
+    let stiffness = to_stack(contour, &samples.iter().map(|x| &x.s).collect::<Vec<_>>());
+    let probes = if samples[0].p.nrows() == 0 {
+        Stack { rows: 0, cols, data: vec![] }
+    } else {
+        to_stack(contour, &samples.iter().map(|x| &x.p).collect::<Vec<_>>())
+    };
+    let g_and_h = g_and_h_stacks(contour, samples, want);
+    let traction_to_force = (0..n_real.nrows())
+        .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
+        .map(|(i, j)| n_real[(i, j)])
+        .collect();
+    Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force }
+}
+
 /// Builds the operators of `mesh` for `contour`, with internal `points`; `progress` is called
 /// with the number of frequencies done.
 pub fn build(
@@ -149,27 +184,8 @@ pub fn build(
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Operators> {
     let (geo, n_real) = Geometry::new(mesh, mat, thickness, points);
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let samples: Vec<Sample> = (0..contour.samples_needed())
-        .into_par_iter()
-        .map(|l| {
-            let r = sample(&geo, mat, contour.frequency(l), want);
-            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
-            r
-        })
-        .collect::<Result<_>>()?;
-    let stiffness = to_stack(contour, &samples.iter().map(|x| &x.s).collect::<Vec<_>>());
-    let probes = if points.is_empty() {
-        Stack { rows: 0, cols: 2 * mesh.node_count(), data: vec![] }
-    } else {
-        to_stack(contour, &samples.iter().map(|x| &x.p).collect::<Vec<_>>())
-    };
-    let g_and_h = g_and_h_stacks(contour, &samples, want);
-    let traction_to_force = (0..n_real.nrows())
-        .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
-        .map(|(i, j)| n_real[(i, j)])
-        .collect();
-    Ok(Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force })
+    let samples = sample_all(contour, progress, |s| sample(&geo, mat, s, want))?;
+    Ok(finish(contour, &samples, 2 * mesh.node_count(), want, &n_real))
 }
 
 /// Interface condensation (DESIGN §5, fast path): which boundary nodes are coupled to the DEM
@@ -205,37 +221,21 @@ pub fn build_condensed(
         held[k] = true;
     }
     let fdof = dofs(&(0..mesh.node_count()).filter(|&k| !held[k]).collect::<Vec<_>>());
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let samples: Vec<Sample> = (0..contour.samples_needed())
-        .into_par_iter()
-        .map(|l| {
-            let smp = sample(&geo, mat, contour.frequency(l), want)?;
-            let pick = |m: &Mat<c64>, rows: &[usize], cols: &[usize]| {
-                Mat::<c64>::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
-            };
-            let all_p: Vec<usize> = (0..smp.p.nrows()).collect();
-            let (s_ii, p_i) = (pick(&smp.s, &idof, &idof), pick(&smp.p, &all_p, &idof));
-            let (s, p) = if fdof.is_empty() {
-                (s_ii, p_i)
-            } else {
-                let lu = DenseLu::factor(pick(&smp.s, &fdof, &fdof).as_ref())?;
-                let x = lu.solve(pick(&smp.s, &fdof, &idof).as_ref()); // S_FF^-1 S_FI
-                (&s_ii - pick(&smp.s, &idof, &fdof) * &x, &p_i - pick(&smp.p, &all_p, &fdof) * &x)
-            };
-            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
-            Ok(Sample { s, p, gh: smp.gh })
-        })
-        .collect::<Result<_>>()?;
-    let stiffness = to_stack(contour, &samples.iter().map(|x| &x.s).collect::<Vec<_>>());
-    let probes = if points.is_empty() {
-        Stack { rows: 0, cols: idof.len(), data: vec![] }
-    } else {
-        to_stack(contour, &samples.iter().map(|x| &x.p).collect::<Vec<_>>())
-    };
-    let g_and_h = g_and_h_stacks(contour, &samples, want);
-    let traction_to_force = (0..n_real.nrows())
-        .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
-        .map(|(i, j)| n_real[(i, j)])
-        .collect();
-    Ok(Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force })
+    let samples = sample_all(contour, progress, |freq| {
+        let smp = sample(&geo, mat, freq, want)?;
+        let pick = |m: &Mat<c64>, rows: &[usize], cols: &[usize]| {
+            Mat::<c64>::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
+        };
+        let all_p: Vec<usize> = (0..smp.p.nrows()).collect();
+        let (s_ii, p_i) = (pick(&smp.s, &idof, &idof), pick(&smp.p, &all_p, &idof));
+        let (s, p) = if fdof.is_empty() {
+            (s_ii, p_i)
+        } else {
+            let lu = DenseLu::factor(pick(&smp.s, &fdof, &fdof).as_ref())?;
+            let x = lu.solve(pick(&smp.s, &fdof, &idof).as_ref()); // S_FF^-1 S_FI
+            (&s_ii - pick(&smp.s, &idof, &fdof) * &x, &p_i - pick(&smp.p, &all_p, &fdof) * &x)
+        };
+        Ok(Sample { s, p, gh: smp.gh })
+    })?;
+    Ok(finish(contour, &samples, idof.len(), want, &n_real))
 }

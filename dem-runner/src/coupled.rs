@@ -225,22 +225,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     }
     let step_seconds = timings.dem + timings.bem;
     let (analytic, errors) = analytic_errors(case, &columns, &rows, &times);
-    let n = sys.particles.len();
-    let bonds = sys.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2;
-    let intact = sys.contacts.state.iter().filter(|s| s.alive && s.bonded).count();
-    let stats = RunStats {
-        particles: n,
-        bonds,
-        broken_bonds: bonds - intact,
-        steps,
-        dt,
-        dt_critical: dt_cr,
-        dt_ratio: dt / dt_cr,
-        setup_seconds,
-        step_seconds,
-        particle_steps_per_second: (n * steps) as f64 / timings.dem.max(1e-12),
-        coupled: Some(timings),
-    };
+    let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
     Ok(RunResult {
         columns,
         times,

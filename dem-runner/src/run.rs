@@ -169,6 +169,37 @@ pub struct RunStats {
     pub coupled: Option<crate::coupled::CoupledTimings>,
 }
 
+impl RunStats {
+    /// The figures of a particle run that stepped `sys` `steps` times; `dem_seconds` of the
+    /// `step_seconds` went to the DEM.
+    pub(crate) fn of(
+        sys: &DemSystem,
+        steps: usize,
+        dt_critical: f64,
+        setup_seconds: f64,
+        step_seconds: f64,
+        dem_seconds: f64,
+        coupled: Option<crate::coupled::CoupledTimings>,
+    ) -> Self {
+        let n = sys.particles.len();
+        let bonds = sys.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2;
+        let intact = sys.contacts.state.iter().filter(|s| s.alive && s.bonded).count();
+        Self {
+            particles: n,
+            bonds,
+            broken_bonds: bonds - intact,
+            steps,
+            dt: sys.dt,
+            dt_critical,
+            dt_ratio: sys.dt / dt_critical,
+            setup_seconds,
+            step_seconds,
+            particle_steps_per_second: (n * steps) as f64 / dem_seconds.max(1e-12),
+            coupled,
+        }
+    }
+}
+
 /// Runs a DEM-only case.
 pub fn run_dem(case: &Case, opts: &RunOptions) -> Result<RunResult> {
     let t0 = Instant::now();
@@ -231,21 +262,7 @@ pub fn run_on_packing(case: &Case, packing: &Packing, opts: &RunOptions, t0: Ins
     bar.finish_and_clear();
     let step_seconds = t1.elapsed().as_secs_f64();
     let (analytic, errors) = analytic_errors(case, &columns, &rows, &times);
-    let bonds = sys.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2;
-    let intact = sys.contacts.state.iter().filter(|s| s.alive && s.bonded).count();
-    let stats = RunStats {
-        particles: sys.particles.len(),
-        bonds,
-        broken_bonds: bonds - intact,
-        steps,
-        dt: case.time.dt,
-        dt_critical: dt_cr,
-        dt_ratio: ratio,
-        setup_seconds,
-        step_seconds,
-        particle_steps_per_second: (sys.particles.len() * steps) as f64 / step_seconds.max(1e-12),
-        coupled: None,
-    };
+    let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, step_seconds, None);
     Ok(RunResult {
         columns,
         times,
