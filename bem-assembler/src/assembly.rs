@@ -12,9 +12,11 @@
 //! strongly singular part of T_Kelvin enters through the rigid-body condition
 //! (sum_j H_ij = 0 for a bounded domain, I for an exterior one) plus, inside an element, the
 //! analytic principal value of its linear part. Gauss orders grow as the element comes closer
-//! to the collocation point and with |k2| L.
+//! to the collocation point and with |k2| L, where k2 is the largest wave number the pair meets
+//! on the whole CQ contour ([`WaveBound`]): the orders must not change from one s to the next.
 
 use crate::Result;
+use crate::cq::Contour;
 use crate::kernels::{Elastic, LaplaceKernel, kelvin};
 use crate::mesh::{BoundaryMesh, P2};
 use crate::quadrature::{MAX_ORDER, gauss_legendre};
@@ -48,6 +50,49 @@ fn relation(ts: &TractionSpace, mesh: &BoundaryMesh, i: usize, e: usize) -> Rela
 fn nearest(xi: P2, pa: P2, pb: P2) -> f64 {
     let t = ((xi - pa).dot(&(pb - pa)) / (pb - pa).norm_squared()).clamp(0.0, 1.0);
     (pa + (pb - pa) * t - xi).norm()
+}
+
+/// The largest S-wave number |k2| = |s| / c_s that each element pair meets over a set of
+/// Laplace parameters (a CQ contour); it fixes the pair's Gauss orders for all of them.
+///
+/// Why one order for all s: a rule that gains points as |s| grows makes G(s) and H(s)
+/// piecewise in s, with jumps of the size of the quadrature error (about 1e-6 here). The CQ
+/// weights of such a function are not those of an analytic one: measured on the 35 cm cavity,
+/// sum_i G^(i) X^(k-i) = H^(k) (X the weights of G^-1 H) then fails by 1e-6 |H^(0)| at every k
+/// whatever eps, while with orders fixed per pair it fails by sqrt(eps) / 10, as the
+/// contour's aliasing predicts. A pair only needs the wave numbers at which its kernels have
+/// not decayed (Re k1 r <= [`DECAYED`](crate::kernels) over the pair's distance r).
+#[derive(Debug, Clone)]
+pub struct WaveBound {
+    /// (Re k1, largest |k2| among the parameters with Re k1 up to this one), by Re k1.
+    by_decay: Vec<(f64, f64)>,
+}
+
+impl WaveBound {
+    /// The bound over `frequencies` for `mat`.
+    pub fn new(mat: &Elastic, frequencies: impl IntoIterator<Item = C64>) -> Self {
+        let mut by_decay: Vec<(f64, f64)> =
+            frequencies.into_iter().map(|s| (s.re / mat.c_p(), s.norm() / mat.c_s())).collect();
+        by_decay.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut largest: f64 = 0.0;
+        for entry in &mut by_decay {
+            largest = largest.max(entry.1);
+            entry.1 = largest;
+        }
+        Self { by_decay }
+    }
+
+    /// The bound over the frequencies a CQ contour evaluates.
+    pub fn of_contour(mat: &Elastic, contour: &Contour) -> Self {
+        Self::new(mat, (0..contour.samples_needed()).map(|l| contour.frequency(l)))
+    }
+
+    /// Largest |k2| among the parameters whose P wave has not decayed over `near`
+    /// (Re k1 near <= DECAYED); 0 when it has at all of them.
+    pub fn k2_within(&self, near: f64) -> f64 {
+        let alive = self.by_decay.partition_point(|&(re_k1, _)| re_k1 * near <= crate::kernels::DECAYED);
+        if alive == 0 { 0.0 } else { self.by_decay[alive - 1].1 }
+    }
 }
 
 /// Quadrature points (q, weight in q) on an element for a relation, at wave number modulus
@@ -212,16 +257,17 @@ pub struct Influence {
     pub h: Mat<c64>,
 }
 
-/// Assembles G(s) and H(s) from the static operators plus the bounded dynamic remainders.
+/// Assembles G(s) and H(s) from the static operators plus the bounded dynamic remainders;
+/// `waves` fixes the Gauss orders (it must hold s, and be the same for every s of a contour).
 pub fn assemble(
     mesh: &BoundaryMesh,
     ts: &TractionSpace,
     mat: &Elastic,
     s: C64,
     stat: &StaticOperators,
+    waves: &WaveBound,
 ) -> Result<Influence> {
     let kernel = LaplaceKernel::new(*mat, s);
-    let k2 = s.norm() / mat.c_s();
     let re_k1 = s.re / mat.c_p();
     let mut g = Mat::<c64>::from_fn(stat.g.nrows(), stat.g.ncols(), |r, c| c64::new(stat.g[(r, c)], 0.0));
     let mut h = Mat::<c64>::from_fn(stat.h.nrows(), stat.h.ncols(), |r, c| c64::new(stat.h[(r, c)], 0.0));
@@ -233,10 +279,11 @@ pub fn assemble(
             let [ta, tb] = ts.element_nodes[e];
             let rel = relation(ts, mesh, i, e);
             let near = nearest(xi, pa, pb);
+            let pair_rule = rule(rel, near / len, waves.k2_within(near) * len);
             if rel == Relation::Regular && re_k1 * near > crate::kernels::DECAYED {
-                // The dynamic kernels vanish here: G, H = static + (0 - static) = 0, up to the
-                // quadrature of the static part, with the static rule.
-                for (q, w) in rule(rel, near / len, 0.0) {
+                // The dynamic kernels vanish here: G, H = static + (0 - static), the static
+                // part integrated as in the other branch, so that nothing jumps at the switch.
+                for &(q, w) in &pair_rule {
                     let (u, t) = kelvin(mat, pa + (pb - pa) * q - xi, nrm);
                     let (u, t) = (to_c(&u), to_c(&t));
                     add_cplx(&mut g, i, ta, &u, -(1.0 - q) * w * len);
@@ -246,7 +293,7 @@ pub fn assemble(
                 }
                 continue;
             }
-            for (q, w) in rule(rel, near / len, k2 * len) {
+            for &(q, w) in &pair_rule {
                 let d = pa + (pb - pa) * q - xi;
                 let kp = kernel.eval(d, nrm)?;
                 let (us, tst) = kelvin(mat, d, nrm);
@@ -269,10 +316,10 @@ pub fn internal(
     mat: &Elastic,
     s: C64,
     points: &[P2],
+    waves: &WaveBound,
 ) -> Result<Influence> {
     let (n, nt, np) = (mesh.node_count(), ts.len(), points.len());
     let kernel = LaplaceKernel::new(*mat, s);
-    let k2 = s.norm() / mat.c_s();
     let mut g = Mat::<c64>::zeros(2 * np, 2 * nt);
     let mut h = Mat::<c64>::zeros(2 * np, 2 * n);
     for (p, &xi) in points.iter().enumerate() {
@@ -280,7 +327,8 @@ pub fn internal(
             let (pa, pb) = (mesh.nodes[a], mesh.nodes[b]);
             let (len, nrm) = (mesh.length(e), mesh.normal(e));
             let [ta, tb] = ts.element_nodes[e];
-            for (q, w) in rule(Relation::Regular, nearest(xi, pa, pb) / len, k2 * len) {
+            let near = nearest(xi, pa, pb);
+            for (q, w) in rule(Relation::Regular, near / len, waves.k2_within(near) * len) {
                 let kp = kernel.eval(pa + (pb - pa) * q - xi, nrm)?;
                 add_cplx(&mut g, p, ta, &kp.u, (1.0 - q) * w * len);
                 add_cplx(&mut g, p, tb, &kp.u, q * w * len);
@@ -322,7 +370,7 @@ mod tests {
     ) -> f64 {
         let ts = TractionSpace::new(mesh);
         let stat = static_operators(mesh, &ts, mat);
-        let inf = assemble(mesh, &ts, mat, s, &stat).unwrap();
+        let inf = assemble(mesh, &ts, mat, s, &stat, &WaveBound::new(mat, [s])).unwrap();
         let n = mesh.node_count();
         let uvec = Mat::<c64>::from_fn(2 * n, 1, |r, _| c64::new(u(mesh.nodes[r / 2])[r % 2], 0.0));
         let tvec = Mat::<c64>::from_fn(2 * ts.len(), 1, |r, _| {
@@ -384,6 +432,22 @@ mod tests {
     }
 
     #[test]
+    fn wave_bound_is_the_largest_wave_number_not_yet_decayed_over_the_distance() {
+        let mat = Elastic::from_young(1.0e5, 0.0, 1000.0);
+        let (cp, cs) = (mat.c_p(), mat.c_s());
+        let freqs = [C64::new(100.0, 0.0), C64::new(1000.0, 0.0), C64::new(10.0, 500.0)];
+        let w = WaveBound::new(&mat, freqs);
+        let k2 = |s: C64| s.norm() / cs;
+        assert_eq!(w.k2_within(0.0), k2(freqs[1]));
+        // Re k1 r = 50 between the first two: the 1000 s^-1 wave has decayed.
+        let r = 50.0 * cp / 500.0;
+        assert_eq!(w.k2_within(r), k2(freqs[2]));
+        // Only the Re s = 10 one is left, then none.
+        assert_eq!(w.k2_within(50.0 * cp / 50.0), k2(freqs[2]));
+        assert_eq!(w.k2_within(50.0 * cp / 5.0), 0.0);
+    }
+
+    #[test]
     fn g_has_no_spurious_mode_at_high_frequency_on_even_meshes() {
         // Constant tractions collocated at nodes make G singular at high |s| L / c on meshes
         // with an even number of elements (alternating tractions); linear tractions do not.
@@ -393,7 +457,7 @@ mod tests {
         let ts = TractionSpace::new(&mesh);
         let stat = static_operators(&mesh, &ts, &mat);
         for s in [C64::new(19.4, 0.0), C64::new(1000.0, 1000.0), C64::new(4000.0, 0.0)] {
-            let g = assemble(&mesh, &ts, &mat, s, &stat).unwrap().g;
+            let g = assemble(&mesh, &ts, &mat, s, &stat, &WaveBound::new(&mat, [s])).unwrap().g;
             let sv = faer::linalg::solvers::Svd::new(g.as_ref()).unwrap();
             let sigma = sv.S();
             let ratio = sigma[sigma.dim() - 1].re / sigma[0].re;

@@ -10,7 +10,7 @@
 //! result does not depend on the thread count.
 
 use crate::Result;
-use crate::assembly::{StaticOperators, assemble, internal, static_operators, traction_to_force};
+use crate::assembly::{StaticOperators, WaveBound, assemble, internal, static_operators, traction_to_force};
 use crate::cq::Contour;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
@@ -77,29 +77,37 @@ struct Geometry<'a> {
     stat: StaticOperators,
     n_mat: Mat<c64>,
     points: &'a [P2],
+    waves: WaveBound,
 }
 
 impl<'a> Geometry<'a> {
-    /// Traction space, static operators and N of `mesh`; N also as a real matrix.
-    fn new(mesh: &'a BoundaryMesh, mat: &Elastic, thickness: f64, points: &'a [P2]) -> (Self, Mat<f64>) {
+    /// Traction space, static operators, N of `mesh` and the Gauss orders for `contour`; N
+    /// also as a real matrix.
+    fn new(
+        mesh: &'a BoundaryMesh,
+        mat: &Elastic,
+        thickness: f64,
+        points: &'a [P2],
+        contour: &Contour,
+    ) -> (Self, Mat<f64>) {
         let ts = TractionSpace::new(mesh);
         let stat = static_operators(mesh, &ts, mat);
         let n_real = traction_to_force(mesh, &ts, thickness);
         let n_mat = Mat::<c64>::from_fn(n_real.nrows(), n_real.ncols(), |i, j| c64::new(n_real[(i, j)], 0.0));
-        (Self { mesh, ts, stat, n_mat, points }, n_real)
+        (Self { mesh, ts, stat, n_mat, points, waves: WaveBound::of_contour(mat, contour) }, n_real)
     }
 }
 
 fn sample(geo: &Geometry<'_>, mat: &Elastic, s: C64, want: Wanted) -> Result<Sample> {
     let (mesh, ts, n_mat, points) = (geo.mesh, &geo.ts, &geo.n_mat, geo.points);
-    let inf = assemble(mesh, ts, mat, s, &geo.stat)?;
+    let inf = assemble(mesh, ts, mat, s, &geo.stat, &geo.waves)?;
     let lu = DenseLu::factor(inf.g.as_ref())?;
     let g_inv_h = lu.solve(inf.h.as_ref()); // tractions per unit nodal displacement
     let stiff = n_mat * &g_inv_h;
     let p = if points.is_empty() {
         Mat::zeros(0, 2 * mesh.node_count())
     } else {
-        let int = internal(mesh, ts, mat, s, points)?;
+        let int = internal(mesh, ts, mat, s, points, &geo.waves)?;
         &int.g * &g_inv_h - &int.h
     };
     Ok(Sample { s: stiff, p, gh: want.g_and_h.then_some((inf.g, inf.h)) })
@@ -183,7 +191,7 @@ pub fn build(
     want: Wanted,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Operators> {
-    let (geo, n_real) = Geometry::new(mesh, mat, thickness, points);
+    let (geo, n_real) = Geometry::new(mesh, mat, thickness, points, contour);
     let samples = sample_all(contour, progress, |s| sample(&geo, mat, s, want))?;
     Ok(finish(contour, &samples, 2 * mesh.node_count(), want, &n_real))
 }
@@ -213,7 +221,7 @@ pub fn build_condensed(
     want: Wanted,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Operators> {
-    let (geo, n_real) = Geometry::new(mesh, mat, thickness, points);
+    let (geo, n_real) = Geometry::new(mesh, mat, thickness, points, contour);
     let dofs = |nodes: &[usize]| nodes.iter().flat_map(|&k| [2 * k, 2 * k + 1]).collect::<Vec<usize>>();
     let idof = dofs(&cond.interface);
     let mut held = vec![false; mesh.node_count()];

@@ -172,9 +172,43 @@ fn paper_path_with_g_and_h_agrees_with_the_condensed_stiffness_path() {
         let diff =
             fast.iter().flatten().zip(paper.iter().flatten()).fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
         eprintln!("{file}: paper vs fast path, max difference {:.2e} of max |u|", diff / scale);
-        // Measured: 5e-5 (rod) and below; the difference grows steadily with the step count and
-        // hardly depends on eps, so it is not the contour error. Issue 5 asks for 1e-6 on the
-        // coupled probes: the cause is open (see the issue note).
-        assert!(diff <= 2e-4 * scale, "{file}: {diff:e} of {scale:e}");
+        // Measured: 7.2e-7 (rod), 5.5e-8 (cavity). Before the Gauss orders were fixed per
+        // contour the rod gave 5e-5 whatever eps (see the next test).
+        assert!(diff <= 2e-6 * scale, "{file}: {diff:e} of {scale:e}");
     }
+}
+
+/// max over k of |sum_i G^(i) X^(k-i) - H^(k)| / max |H^(0)|, X^(k) = N^-1 S^(k) the weights of
+/// G^-1 H, for the cavity at contour tolerance `eps`.
+fn product_identity_residual(eps: &str) -> f64 {
+    use nalgebra::DMatrix;
+    let c = case("cavity-bem.toml", &["geometry.element_length=0.2", "time.duration=0.2", &format!("bem.cq_eps={eps}")]);
+    let problem = BemProblem::from_case(&c).unwrap();
+    let ops = problem.operators(Wanted { g_and_h: true }, &|_| {}).unwrap();
+    let (g, h) = ops.g_and_h.as_ref().unwrap();
+    let at = |v: bem_assembler::march::StackView<'_>, k: usize| DMatrix::from_row_slice(v.rows, v.cols, v.matrix(k));
+    let n = 2 * problem.mesh.node_count();
+    let n_lu = DMatrix::from_row_slice(n, n, &ops.traction_to_force).lu();
+    let steps = ops.stiffness.view().len();
+    let x: Vec<DMatrix<f64>> = (0..steps).map(|k| n_lu.solve(&at(ops.stiffness.view(), k)).unwrap()).collect();
+    let h0 = at(h.view(), 0).amax();
+    (0..steps)
+        .map(|k| {
+            let sum = (0..=k).fold(-at(h.view(), k), |acc, i| acc + at(g.view(), i) * &x[k - i]);
+            sum.amax() / h0
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn cq_weights_of_g_h_and_g_inv_h_obey_the_product_rule_to_the_contour_error() {
+    // CQ weights of analytic functions multiply like the functions: G(s) X(s) = H(s) gives
+    // sum_i G^(i) X^(k-i) = H^(k) up to the contour's aliasing, about sqrt(eps). This holds
+    // only if G(s) and H(s) are analytic in s as assembled: Gauss orders that changed with |s|
+    // made them piecewise and left a 1e-6 residual at any eps. Measured here: 2.55e-5 at
+    // 1e-8, 2.55e-8 at 1e-14; with the old orders 2.55e-5 and 8.7e-7.
+    let (loose, tight) = (product_identity_residual("1e-8"), product_identity_residual("1e-14"));
+    eprintln!("product rule residual: {loose:.2e} at eps 1e-8, {tight:.2e} at eps 1e-14");
+    assert!(loose < 1e-3, "{loose:e}");
+    assert!(tight < loose / 300.0, "residual does not follow sqrt(eps): {loose:e} -> {tight:e}");
 }

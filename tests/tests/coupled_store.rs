@@ -125,11 +125,10 @@ fn other_interface_masses_refactorise_k_and_still_match_memory() {
 
 #[test]
 fn paper_and_fast_coupling_give_the_same_probe_histories() {
-    // 500 steps: the wave crosses the interface, reflects at the fixed end and comes back.
-    // Over this window the difference follows the CQ contour (it scales with sqrt(eps):
-    // 2.7e-4 at eps 1e-6, 2.4e-6 at 1e-10 over 300 steps); eps = 1e-13 here. Longer runs hit
-    // a floor near 1e-6 that does not move with eps (issue 5's note).
-    let case = rod(&["time.duration=5e-4", "bem.cq_eps=1e-13"]);
+    // 1000 steps: the wave crosses the interface, reflects at the fixed end and comes back
+    // twice. The difference is the CQ contour's (it scales with sqrt(eps): over 2000 steps
+    // 9e-6 at eps 1e-10, 2.9e-7 at 1e-13); eps = 1e-13 here.
+    let case = rod(&["time.duration=1e-3", "bem.cq_eps=1e-13"]);
     let fast = run(&case, None, CouplingPath::Fast).unwrap();
     let paper = run(&case, None, CouplingPath::Paper).unwrap();
     let d = relative_differences(&fast, &paper);
