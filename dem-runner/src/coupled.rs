@@ -173,7 +173,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let mut u_prev = vec![0.0; kd.len()];
     for n in 0..steps {
         crate::run::checkpoint(opts, n, steps)?;
-        crate::run::check_finite(&sys, n, dt / dt_cr)?;
+        crate::run::check_finite(&sys, n, dt / dt_cr, true)?;
         let t_dem = Instant::now();
         sys.step();
         timings.dem += t_dem.elapsed().as_secs_f64();

@@ -34,7 +34,7 @@ pub enum Error {
     },
     /// Positions or velocities stopped being finite.
     #[error(
-        "the run diverged at step {step} (particle {particle} is no longer finite; Δt / Δt_cr = {dt_ratio:.3}): lower time.dt"
+        "the run diverged at step {step} (particle {particle} is no longer finite; Δt / Δt_cr = {dt_ratio:.3}): {hint}"
     )]
     Diverged {
         /// Step at which it was found.
@@ -43,6 +43,8 @@ pub enum Error {
         particle: usize,
         /// Δt / Δt_cr of eq. (13).
         dt_ratio: f64,
+        /// What to change.
+        hint: &'static str,
     },
     /// The run was stopped by its monitor (a cancelled job).
     #[error("cancelled")]

@@ -47,13 +47,29 @@ impl Monitor {
 }
 
 /// Stops a run whose particles are no longer finite (checked every 16 steps).
-pub(crate) fn check_finite(sys: &DemSystem, step: usize, dt_ratio: f64) -> Result<()> {
+pub(crate) fn check_finite(sys: &DemSystem, step: usize, dt_ratio: f64, coupled: bool) -> Result<()> {
     if !step.is_multiple_of(16) {
         return Ok(());
     }
     match sys.first_non_finite() {
-        Some(particle) => Err(Error::Diverged { step, particle, dt_ratio }),
+        Some(particle) => Err(Error::Diverged { step, particle, dt_ratio, hint: divergence_hint(dt_ratio, coupled) }),
         None => Ok(()),
+    }
+}
+
+/// What to change when a run diverges. Inside the DEM's stable step a coupled run's growth
+/// comes from the BEM region: a collocation CQ-BEM can have spurious growing modes at the
+/// frequencies its mesh does not resolve, and BDF2 damps them less as Δt falls, so lowering Δt
+/// makes it worse. Measured on the 1.25 cm irregular rod (issue 5): it diverged at Δt = 2.5e-7 s
+/// (Δt / Δt_cr = 0.52) and runs its 5 ms at 4e-7 s (0.83).
+fn divergence_hint(dt_ratio: f64, coupled: bool) -> &'static str {
+    if coupled && dt_ratio < 0.9 {
+        "the DEM is inside its stable step, so the growth is most likely a spurious mode of the BEM \
+         region at a frequency its mesh does not resolve; raise time.dt towards the DEM's limit \
+         (BDF2 damps such modes more at a larger step; a smaller one makes it worse) or change the \
+         BEM mesh (geometry.element_length)"
+    } else {
+        "lower time.dt"
     }
 }
 
@@ -249,7 +265,7 @@ pub fn run_on_packing(case: &Case, packing: &Packing, opts: &RunOptions, t0: Ins
     let t1 = Instant::now();
     for n in 0..steps {
         checkpoint(opts, n, steps)?;
-        check_finite(&sys, n, ratio)?;
+        check_finite(&sys, n, ratio, false)?;
         sys.step();
         record(&sys, &mut times, &mut rows);
         if (n + 1) % frame_every == 0 || n + 1 == steps {
