@@ -60,8 +60,8 @@ pub(crate) fn check_finite(sys: &DemSystem, step: usize, dt_ratio: f64, coupled:
 /// What to change when a run diverges. Inside the DEM's stable step a coupled run's growth
 /// comes from the BEM region: a collocation CQ-BEM can have spurious growing modes at the
 /// frequencies its mesh does not resolve, and BDF2 damps them less as Δt falls, so lowering Δt
-/// makes it worse. Measured on the 1.25 cm irregular rod (issue 5): it diverged at Δt = 2.5e-7 s
-/// (Δt / Δt_cr = 0.52) and runs its 5 ms at 4e-7 s (0.83).
+/// makes it worse. Measured on the 1.25 cm irregular rod (issue 5): a mode near 5.15e5 rad/s
+/// diverged at Δt = 2.5e-7 s (Δt / Δt_cr = 0.52), grew slowly at 4e-7 s and is damped at 5e-7 s.
 fn divergence_hint(dt_ratio: f64, coupled: bool) -> &'static str {
     if coupled && dt_ratio < 0.9 {
         "the DEM is inside its stable step, so the growth is most likely a spurious mode of the BEM \
