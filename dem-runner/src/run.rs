@@ -61,12 +61,13 @@ pub(crate) fn check_finite(sys: &DemSystem, step: usize, dt_ratio: f64, coupled:
 /// comes from the BEM region: a collocation CQ-BEM can have spurious growing modes at the
 /// frequencies its mesh does not resolve, and BDF2 damps them less as Δt falls, so lowering Δt
 /// makes it worse. Measured on the 1.25 cm irregular rod (issue 5): a mode near 5.15e5 rad/s
-/// diverged at Δt = 2.5e-7 s (Δt / Δt_cr = 0.52), grew slowly at 4e-7 s and is damped at 5e-7 s.
+/// diverged at Δt = 2.5e-7 s (Δt / Δt_cr = 0.52), grew slowly at 4e-7 s and is damped at 5e-7 s;
+/// at 4e-7 s, side elements of 0.0125 m instead of 0.025 m remove it.
 fn divergence_hint(dt_ratio: f64, coupled: bool) -> &'static str {
     if coupled && dt_ratio < 0.9 {
         "the DEM is inside its stable step, so the growth is most likely a spurious mode of the BEM \
          region at a frequency its mesh does not resolve; raise time.dt towards the DEM's limit \
-         (BDF2 damps such modes more at a larger step; a smaller one makes it worse) or change the \
+         (BDF2 damps such modes more at a larger step; a smaller one makes it worse) or refine the \
          BEM mesh (geometry.element_length)"
     } else {
         "lower time.dt"
