@@ -52,7 +52,9 @@ pub(crate) fn check_finite(sys: &DemSystem, step: usize, dt_ratio: f64, coupled:
         return Ok(());
     }
     match sys.first_non_finite() {
-        Some(particle) => Err(Error::Diverged { step, particle, dt_ratio, hint: divergence_hint(dt_ratio, coupled) }),
+        Some(particle) => {
+            Err(Error::Diverged { step, particle, dt_ratio, hint: divergence_hint(dt_ratio, coupled) })
+        }
         None => Ok(()),
     }
 }

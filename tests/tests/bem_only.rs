@@ -182,15 +182,21 @@ fn paper_path_with_g_and_h_agrees_with_the_condensed_stiffness_path() {
 /// G^-1 H, for the cavity at contour tolerance `eps`.
 fn product_identity_residual(eps: &str) -> f64 {
     use nalgebra::DMatrix;
-    let c = case("cavity-bem.toml", &["geometry.element_length=0.2", "time.duration=0.2", &format!("bem.cq_eps={eps}")]);
+    let c = case(
+        "cavity-bem.toml",
+        &["geometry.element_length=0.2", "time.duration=0.2", &format!("bem.cq_eps={eps}")],
+    );
     let problem = BemProblem::from_case(&c).unwrap();
     let ops = problem.operators(Wanted { g_and_h: true }, &|_| {}).unwrap();
     let (g, h) = ops.g_and_h.as_ref().unwrap();
-    let at = |v: bem_assembler::march::StackView<'_>, k: usize| DMatrix::from_row_slice(v.rows, v.cols, v.matrix(k));
+    let at = |v: bem_assembler::march::StackView<'_>, k: usize| {
+        DMatrix::from_row_slice(v.rows, v.cols, v.matrix(k))
+    };
     let n = 2 * problem.mesh.node_count();
     let n_lu = DMatrix::from_row_slice(n, n, &ops.traction_to_force).lu();
     let steps = ops.stiffness.view().len();
-    let x: Vec<DMatrix<f64>> = (0..steps).map(|k| n_lu.solve(&at(ops.stiffness.view(), k)).unwrap()).collect();
+    let x: Vec<DMatrix<f64>> =
+        (0..steps).map(|k| n_lu.solve(&at(ops.stiffness.view(), k)).unwrap()).collect();
     let h0 = at(h.view(), 0).amax();
     (0..steps)
         .map(|k| {
