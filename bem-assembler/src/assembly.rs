@@ -17,7 +17,7 @@
 
 use crate::Result;
 use crate::cq::Contour;
-use crate::kernels::{Elastic, LaplaceKernel, kelvin};
+use crate::kernels::{Elastic, LaplaceKernel, decayed, kelvin};
 use crate::mesh::{BoundaryMesh, P2};
 use crate::quadrature::{MAX_ORDER, gauss_legendre};
 use crate::traction_space::{Collocation, TractionSpace};
@@ -61,7 +61,7 @@ fn nearest(xi: P2, pa: P2, pb: P2) -> f64 {
 /// sum_i G^(i) X^(k-i) = H^(k) (X the weights of G^-1 H) then fails by 1e-6 |H^(0)| at every k
 /// whatever eps, while with orders fixed per pair it fails by sqrt(eps) / 10, as the
 /// contour's aliasing predicts. A pair only needs the wave numbers at which its kernels have
-/// not decayed (Re k1 r <= [`DECAYED`](crate::kernels) over the pair's distance r).
+/// not decayed over the pair's distance (`kernels::decayed`).
 #[derive(Debug, Clone)]
 pub struct WaveBound {
     /// (Re k1, largest |k2| among the parameters with Re k1 up to this one), by Re k1.
@@ -88,9 +88,9 @@ impl WaveBound {
     }
 
     /// Largest |k2| among the parameters whose P wave has not decayed over `near`
-    /// (Re k1 near <= DECAYED); 0 when it has at all of them.
+    /// (`kernels::decayed`); 0 when it has at all of them.
     pub fn k2_within(&self, near: f64) -> f64 {
-        let alive = self.by_decay.partition_point(|&(re_k1, _)| re_k1 * near <= crate::kernels::DECAYED);
+        let alive = self.by_decay.partition_point(|&(re_k1, _)| !decayed(re_k1, near));
         if alive == 0 { 0.0 } else { self.by_decay[alive - 1].1 }
     }
 }
@@ -280,7 +280,7 @@ pub fn assemble(
             let rel = relation(ts, mesh, i, e);
             let near = nearest(xi, pa, pb);
             let pair_rule = rule(rel, near / len, waves.k2_within(near) * len);
-            if rel == Relation::Regular && re_k1 * near > crate::kernels::DECAYED {
+            if rel == Relation::Regular && decayed(re_k1, near) {
                 // The dynamic kernels vanish here: G, H = static + (0 - static), the static
                 // part integrated as in the other branch, so that nothing jumps at the switch.
                 for &(q, w) in &pair_rule {

@@ -24,7 +24,14 @@ use num_complex::Complex64 as C64;
 use std::f64::consts::PI;
 
 /// Re(k r) beyond which the kernels are taken as zero.
-pub(crate) const DECAYED: f64 = 50.0;
+const DECAYED: f64 = 50.0;
+
+/// Whether the kernels are taken as zero at distance `r` for Re k1 = `re_k1` (k1 = s / c_p,
+/// the slower-decaying wave). The kernels, the assembly's shortcut and the Gauss orders of
+/// [`WaveBound`](crate::assembly::WaveBound) all use this one test, so they switch together.
+pub(crate) fn decayed(re_k1: f64, r: f64) -> bool {
+    re_k1 * r > DECAYED
+}
 
 /// Euler-Mascheroni constant.
 const EULER_GAMMA: f64 = 0.577_215_664_901_532_9;
@@ -122,7 +129,7 @@ impl LaplaceKernel {
     /// (Re k1 r > 50; k1 = beta k2 is the smaller wave number) all four are below 1e-21 of
     /// their near-field size and are returned as zero: no Bessel evaluation, no underflow.
     fn radial(&self, r: f64) -> Result<(C64, C64, C64, C64)> {
-        if (self.k1 * r).re > DECAYED {
+        if decayed(self.k1.re, r) {
             let zero = C64::new(0.0, 0.0);
             return Ok((zero, zero, zero, zero));
         }

@@ -197,10 +197,11 @@ fn product_identity_residual(eps: &str) -> f64 {
     let steps = ops.stiffness.view().len();
     let x: Vec<DMatrix<f64>> =
         (0..steps).map(|k| n_lu.solve(&at(ops.stiffness.view(), k)).unwrap()).collect();
+    let gs: Vec<DMatrix<f64>> = (0..steps).map(|k| at(g.view(), k)).collect();
     let h0 = at(h.view(), 0).amax();
     (0..steps)
         .map(|k| {
-            let sum = (0..=k).fold(-at(h.view(), k), |acc, i| acc + at(g.view(), i) * &x[k - i]);
+            let sum = (0..=k).fold(-at(h.view(), k), |acc, i| acc + &gs[i] * &x[k - i]);
             sum.amax() / h0
         })
         .fold(0.0, f64::max)
