@@ -1,8 +1,8 @@
 //! What both command-line programs share.
 
-/// Prints an error for a user, each cause of the chain once (our error types already show
-/// their source in their message), without a backtrace, and returns the failure exit code.
-pub fn report(e: &anyhow::Error) -> std::process::ExitCode {
+/// An error for a user: each cause of the chain once (our error types already show their
+/// source in their message), without a backtrace. The programs print it after `error: `.
+pub fn user_message(e: &anyhow::Error) -> String {
     let mut msg = e.to_string();
     for cause in e.chain().skip(1) {
         let c = cause.to_string();
@@ -10,6 +10,5 @@ pub fn report(e: &anyhow::Error) -> std::process::ExitCode {
             msg = format!("{msg}: {c}");
         }
     }
-    eprintln!("error: {msg}");
-    std::process::ExitCode::FAILURE
+    msg
 }

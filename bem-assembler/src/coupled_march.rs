@@ -9,11 +9,12 @@
 //!   free boundary DOFs eliminated from K_B = N G0^-1 H0 by a Schur complement each step,
 //!   tractions and boundary displacements kept as history.
 //!
-//! Both sum the history in blocks of 32 steps (each matrix read once per block) in a
-//! fixed order, so results do not depend on the thread count.
+//! Both sum their history with [`History`] (blocked, in a fixed order: results do not
+//! depend on the thread count).
 
+use crate::coupled_problem::dem_inertia_diagonal;
+use crate::history::{History, Levels, StackView, Term};
 use crate::linalg::DenseLu;
-use crate::march::{BLOCK, Levels, StackView, add_far, add_near};
 use crate::operators::Condensation;
 use crate::{Error, Result};
 use faer::linalg::matmul::matmul;
@@ -35,12 +36,9 @@ fn solve(lu: &DenseLu<f64>, rhs: &[f64]) -> Vec<f64> {
 
 /// The fast path: interface-sized S^(k).
 pub struct FastCoupling<'a> {
-    s: StackView<'a>,
     k: DenseLu<f64>,
-    u: Levels,
-    /// far[:, n - n0] = sum_{k < n0} S^(n-k) u^(k) for the levels n of the current block.
-    far: Mat<f64>,
-    n0: usize,
+    /// sum_{k<=n} S^(n+1-k) u^(k), with the levels u^(k) as its input.
+    history: History<'a>,
     /// 0..rows of S, the rows every history sum covers.
     rows: Vec<usize>,
 }
@@ -59,44 +57,28 @@ impl<'a> FastCoupling<'a> {
                 ),
             });
         }
-        Ok(Self {
-            s,
-            k,
-            u: vec![vec![0.0; s.rows]],
-            far: Mat::zeros(s.rows, 0),
-            n0: 1,
-            rows: (0..s.rows).collect(),
-        })
+        let mut history = History::new(vec![Term { weights: s, sign: 1.0 }], s.len());
+        history.push(vec![vec![0.0; s.rows]]);
+        Ok(Self { k, history, rows: (0..s.rows).collect() })
     }
 }
 
 impl InterfaceStepper for FastCoupling<'_> {
     fn step(&mut self, h_d: &[f64]) -> Vec<f64> {
-        let n = self.u.len(); // the level being solved
-        let m = self.s.rows;
-        if n >= self.n0 + self.far.ncols() {
-            self.n0 = n;
-            let n1 = (n + BLOCK).min(self.s.len());
-            self.far = Mat::zeros(m, n1 - n);
-            add_far(self.s, &self.u, n, n1, 1.0, &mut self.far);
-        }
-        let mut hist: Vec<f64> = (0..m).map(|r| self.far[(r, n - self.n0)]).collect();
-        add_near(self.s, &self.u, self.n0, n, &self.rows, 1.0, &mut hist);
+        let hist = self.history.sum(&self.rows);
         let rhs: Vec<f64> = h_d.iter().zip(&hist).map(|(d, b)| d - b).collect();
         let next = solve(&self.k, &rhs);
-        self.u.push(next.clone());
+        self.history.push(vec![next.clone()]);
         next
     }
 
     fn interface_levels(&self) -> &Levels {
-        &self.u
+        self.history.input(0)
     }
 }
 
 /// The paper's path: the whole boundary's G^(k), H^(k), N.
 pub struct PaperCoupling<'a> {
-    g: StackView<'a>,
-    h: StackView<'a>,
     n_mat: Mat<f64>,
     g0: DenseLu<f64>,
     /// G0^-1 H0.
@@ -108,11 +90,9 @@ pub struct PaperCoupling<'a> {
     kff: Option<DenseLu<f64>>,
     /// K_c + K_D, K_c = K_II - K_IF K_FF^-1 K_FI.
     k: DenseLu<f64>,
-    u: Levels,
-    t: Levels,
+    /// sum_{k<n} (H^(n-k) u^(k) - G^(n-k) t^(k)): inputs u (term 0) and t (term 1).
+    history: History<'a>,
     ui: Levels,
-    far: Mat<f64>,
-    n0: usize,
     /// 0..rows of G and H.
     rows: Vec<usize>,
 }
@@ -161,16 +141,15 @@ impl<'a> PaperCoupling<'a> {
             kc = &kc - pick(&idof, &fdof) * &x;
             Some(lu)
         };
-        for (i, &mass) in masses.iter().enumerate() {
-            for c in 0..2 {
-                kc[(2 * i + c, 2 * i + c)] += mass / (dt * dt);
-            }
+        for (i, kd) in dem_inertia_diagonal(masses, dt).into_iter().enumerate() {
+            kc[(i, i)] += kd;
         }
         let k = DenseLu::factor(kc.as_ref())?;
         let n_mat = n_ref.to_owned();
+        let mut history =
+            History::new(vec![Term { weights: h, sign: 1.0 }, Term { weights: g, sign: -1.0 }], g.len());
+        history.push(vec![vec![0.0; m], vec![0.0; mt]]);
         Ok(Self {
-            g,
-            h,
             n_mat,
             g0,
             a,
@@ -179,11 +158,8 @@ impl<'a> PaperCoupling<'a> {
             fdof,
             kff,
             k,
-            u: vec![vec![0.0; m]],
-            t: vec![vec![0.0; mt]],
+            history,
             ui: vec![vec![0.0; idof.len()]],
-            far: Mat::zeros(mt, 0),
-            n0: 1,
             rows: (0..mt).collect(),
         })
     }
@@ -191,20 +167,10 @@ impl<'a> PaperCoupling<'a> {
 
 impl InterfaceStepper for PaperCoupling<'_> {
     fn step(&mut self, h_d: &[f64]) -> Vec<f64> {
-        let n = self.u.len();
-        let (mt, m) = (self.g.rows, self.h.cols);
-        if n >= self.n0 + self.far.ncols() {
-            self.n0 = n;
-            let n1 = (n + BLOCK).min(self.g.len());
-            self.far = Mat::zeros(mt, n1 - n);
-            add_far(self.h, &self.u, n, n1, 1.0, &mut self.far);
-            add_far(self.g, &self.t, n, n1, -1.0, &mut self.far);
-        }
-        // hist = sum_{k<n} (H^(n-k) u^(k) - G^(n-k) t^(k)); b = G0^-1 hist; r = N b, so that
-        // the boundary forces are f = N t = K_B u + r (eqs. 37-39).
-        let mut hist: Vec<f64> = (0..mt).map(|r| self.far[(r, n - self.n0)]).collect();
-        add_near(self.h, &self.u, self.n0, n, &self.rows, 1.0, &mut hist);
-        add_near(self.g, &self.t, self.n0, n, &self.rows, -1.0, &mut hist);
+        let (mt, m) = (self.rows.len(), self.n_mat.nrows());
+        // b = G0^-1 hist; r = N b, so that the boundary forces are f = N t = K_B u + r
+        // (eqs. 37-39).
+        let hist = self.history.sum(&self.rows);
         let mut b = Mat::<f64>::from_fn(mt, 1, |r, _| hist[r]);
         self.g0.solve_in_place(b.as_mut());
         let r = &self.n_mat * &b;
@@ -241,8 +207,7 @@ impl InterfaceStepper for PaperCoupling<'_> {
         }
         let uvec = Mat::<f64>::from_fn(m, 1, |i, _| un[i]);
         let tn = &self.a * &uvec + &b;
-        self.u.push(un);
-        self.t.push((0..mt).map(|i| tn[(i, 0)]).collect());
+        self.history.push(vec![un, (0..mt).map(|i| tn[(i, 0)]).collect()]);
         self.ui.push(ui.clone());
         ui
     }

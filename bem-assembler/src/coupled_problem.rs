@@ -12,14 +12,12 @@ use crate::linalg::DenseLu;
 use crate::mesh::{BoundaryMesh, P2};
 use crate::operators::{Condensation, Operators, Wanted, build_condensed};
 use crate::problem::{BemProblem, contour_of, point_probe_inside};
-use crate::store::operator_file::CouplingData;
 use crate::{Error, Result};
 use bemdem_model::case::{At, Case, Geometry, ProbeKind};
 use bemdem_model::packing::{Packing, generate};
 use faer::Mat;
 
-/// Name of the boundary whose particles are coupled to the BEM.
-pub const INTERFACE: &str = "interface";
+pub use bemdem_model::geometry::INTERFACE;
 
 /// A coupled case's BEM region.
 #[derive(Debug, Clone)]
@@ -36,13 +34,34 @@ pub struct CoupledProblem {
     pub point_probes: Vec<usize>,
 }
 
-/// The LU factors of K = S^(0) + K_D (eq. 49), K_D = diag(m_p / Δt^2) per interface DOF
-/// (eq. 43); `s0` is S^(0), 2m x 2m row-major, `masses` one per interface node.
+/// What a coupled operator file holds beyond a BEM-only one: the interface and its K.
+#[derive(Debug, Clone)]
+pub struct CouplingData {
+    /// Interface nodes, in the order of the condensed DOFs.
+    pub interface: Vec<usize>,
+    /// Fixed nodes.
+    pub fixed: Vec<usize>,
+    /// DEM particle of each interface node.
+    pub particles: Vec<usize>,
+    /// Interface masses used for K_D, kg.
+    pub masses: Vec<f64>,
+    /// LU factors of K = S^(0) + K_D (eq. 49).
+    pub k_lu: DenseLu<f64>,
+}
+
+/// The DEM's inertia seen by the interface, K_D = diag(m_p / Δt^2) (eq. 43): one entry per
+/// interface DOF (x, y of each node), `masses` one per interface node. The one place where
+/// K_D is formed: the condensed and the paper couplings and the runner's h_D all use it.
+pub fn dem_inertia_diagonal(masses: &[f64], dt: f64) -> Vec<f64> {
+    masses.iter().flat_map(|&m| [m / (dt * dt); 2]).collect()
+}
+
+/// The LU factors of K = S^(0) + K_D (eq. 49); `s0` is S^(0), 2m x 2m row-major, `masses` one
+/// per interface node.
 pub fn coupled_matrix(s0: &[f64], masses: &[f64], dt: f64) -> Result<DenseLu<f64>> {
     let n = 2 * masses.len();
-    let k = Mat::<f64>::from_fn(n, n, |i, j| {
-        s0[i * n + j] + if i == j { masses[i / 2] / (dt * dt) } else { 0.0 }
-    });
+    let kd = dem_inertia_diagonal(masses, dt);
+    let k = Mat::<f64>::from_fn(n, n, |i, j| s0[i * n + j] + if i == j { kd[i] } else { 0.0 });
     DenseLu::factor(k.as_ref())
 }
 

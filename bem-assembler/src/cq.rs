@@ -35,12 +35,29 @@ impl Multistep {
         }
     }
 
-    /// Parses "bdf1" / "bdf2".
+    /// Parses "bdf1" / "bdf2" (the names of the case key and of the operator file).
     pub fn parse(name: &str) -> Option<Self> {
         match name {
             "bdf1" => Some(Self::Bdf1),
             "bdf2" => Some(Self::Bdf2),
             _ => None,
+        }
+    }
+
+    /// The name written to operator files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bdf1 => "bdf1",
+            Self::Bdf2 => "bdf2",
+        }
+    }
+}
+
+impl From<bemdem_model::case::CqMethod> for Multistep {
+    fn from(m: bemdem_model::case::CqMethod) -> Self {
+        match m {
+            bemdem_model::case::CqMethod::Bdf1 => Self::Bdf1,
+            bemdem_model::case::CqMethod::Bdf2 => Self::Bdf2,
         }
     }
 }

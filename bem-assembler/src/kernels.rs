@@ -54,6 +54,10 @@ impl Elastic {
         let lambda = young * poisson / ((1.0 + poisson) * (1.0 - 2.0 * poisson));
         Self { mu, lambda, rho }
     }
+    /// Young's modulus, Pa.
+    pub fn young(&self) -> f64 {
+        self.mu * (3.0 * self.lambda + 2.0 * self.mu) / (self.lambda + self.mu)
+    }
     /// Poisson's ratio.
     pub fn poisson(&self) -> f64 {
         self.lambda / (2.0 * (self.lambda + self.mu))

@@ -6,42 +6,12 @@
 //! with S^(0)_FF factorised once. Internal points follow from the probe sequence,
 //! u_int^(n) = sum_k P^(n-k) u^(k) (eq. 35).
 
+use crate::history::{History, Term, full_convolution, gemv_rows};
+pub use crate::history::{Levels, StackView};
 use crate::linalg::DenseLu;
 use crate::{Error, Result};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
-
-/// A borrowed stack of matrices (k-major, row-major), in memory or memory-mapped.
-#[derive(Debug, Clone, Copy)]
-pub struct StackView<'a> {
-    /// Rows of each matrix.
-    pub rows: usize,
-    /// Columns of each matrix.
-    pub cols: usize,
-    /// All values.
-    pub data: &'a [f64],
-}
-
-impl<'a> StackView<'a> {
-    /// Number of matrices.
-    pub fn len(&self) -> usize {
-        self.data.len().checked_div(self.rows * self.cols).unwrap_or(0)
-    }
-
-    /// Whether it holds none.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Matrix k, row-major.
-    pub fn matrix(&self, k: usize) -> &'a [f64] {
-        let m = self.rows * self.cols;
-        &self.data[k * m..(k + 1) * m]
-    }
-}
-
-/// One vector per time level, n = 0..=N.
-pub type Levels = Vec<Vec<f64>>;
 
 /// What is prescribed at a degree of freedom.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -52,65 +22,10 @@ pub enum Prescribed {
     Force,
 }
 
-/// y += A x for a row-major A restricted to `rows`.
-fn gemv_rows(a: &[f64], cols: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
-    for (yi, &r) in y.iter_mut().zip(rows) {
-        let row = &a[r * cols..(r + 1) * cols];
-        *yi += row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
-    }
-}
-
-/// Steps per block of the history sums: each S^(j) is read once per block.
-pub(crate) const BLOCK: usize = 32;
-
-/// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels n - j < n0, for n in
-/// [n0, n1): one matrix product per lag j (A^(j) read once).
-pub(crate) fn add_far(
-    stack: StackView<'_>,
-    past: &[Vec<f64>],
-    n0: usize,
-    n1: usize,
-    sign: f64,
-    far: &mut Mat<f64>,
-) {
-    let (rows, cols) = (stack.rows, stack.cols);
-    for j in 1..n1 {
-        let (lo, hi) = (n0.max(j), n1.min(n0 + j));
-        if lo >= hi {
-            continue;
-        }
-        let aj = MatRef::from_row_major_slice(stack.matrix(j), rows, cols);
-        let x = Mat::<f64>::from_fn(cols, hi - lo, |r, c| past[lo + c - j][r]);
-        matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, aj, x.as_ref(), sign, Par::Seq);
-    }
-}
-
-/// out += sign * sum_{k = n0}^{n-1} (A^(n-k) x^(k)) restricted to `rows`.
-pub(crate) fn add_near(
-    stack: StackView<'_>,
-    past: &[Vec<f64>],
-    n0: usize,
-    n: usize,
-    rows: &[usize],
-    sign: f64,
-    out: &mut [f64],
-) {
-    let mut acc = vec![0.0; rows.len()];
-    for (k, xk) in past.iter().enumerate().take(n).skip(n0) {
-        gemv_rows(stack.matrix(n - k), stack.cols, rows, xk, &mut acc);
-    }
-    for (o, a) in out.iter_mut().zip(acc) {
-        *o += sign * a;
-    }
-}
-
 /// Marches `steps + 1` time levels. `prescribed(n, values)` fills, for every degree of
 /// freedom, the prescribed displacement or force at step n. Returns u^(0..=steps).
 ///
-/// The history sum is split per block of `BLOCK` (32) steps: the part from levels before the
-/// block is one matrix product per lag (each S^(j) read once per block, not once per step:
-/// the march is memory-bound otherwise), the part from inside the block is summed step by
-/// step. The order of the floating-point sums is fixed, whatever the thread count.
+/// The history sum is a [`History`] (blocked, in a fixed order whatever the thread count).
 pub fn march(
     stiffness: StackView<'_>,
     kinds: &[Prescribed],
@@ -135,36 +50,28 @@ pub fn march(
     let s0 = stiffness.matrix(0);
     let a = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| s0[free[i] * m + free[j]]);
     let lu = if free.is_empty() { None } else { Some(DenseLu::factor(a.as_ref())?) };
-    let mut u: Vec<Vec<f64>> = Vec::with_capacity(steps + 1);
+    let mut history = History::new(vec![Term { weights: stiffness, sign: 1.0 }], steps + 1);
     let mut values = vec![0.0; m];
-    let mut n0 = 0;
-    while n0 <= steps {
-        let n1 = (n0 + BLOCK).min(steps + 1);
-        // far[n - n0] = sum_{k < n0} S^(n-k) u^(k), all rows.
-        let mut far = Mat::<f64>::zeros(m, n1 - n0);
-        add_far(stiffness, &u, n0, n1, 1.0, &mut far);
-        for n in n0..n1 {
-            prescribed(n, &mut values);
-            let mut un = vec![0.0; m];
-            for &d in &given {
-                un[d] = values[d];
-            }
-            if let Some(lu) = &lu {
-                // rhs = f_F - S0_FD u_D - history (far part + this block's part).
-                let mut sub: Vec<f64> = free.iter().map(|&f| far[(f, n - n0)]).collect();
-                gemv_rows(s0, m, &free, &un, &mut sub); // only the u_D part is non-zero yet
-                add_near(stiffness, &u, n0, n, &free, 1.0, &mut sub);
-                let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| values[free[i]] - sub[i]);
-                lu.solve_in_place(x.as_mut());
-                for (i, &f) in free.iter().enumerate() {
-                    un[f] = x[(i, 0)];
-                }
-            }
-            u.push(un);
+    for n in 0..=steps {
+        prescribed(n, &mut values);
+        let mut un = vec![0.0; m];
+        for &d in &given {
+            un[d] = values[d];
         }
-        n0 = n1;
+        if let Some(lu) = &lu {
+            // rhs = f_F - S0_FD u_D - history (far part + this block's part).
+            let mut sub = history.far(&free);
+            gemv_rows(s0, m, &free, &un, &mut sub); // only the u_D part is non-zero yet
+            history.add_near(&free, &mut sub);
+            let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| values[free[i]] - sub[i]);
+            lu.solve_in_place(x.as_mut());
+            for (i, &f) in free.iter().enumerate() {
+                un[f] = x[(i, 0)];
+            }
+        }
+        history.push(vec![un]);
     }
-    Ok(u)
+    Ok(history.into_inputs().swap_remove(0))
 }
 
 /// The paper's path (eqs. 34, 36-39): marches the stored G^(k), H^(k) themselves. At each
@@ -202,58 +109,43 @@ pub fn march_paper(
     let kff = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| kb[(free[i], free[j])]);
     let lu = if free.is_empty() { None } else { Some(DenseLu::factor(kff.as_ref())?) };
     let all: Vec<usize> = (0..mt).collect();
-    let (mut u, mut t): (Vec<Vec<f64>>, Vec<Vec<f64>>) = (vec![], vec![]);
+    // hist = sum_{k<n} (H^(n-k) u^(k) - G^(n-k) t^(k)): inputs u (term 0) and t (term 1).
+    let mut history =
+        History::new(vec![Term { weights: h, sign: 1.0 }, Term { weights: g, sign: -1.0 }], steps + 1);
     let mut values = vec![0.0; m];
-    let mut n0 = 0;
-    while n0 <= steps {
-        let n1 = (n0 + BLOCK).min(steps + 1);
-        let mut far = Mat::<f64>::zeros(mt, n1 - n0);
-        add_far(h, &u, n0, n1, 1.0, &mut far);
-        add_far(g, &t, n0, n1, -1.0, &mut far);
-        for n in n0..n1 {
-            prescribed(n, &mut values);
-            let mut hist: Vec<f64> = (0..mt).map(|r| far[(r, n - n0)]).collect();
-            add_near(h, &u, n0, n, &all, 1.0, &mut hist);
-            add_near(g, &t, n0, n, &all, -1.0, &mut hist);
-            let mut b = Mat::<f64>::from_fn(mt, 1, |r, _| hist[r]);
-            g0.solve_in_place(b.as_mut());
-            let nb = n_ref * &b;
-            let mut un = vec![0.0; m];
-            for &d in &given {
-                un[d] = values[d];
-            }
-            if let Some(lu) = &lu {
-                let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| {
-                    let f = free[i];
-                    values[f] - nb[(f, 0)] - given.iter().map(|&d| kb[(f, d)] * un[d]).sum::<f64>()
-                });
-                lu.solve_in_place(x.as_mut());
-                for (i, &f) in free.iter().enumerate() {
-                    un[f] = x[(i, 0)];
-                }
-            }
-            let uvec = Mat::<f64>::from_fn(m, 1, |r, _| un[r]);
-            let tn = &a * &uvec + &b;
-            u.push(un);
-            t.push((0..mt).map(|r| tn[(r, 0)]).collect());
+    for n in 0..=steps {
+        prescribed(n, &mut values);
+        let hist = history.sum(&all);
+        let mut b = Mat::<f64>::from_fn(mt, 1, |r, _| hist[r]);
+        g0.solve_in_place(b.as_mut());
+        let nb = n_ref * &b;
+        let mut un = vec![0.0; m];
+        for &d in &given {
+            un[d] = values[d];
         }
-        n0 = n1;
+        if let Some(lu) = &lu {
+            let mut x = Mat::<f64>::from_fn(free.len(), 1, |i, _| {
+                let f = free[i];
+                values[f] - nb[(f, 0)] - given.iter().map(|&d| kb[(f, d)] * un[d]).sum::<f64>()
+            });
+            lu.solve_in_place(x.as_mut());
+            for (i, &f) in free.iter().enumerate() {
+                un[f] = x[(i, 0)];
+            }
+        }
+        let uvec = Mat::<f64>::from_fn(m, 1, |r, _| un[r]);
+        let tn = &a * &uvec + &b;
+        history.push(vec![un, (0..mt).map(|r| tn[(r, 0)]).collect()]);
     }
+    let mut inputs = history.into_inputs();
+    let t = inputs.pop().expect("two terms");
+    let u = inputs.pop().expect("two terms");
     Ok((u, t))
 }
 
-/// u_int^(n) = sum_{k<=n} P^(n-k) u^(k) for every n.
-pub fn internal_history(p: StackView<'_>, u: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let rows: Vec<usize> = (0..p.rows).collect();
-    (0..u.len())
-        .map(|n| {
-            let mut y = vec![0.0; p.rows];
-            for (k, uk) in u.iter().enumerate().take(n + 1) {
-                gemv_rows(p.matrix(n - k), p.cols, &rows, uk, &mut y);
-            }
-            y
-        })
-        .collect()
+/// Internal points, eq. (35): u_int^(n) = sum_{k<=n} P^(n-k) u^(k) for every n.
+pub fn internal_history(p: StackView<'_>, u: &[Vec<f64>]) -> Levels {
+    full_convolution(p, u)
 }
 
 #[cfg(test)]

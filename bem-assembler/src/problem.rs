@@ -75,8 +75,7 @@ impl BemProblem {
 
 /// The CQ contour of a case: method, Δt, N, eps and L from `[bem]` and `[time]`.
 pub fn contour_of(case: &Case) -> Result<Contour> {
-    let method = Multistep::parse(&case.bem.cq)
-        .ok_or_else(|| invalid("bem.cq", format!("\"{}\" is not bdf1 or bdf2", case.bem.cq)))?;
+    let method = Multistep::from(case.bem.cq);
     if !(case.bem.cq_eps > 0.0 && case.bem.cq_eps < 1e-2) {
         return Err(invalid("bem.cq_eps", format!("must be in (0, 0.01), got {}", case.bem.cq_eps)));
     }

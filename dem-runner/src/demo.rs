@@ -6,7 +6,7 @@
 
 use crate::output::write_outputs;
 use crate::plot::{PALETTE, Series, line_plot, particle_picture};
-use crate::run::{RunOptions, RunResult, run_dem};
+use crate::run::{Monitor, RunOptions, RunResult, run_dem};
 use crate::{Error, Result};
 use bem_assembler::operators::Wanted;
 use bem_assembler::store::build::{assemble_problem, problem_of};
@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The paper's examples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Example {
     /// §4.2: cavity under a sudden pressure, D_ref = 10 cm (data/cases/cavity-coupled-10cm.toml).
     Cavity,
@@ -23,6 +23,19 @@ pub enum Example {
     Rod,
     /// §4.3: cavity fracturing under a 10 ms pulse (data/cases/cavity-fracture.toml).
     Fracture,
+}
+
+impl std::str::FromStr for Example {
+    type Err = String;
+
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "cavity" => Ok(Self::Cavity),
+            "rod" => Ok(Self::Rod),
+            "fracture" => Ok(Self::Fracture),
+            _ => Err(format!("\"{s}\" is not cavity, rod or fracture")),
+        }
+    }
 }
 
 impl Example {
@@ -45,37 +58,45 @@ fn io(path: &Path, what: &str) -> impl FnOnce(std::io::Error) -> Error {
     move |source| Error::Io { path, what, source }
 }
 
-/// The operator file of `case` in `cache`, assembled first when it is not there.
-pub fn cached_operators(case: &Case, cache: &Path) -> Result<PathBuf> {
+/// The operator file of `case` in `cache`, assembled first when it is not there; `say` gets
+/// what is being done, for the user.
+pub fn cached_operators(case: &Case, cache: &Path, say: &dyn Fn(&str)) -> Result<PathBuf> {
     let (problem, coupled, id) = problem_of(case)?;
     let path = cache.join(format!("{id}.h5"));
     if path.exists() {
-        eprintln!("operators: {} (cached)", path.display());
+        say(&format!("operators: {} (cached)", path.display()));
         return Ok(path);
     }
     std::fs::create_dir_all(cache).map_err(io(cache, "creating the operator cache"))?;
-    eprintln!(
+    say(&format!(
         "operators: assembling {} frequencies for {} boundary nodes into {} ...",
         problem.contour.samples_needed(),
         problem.mesh.node_count(),
         path.display()
-    );
+    ));
     let t0 = Instant::now();
     let built = assemble_problem(problem, coupled, id, Wanted { g_and_h: false }, &|_| {})?;
     built.write(&path, case)?;
-    eprintln!("operators: assembled in {:.1} s", t0.elapsed().as_secs_f64());
+    say(&format!("operators: assembled in {:.1} s", t0.elapsed().as_secs_f64()));
     Ok(path)
 }
 
-/// Runs `example` into `out`, with operators cached in `cache`.
-pub fn run_demo(example: Example, out: &Path, cache: &Path) -> Result<RunResult> {
+/// Runs `example` into `out`, with operators cached in `cache`, reporting to `monitor`;
+/// `say` gets what is being done, for the user.
+pub fn run_demo(
+    example: Example,
+    out: &Path,
+    cache: &Path,
+    monitor: Option<Monitor>,
+    say: &dyn Fn(&str),
+) -> Result<RunResult> {
     std::fs::create_dir_all(out).map_err(io(out, "creating the output directory"))?;
     let (name, text) = example.case_text();
     let case_path = out.join(name);
     crate::output::write_atomic(&case_path, text.as_bytes())?;
     let case = Case::load(&case_path, &[]).map_err(|e| Error::case("(demo case)", e.to_string()))?;
-    let ops = cached_operators(&case, cache)?;
-    let result = run_dem(&case, &RunOptions { operators: Some(ops), progress: true, ..Default::default() })?;
+    let ops = cached_operators(&case, cache, say)?;
+    let result = run_dem(&case, &RunOptions { operators: Some(ops), monitor, ..Default::default() })?;
     write_outputs(out, &case, &result)?;
     write_plots(out, &case, &result, example)?;
     Ok(result)

@@ -17,6 +17,9 @@ pub enum Error {
         /// What is wrong.
         problem: String,
     },
+    /// A case the DEM engine cannot model.
+    #[error(transparent)]
+    Dem(#[from] bemdem_dem::Error),
     /// An invalid case value found by the model crate.
     #[error(transparent)]
     Model(#[from] bemdem_model::Error),

@@ -4,19 +4,14 @@
 //! probe histories, HDF5 results, ParaView frames and plots come out (DESIGN §2, §7).
 
 pub mod analytic;
-pub mod bem_run;
 pub mod calibrate;
-#[cfg(feature = "server")]
-pub mod client;
-pub mod coupled;
-pub mod dem;
 pub mod demo;
 pub mod error;
+#[cfg(feature = "server")]
+pub mod job;
 pub mod output;
 pub mod plot;
 pub mod probe;
 pub mod run;
-#[cfg(feature = "server")]
-pub mod server;
 
 pub use error::{Error, Result};

@@ -2,11 +2,13 @@
 
 use anyhow::{Context, Result};
 use bemdem_model::case::Case;
+#[cfg(feature = "server")]
+use bemdem_service::Client;
 use clap::{Parser, Subcommand};
 use dem_runner::calibrate::{Calibration, calibrate};
 use dem_runner::demo::{Example, run_demo};
 use dem_runner::output::write_outputs;
-use dem_runner::run::{CouplingPath, RunOptions, run_case};
+use dem_runner::run::{CouplingPath, Monitor, RunMonitor, RunOptions, run_case};
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -35,7 +37,7 @@ enum Command {
         #[arg(long)]
         allow_unstable: bool,
         /// Coupled algorithm: fast (condensed S^(k)) or paper (G^(k), H^(k), eqs. 36-39).
-        #[arg(long, value_enum, default_value = "fast")]
+        #[arg(long, default_value = "fast")]
         coupling: CouplingPath,
     },
     /// Benchmark the DEM on a bonded square lattice: prints particle-steps per second and the
@@ -145,8 +147,7 @@ enum Command {
     /// Run one of the paper's examples end to end: assemble (or reuse) the operators, run,
     /// write the outputs and plots/*.png.
     Demo {
-        /// Which example.
-        #[arg(value_enum)]
+        /// Which example: cavity (§4.2), rod (§4.1) or fracture (§4.3).
         example: Example,
         /// Output directory (default out/demo-EXAMPLE).
         #[arg(long)]
@@ -157,20 +158,54 @@ enum Command {
     },
 }
 
-/// Connects to a server and runs one client call on a fresh runtime.
+/// Connects to a server and runs one client call.
 #[cfg(feature = "server")]
 fn client_call(
     server: &str,
     token_file: Option<&std::path::Path>,
-    f: impl AsyncFnOnce(&mut dem_runner::client::Client) -> std::result::Result<(), String>,
+    f: impl AsyncFnOnce(&mut Client) -> bemdem_service::client::Result<()>,
 ) -> Result<()> {
-    let token = token_file.map(dem_runner::client::read_token).transpose().map_err(anyhow::Error::msg)?;
-    let rt = tokio::runtime::Runtime::new()?;
-    rt.block_on(async {
-        let mut c = dem_runner::client::Client::connect(server, token).await?;
-        f(&mut c).await
-    })
-    .map_err(anyhow::Error::msg)
+    let token = token_file.map(bemdem_service::client::read_token).transpose()?;
+    Ok(bemdem_service::client::call(server, token, f)?)
+}
+
+/// A progress bar on the terminal, fed by the run's monitor.
+struct Bar(indicatif::ProgressBar);
+
+impl RunMonitor for Bar {
+    fn progress(&self, step: usize, steps: usize) {
+        self.0.set_length(steps as u64);
+        self.0.set_position(step as u64);
+    }
+
+    fn cancelled(&self) -> bool {
+        false
+    }
+}
+
+/// A progress bar when stderr is a terminal.
+fn progress_bar() -> Option<std::sync::Arc<Bar>> {
+    use std::io::IsTerminal;
+    if !std::io::stderr().is_terminal() {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(0);
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] step {pos}/{len} ({eta} left)")
+    {
+        bar.set_style(style);
+    }
+    Some(std::sync::Arc::new(Bar(bar)))
+}
+
+/// Runs `f` with a progress bar's monitor (if stderr is a terminal), clearing the bar after.
+fn with_progress<T>(f: impl FnOnce(Option<Monitor>) -> T) -> T {
+    let bar = progress_bar();
+    let out = f(bar.clone().map(|b| Monitor(b as std::sync::Arc<dyn RunMonitor>)));
+    if let Some(b) = bar {
+        b.0.finish_and_clear();
+    }
+    out
 }
 
 fn parse_range(s: &str) -> std::result::Result<(f64, f64), String> {
@@ -183,7 +218,10 @@ fn main() -> std::process::ExitCode {
     // Errors are for users: the message chain, not a backtrace.
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => bem_assembler::cli::report(&e),
+        Err(e) => {
+            eprintln!("error: {}", bem_assembler::cli::user_message(&e));
+            std::process::ExitCode::FAILURE
+        }
     }
 }
 
@@ -194,9 +232,13 @@ fn run(cli: Cli) -> Result<()> {
             if let Some(note) = parsed.time.rounding_note() {
                 eprintln!("notice: {note}");
             }
-            let opts =
-                RunOptions { allow_unstable, progress: true, operators, coupling, ..Default::default() };
-            let result = run_case(&parsed, &opts).with_context(|| format!("running {}", case.display()))?;
+            let result = with_progress(|monitor| {
+                run_case(&parsed, &RunOptions { allow_unstable, operators, coupling, monitor })
+            })
+            .with_context(|| format!("running {}", case.display()))?;
+            for note in &result.notices {
+                eprintln!("notice: {note}");
+            }
             write_outputs(&out, &parsed, &result)?;
             let s = &result.stats;
             if parsed.has_dem() {
@@ -233,35 +275,27 @@ fn run(cli: Cli) -> Result<()> {
         Command::BenchDem { particles, steps, threads } => bench_dem(particles, steps, threads),
         #[cfg(feature = "server")]
         Command::Serve { store, listen, workers, queue, token_file } => {
-            let token = token_file
-                .as_deref()
-                .map(dem_runner::client::read_token)
-                .transpose()
-                .map_err(anyhow::Error::msg)?;
+            // The service reports skipped files and the like through `tracing`.
+            tracing_subscriber::fmt().with_writer(std::io::stderr).with_target(false).init();
+            let token = token_file.as_deref().map(bemdem_service::client::read_token).transpose()?;
             if !store.is_dir() {
                 anyhow::bail!("{}: the store directory does not exist", store.display());
             }
-            let rt = tokio::runtime::Runtime::new()?;
-            rt.block_on(async {
-                let listener = tokio::net::TcpListener::bind(&listen)
-                    .await
-                    .with_context(|| format!("listening on {listen}"))?;
-                let addr = listener.local_addr()?;
-                eprintln!(
-                    "serving {} with {workers} workers, queue {queue}{}",
-                    store.display(),
-                    if token.is_some() { ", token required" } else { "" }
-                );
-                println!("listening on {addr}");
+            eprintln!(
+                "serving {} with {workers} workers, queue {queue}{}",
+                store.display(),
+                if token.is_some() { ", token required" } else { "" }
+            );
+            let store_schema_version = bem_assembler::store::SCHEMA_VERSION;
+            let config = bemdem_service::ServeConfig { store, workers, queue, token, store_schema_version };
+            let executor = std::sync::Arc::new(dem_runner::job::CaseExecutor);
+            bemdem_service::serve_until_signalled(config, executor, &listen, |addr| {
                 use std::io::Write;
-                std::io::stdout().flush()?;
-                let config = dem_runner::server::ServeConfig { store, workers, queue, token };
-                dem_runner::server::serve(config, listener, dem_runner::server::shutdown_signal())
-                    .await
-                    .map_err(anyhow::Error::msg)?;
-                eprintln!("stopped");
-                Ok(())
-            })
+                println!("listening on {addr}");
+                let _ = std::io::stdout().flush();
+            })?;
+            eprintln!("stopped");
+            Ok(())
         }
         #[cfg(feature = "server")]
         Command::Submit { server, case, operators, set, wait, out, token_file } => {
@@ -276,13 +310,13 @@ fn run(cli: Cli) -> Result<()> {
                 let id = c.submit(text, operators, set).await?;
                 if wait {
                     eprintln!("job {id} accepted");
-                    let last = c.watch(&id, |s| eprintln!("{}", dem_runner::client::job_line(s))).await?;
+                    let last = c.watch(&id, |s| eprintln!("{}", bemdem_service::client::job_line(s))).await?;
                     if last.state != bemdem_proto::v1::JobState::Done as i32 {
-                        return Err(format!(
+                        return Err(bemdem_service::ClientError::Protocol(format!(
                             "job {id} ended {}: {}",
-                            dem_runner::client::state_name(last.state),
+                            bemdem_service::client::state_name(last.state),
                             last.reason
-                        ));
+                        )));
                     }
                     let dir = out.expect("checked");
                     c.fetch(&id, &dir).await?;
@@ -299,20 +333,23 @@ fn run(cli: Cli) -> Result<()> {
                 match action.iter().map(String::as_str).collect::<Vec<_>>().as_slice() {
                     ["list"] => {
                         for j in c.list().await? {
-                            println!("{}", dem_runner::client::job_line(&j));
+                            println!("{}", bemdem_service::client::job_line(&j));
                         }
                     }
                     ["show", id] => {
                         let j = c.show(id).await?;
-                        println!("{}", dem_runner::client::job_line(&j));
+                        println!("{}", bemdem_service::client::job_line(&j));
                         println!(
                             "case {}, operators {}, step {} of {}, attempts {}",
                             j.case_name, j.operator_id, j.step, j.steps, j.attempts
                         );
                     }
-                    ["cancel", id] => println!("{}", dem_runner::client::job_line(&c.cancel(id).await?)),
+                    ["cancel", id] => println!("{}", bemdem_service::client::job_line(&c.cancel(id).await?)),
                     other => {
-                        return Err(format!("expected list, show ID or cancel ID, got {}", other.join(" ")));
+                        return Err(bemdem_service::ClientError::Protocol(format!(
+                            "expected list, show ID or cancel ID, got {}",
+                            other.join(" ")
+                        )));
                     }
                 }
                 Ok(())
@@ -370,7 +407,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo { example, out, cache } => {
             let name = format!("{example:?}").to_lowercase();
             let out = out.unwrap_or_else(|| PathBuf::from(format!("out/demo-{name}")));
-            let r = run_demo(example, &out, &cache).with_context(|| format!("demo {name}"))?;
+            let r = with_progress(|monitor| run_demo(example, &out, &cache, monitor, &|m| eprintln!("{m}")))
+                .with_context(|| format!("demo {name}"))?;
+            for note in &r.notices {
+                eprintln!("notice: {note}");
+            }
             let s = &r.stats;
             if let Some(t) = &s.coupled {
                 eprintln!(
@@ -406,18 +447,15 @@ fn bench_dem(particles: usize, steps: usize, threads: usize) -> Result<()> {
     let dt = 0.1 * (mass / kn).sqrt();
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
     let (n, bonds, secs, cpu) = pool.install(|| {
-        let mut sys = dem_runner::dem::lattice::bonded_square_lattice(side, side, d, mass, kn, 1.0, dt);
+        let mut sys = bemdem_dem::lattice::bonded_square_lattice(side, side, d, mass, kn, 1.0, dt);
         // A velocity kick so that every bond does real work.
-        for q in 0..sys.particles.len() {
-            let x = sys.particles.x0[q];
-            sys.particles.v[q] = nalgebra::Vector2::new((x.y * 37.0).sin(), (x.x * 53.0).cos()) * 1e-3;
-        }
+        sys.set_initial_velocity(|x| nalgebra::Vector2::new((x.y * 37.0).sin(), (x.x * 53.0).cos()) * 1e-3);
         sys.step();
         let (t0, c0) = (std::time::Instant::now(), cpu_seconds());
         for _ in 0..steps {
             sys.step();
         }
-        (sys.particles.len(), sys.contacts.len(), t0.elapsed().as_secs_f64(), cpu_seconds() - c0)
+        (sys.particles().len(), sys.contacts().len(), t0.elapsed().as_secs_f64(), cpu_seconds() - c0)
     });
     let ps = (n * steps) as f64 / secs;
     println!(

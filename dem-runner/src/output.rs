@@ -5,8 +5,9 @@
 use crate::run::{Frame, RunResult};
 use crate::{Error, Result};
 use bemdem_model::case::Case;
+use bemdem_model::files::temp_name;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 fn io(path: &Path, what: &str) -> impl FnOnce(std::io::Error) -> Error {
     let (path, what) = (path.to_path_buf(), what.to_owned());
@@ -15,14 +16,7 @@ fn io(path: &Path, what: &str) -> impl FnOnce(std::io::Error) -> Error {
 
 /// Writes `bytes` to `path` through a temporary file in the same directory.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = temp_name(path);
-    std::fs::write(&tmp, bytes).map_err(io(&tmp, "writing"))?;
-    std::fs::rename(&tmp, path).map_err(io(path, "renaming into place"))
-}
-
-fn temp_name(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp"))
+    bemdem_model::files::write_atomic(path, bytes).map_err(io(path, "writing"))
 }
 
 /// A hex fingerprint of the resolved case text (first 16 hex digits of SHA-256).
@@ -118,7 +112,7 @@ fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Result<()> {
                 .create("time")
                 .and_then(|a| a.write_scalar(&f.time))
                 .map_err(h5("writing frame time"))?;
-            let flat = |v: &[crate::dem::V2]| v.iter().flat_map(|p| [p.x, p.y]).collect::<Vec<f64>>();
+            let flat = |v: &[bemdem_dem::V2]| v.iter().flat_map(|p| [p.x, p.y]).collect::<Vec<f64>>();
             for (name, data) in [
                 ("position", flat(&f.position)),
                 ("displacement", flat(&f.displacement)),

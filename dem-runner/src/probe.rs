@@ -4,8 +4,8 @@
 //! the line x = at; a `ring` probe averages the radial displacement of the particles centred
 //! within r_p / 2 of the circle |x| = radius; a `point` probe follows the nearest particle.
 
-use crate::dem::Particles;
 use crate::{Error, Result};
+use bemdem_dem::Particles;
 use bemdem_model::case::{At, Case, ProbeKind};
 
 /// What a probe averages.

@@ -5,8 +5,7 @@ use bem_assembler::operators::Wanted;
 use bem_assembler::store::build::assemble;
 use bemdem_model::case::Case;
 use bemdem_proto::v1 as pb;
-use dem_runner::client::Client;
-use dem_runner::server::{ServeConfig, serve};
+use bemdem_service::{Client, ServeConfig, serve};
 use std::path::Path;
 use std::time::{Duration, Instant};
 use tonic::Code;
@@ -43,9 +42,15 @@ async fn start(store: &Path, workers: usize, queue: usize, token: Option<&str>) 
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let url = format!("http://{}", listener.local_addr().unwrap());
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let config = ServeConfig { store: store.to_path_buf(), workers, queue, token: token.map(str::to_owned) };
+    let config = ServeConfig {
+        store: store.to_path_buf(),
+        workers,
+        queue,
+        token: token.map(str::to_owned),
+        store_schema_version: bem_assembler::store::SCHEMA_VERSION,
+    };
     let task = tokio::spawn(async move {
-        serve(config, listener, async {
+        serve(config, std::sync::Arc::new(dem_runner::job::CaseExecutor), listener, async {
             let _ = rx.await;
         })
         .await
@@ -132,22 +137,27 @@ async fn bad_requests_get_their_status_codes_with_readable_messages() {
     // No workers: jobs stay queued, so the queue fills deterministically.
     let server = start(dir.path(), 0, 1, None).await;
     let mut c = Client::connect(&server.url, None).await.unwrap();
-    let e = c.submit(cavity_text(&[("[time]", "[time]\nbogus = 1")]), id.clone(), vec![]).await.unwrap_err();
+    let e = c
+        .submit(cavity_text(&[("[time]", "[time]\nbogus = 1")]), id.clone(), vec![])
+        .await
+        .unwrap_err()
+        .to_string();
     assert!(code_of(&e) == format!("{:?}", Code::InvalidArgument) && e.contains("bogus"), "{e}");
-    let e = c.submit(cavity_text(&[]), id.clone(), vec!["time.dt=5e-4".into()]).await.unwrap_err();
+    let e =
+        c.submit(cavity_text(&[]), id.clone(), vec!["time.dt=5e-4".into()]).await.unwrap_err().to_string();
     assert!(e.starts_with("InvalidArgument") && e.contains("time.dt"), "operator mismatch: {e}");
-    let e = c.submit(cavity_text(&[]), "0123456789abcdef".into(), vec![]).await.unwrap_err();
+    let e = c.submit(cavity_text(&[]), "0123456789abcdef".into(), vec![]).await.unwrap_err().to_string();
     assert!(e.starts_with("NotFound") && e.contains("0123456789abcdef"), "{e}");
-    let e = c.submit(cavity_text(&[]), "../../etc/passwd".into(), vec![]).await.unwrap_err();
+    let e = c.submit(cavity_text(&[]), "../../etc/passwd".into(), vec![]).await.unwrap_err().to_string();
     assert!(e.starts_with("InvalidArgument"), "{e}");
-    let e = c.show("fedcba9876543210").await.unwrap_err();
+    let e = c.show("fedcba9876543210").await.unwrap_err().to_string();
     assert!(e.starts_with("NotFound"), "{e}");
     let queued = c.submit(cavity_text(&[]), id.clone(), vec![]).await.unwrap();
-    let e = c.submit(cavity_text(&[]), id.clone(), vec![]).await.unwrap_err();
+    let e = c.submit(cavity_text(&[]), id.clone(), vec![]).await.unwrap_err().to_string();
     assert!(e.starts_with("ResourceExhausted"), "{e}");
     let s = c.cancel(&queued).await.unwrap();
     assert_eq!(s.state, pb::JobState::Cancelled as i32);
-    let e = c.fetch(&queued, dir.path()).await.unwrap_err();
+    let e = c.fetch(&queued, dir.path()).await.unwrap_err().to_string();
     assert!(e.starts_with("FailedPrecondition") && e.contains("Cancelled"), "{e}");
     // The queue has room again.
     c.submit(cavity_text(&[]), id.clone(), vec![]).await.unwrap();
@@ -160,9 +170,9 @@ async fn a_token_guards_every_call() {
     let server = start(dir.path(), 0, 4, Some("s3cret")).await;
     for token in [None, Some("wrong".to_owned())] {
         let mut c = Client::connect(&server.url, token).await.unwrap();
-        let e = c.operators().await.unwrap_err();
+        let e = c.operators().await.unwrap_err().to_string();
         assert!(e.starts_with("Unauthenticated") && e.contains("token"), "{e}");
-        assert!(c.list().await.unwrap_err().starts_with("Unauthenticated"));
+        assert!(c.list().await.unwrap_err().to_string().starts_with("Unauthenticated"));
     }
     let mut c = Client::connect(&server.url, Some("s3cret".into())).await.unwrap();
     assert_eq!(c.operators().await.unwrap().len(), 1);

@@ -313,8 +313,8 @@ impl TimeSection {
 #[serde(deny_unknown_fields)]
 pub struct BemSection {
     /// Linear multistep method of the CQ: "bdf2" (default) or "bdf1".
-    #[serde(default = "default_cq")]
-    pub cq: String,
+    #[serde(default)]
+    pub cq: CqMethod,
     /// Target accuracy eps of the CQ contour: R^L = sqrt(eps). Default 1e-10.
     #[serde(default = "default_cq_eps")]
     pub cq_eps: f64,
@@ -325,12 +325,19 @@ pub struct BemSection {
 
 impl Default for BemSection {
     fn default() -> Self {
-        Self { cq: default_cq(), cq_eps: default_cq_eps(), cq_points: None }
+        Self { cq: CqMethod::default(), cq_eps: default_cq_eps(), cq_points: None }
     }
 }
 
-fn default_cq() -> String {
-    "bdf2".into()
+/// The linear multistep method whose generating function the CQ uses (`bem.cq`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum CqMethod {
+    /// Backward Euler, first order.
+    Bdf1,
+    /// Second-order backward differences (default; the paper's choice).
+    #[default]
+    Bdf2,
 }
 fn default_cq_eps() -> f64 {
     1e-10
@@ -649,7 +656,7 @@ impl Case {
         Ok(match &self.geometry {
             Geometry::Rod { length, height, dem_length: Some(d), .. } => {
                 let x0 = length - d;
-                let start = if x0.abs() <= 1e-12 * length { "fixed" } else { "interface" };
+                let start = if x0.abs() <= 1e-12 * length { "fixed" } else { crate::geometry::INTERFACE };
                 let v = vec![
                     P2::new(x0, 0.0),
                     P2::new(*length, 0.0),
@@ -662,7 +669,7 @@ impl Case {
             Geometry::Cavity { inner_radius, outer_radius: Some(r2), .. } => {
                 let o = P2::zeros();
                 Some(Region {
-                    outer: Curve::circle(o, *r2, "interface", "geometry.outer_radius")?,
+                    outer: Curve::circle(o, *r2, crate::geometry::INTERFACE, "geometry.outer_radius")?,
                     holes: vec![Curve::circle(o, *inner_radius, "inner", "geometry.inner_radius")?],
                 })
             }

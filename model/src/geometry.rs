@@ -9,6 +9,10 @@ use crate::{Error, Result};
 use nalgebra::Vector2;
 use std::f64::consts::PI;
 
+/// The name of the boundary between the DEM region and the BEM region: the particles lining it
+/// are coupled, and they are the BEM nodes of the interface.
+pub const INTERFACE: &str = "interface";
+
 /// A point or vector in the plane, metres.
 pub type P2 = Vector2<f64>;
 

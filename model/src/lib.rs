@@ -6,6 +6,7 @@
 
 pub mod case;
 pub mod error;
+pub mod files;
 pub mod front_fill;
 pub mod geometry;
 pub mod history;

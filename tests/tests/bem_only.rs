@@ -5,9 +5,9 @@ use bem_assembler::operators::Wanted;
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::write;
 use bemdem_model::case::Case;
-use dem_runner::bem_run::{run_bem, run_bem_from_file};
 use dem_runner::output::probes_csv;
 use dem_runner::run::RunResult;
+use dem_runner::run::bem::{run_bem, run_bem_from_file};
 use std::path::Path;
 
 fn case(name: &str, overrides: &[&str]) -> Case {
@@ -155,7 +155,7 @@ fn paper_path_with_g_and_h_agrees_with_the_condensed_stiffness_path() {
         let c = case(file, &sets);
         let problem = BemProblem::from_case(&c).unwrap();
         let ops = problem.operators(Wanted { g_and_h: true }, &|_| {}).unwrap();
-        let kinds = dem_runner::bem_run::kinds(&problem.mesh);
+        let kinds = dem_runner::run::bem::kinds(&problem.mesh);
         // A smooth-in-time load on the loaded boundary's nodes (any force vector will do).
         let steps = problem.contour.steps;
         let load = |n: usize, v: &mut [f64]| {

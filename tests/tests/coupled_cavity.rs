@@ -3,7 +3,7 @@
 //! the interface). Each case carries the f_e calibrated for its packing (seed 1).
 
 use bemdem_model::case::Case;
-use dem_runner::bem_run::run_bem;
+use dem_runner::run::bem::run_bem;
 use dem_runner::run::{RunOptions, RunResult, run_dem};
 use std::path::Path;
 

@@ -95,7 +95,7 @@ fn a_mismatched_operator_file_is_refused_naming_the_field() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/rod-bem.toml");
         Case::load(&path, &[]).unwrap()
     };
-    let e = dem_runner::bem_run::run_bem_from_file(&bem_case, &ops).unwrap_err().to_string();
+    let e = dem_runner::run::bem::run_bem_from_file(&bem_case, &ops).unwrap_err().to_string();
     assert!(e.contains("kind"), "{e}");
     // A truncated coupled file is an error, not a panic.
     let cut = dir.path().join("cut.h5");

@@ -50,7 +50,10 @@ fn main() -> std::process::ExitCode {
     // Errors are for users: the message chain, not a backtrace.
     match run(Cli::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => bem_assembler::cli::report(&e),
+        Err(e) => {
+            eprintln!("error: {}", bem_assembler::cli::user_message(&e));
+            std::process::ExitCode::FAILURE
+        }
     }
 }
 
@@ -125,10 +128,10 @@ fn run(cli: Cli) -> Result<()> {
             println!("file           {}", operators.display());
             println!("schema         {} (written by bem-assembler {})", m.schema_version, m.crate_version);
             println!("fingerprint    {}", m.fingerprint);
-            println!("time           dt = {:e} s, N = {} steps, CQ {}", m.dt, m.steps, m.cq_method);
+            println!("time           dt = {:e} s, N = {} steps, CQ {}", m.dt, m.steps, m.cq_method.name());
             println!(
                 "material       E = {:e} Pa, nu = {}, rho = {} kg/m^3, thickness {} m",
-                m.material.0, m.material.1, m.material.2, m.thickness
+                m.material.young, m.material.poisson, m.material.density, m.thickness
             );
             println!(
                 "mesh           {} nodes, {} elements, {}",

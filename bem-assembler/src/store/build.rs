@@ -1,9 +1,10 @@
 //! From a case to the contents of its operator file: the one assembly path shared by
 //! `bem-assembler build`, the runner's demo cache and the tests.
 
-use super::operator_file::{CouplingData, coupled_fingerprint, fingerprint, write};
+use super::operator_file::{coupled_fingerprint, fingerprint, write};
 use crate::Result;
 use crate::coupled_problem::CoupledProblem;
+use crate::coupled_problem::CouplingData;
 use crate::operators::{Operators, Wanted};
 use crate::problem::BemProblem;
 use bemdem_model::case::Case;

@@ -15,7 +15,7 @@
 
 use super::SCHEMA_VERSION;
 use super::mapped::{MappedF64, create_aligned, write_contiguous_f64};
-use crate::coupled_problem::CoupledProblem;
+use crate::coupled_problem::{CoupledProblem, CouplingData};
 use crate::cq::Multistep;
 use crate::linalg::DenseLu;
 use crate::march::StackView;
@@ -107,21 +107,6 @@ fn attr_str(loc: &hdf5::Location, path: &Path, name: &str, v: &str) -> Result<()
         .map_err(h5err(path, &format!("writing attribute {name}")))
 }
 
-/// What a coupled operator file holds beyond a BEM-only one.
-#[derive(Debug, Clone)]
-pub struct CouplingData {
-    /// Interface nodes, in the order of the condensed DOFs.
-    pub interface: Vec<usize>,
-    /// Fixed nodes.
-    pub fixed: Vec<usize>,
-    /// DEM particle of each interface node.
-    pub particles: Vec<usize>,
-    /// Interface masses used for K_D, kg.
-    pub masses: Vec<f64>,
-    /// LU factors of K = S^(0) + K_D (eq. 49).
-    pub k_lu: DenseLu<f64>,
-}
-
 /// Writes `ops` of `problem` to `path` (through `path.tmp`); `coupling` for coupled cases.
 pub fn write(
     path: &Path,
@@ -160,7 +145,7 @@ fn write_inner(
         ("steps", c.steps as f64),
         ("cq_radius", c.radius),
         ("cq_points", c.points as f64),
-        ("young", m.mu * (3.0 * m.lambda + 2.0 * m.mu) / (m.lambda + m.mu)),
+        ("young", m.young()),
         ("poisson", m.poisson()),
         ("density", m.rho),
         ("thickness", problem.thickness),
@@ -168,15 +153,7 @@ fn write_inner(
     ] {
         attr_f64(&file, path, name, v)?;
     }
-    attr_str(
-        &file,
-        path,
-        "cq_method",
-        match c.method {
-            Multistep::Bdf1 => "bdf1",
-            Multistep::Bdf2 => "bdf2",
-        },
-    )?;
+    attr_str(&file, path, "cq_method", c.method.name())?;
     let fp = match coupling {
         Some(c) => fingerprint_with(
             problem,
@@ -185,7 +162,8 @@ fn write_inner(
         None => fingerprint(problem),
     };
     attr_str(&file, path, "fingerprint", &fp)?;
-    attr_str(&file, path, "kind", if coupling.is_some() { "coupled" } else { "bem" })?;
+    let kind = if coupling.is_some() { FileKind::Coupled } else { FileKind::Bem };
+    attr_str(&file, path, "kind", kind.name())?;
     attr_str(&file, path, "crate_version", env!("CARGO_PKG_VERSION"))?;
     attr_str(&file, path, "case_toml", case_toml)?;
     let mesh_g = file.create_group("mesh").map_err(h5err(path, "creating /mesh"))?;
@@ -245,10 +223,10 @@ pub struct Metadata {
     pub dt: f64,
     /// N.
     pub steps: usize,
-    /// Method name.
-    pub cq_method: String,
-    /// Young's modulus, Poisson's ratio, density.
-    pub material: (f64, f64, f64),
+    /// CQ method.
+    pub cq_method: Multistep,
+    /// The material.
+    pub material: StoredMaterial,
     /// Thickness.
     pub thickness: f64,
     /// Fingerprint.
@@ -257,8 +235,8 @@ pub struct Metadata {
     pub crate_version: String,
     /// The resolved case it was built from.
     pub case_toml: String,
-    /// "bem" or "coupled".
-    pub kind: String,
+    /// BEM-only or coupled.
+    pub kind: FileKind,
 }
 
 /// An operator file opened for a run: metadata in memory, stacks memory-mapped.
@@ -297,92 +275,141 @@ fn read_attr_str(loc: &hdf5::Location, path: &Path, name: &str) -> Result<String
         .map_err(h5err(path, &format!("reading attribute {name}")))
 }
 
+/// Whether a file holds a BEM region alone or the condensed interface of a coupled case.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileKind {
+    /// A BEM-only case: S^(k) over every boundary DOF.
+    Bem,
+    /// A coupled case: S^(k) condensed onto the interface, with `/coupling`.
+    Coupled,
+}
+
+impl FileKind {
+    /// The name in the file's `kind` attribute.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Bem => "bem",
+            Self::Coupled => "coupled",
+        }
+    }
+}
+
+/// The material an operator file was built for, as stored.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StoredMaterial {
+    /// Young's modulus, Pa.
+    pub young: f64,
+    /// Poisson's ratio.
+    pub poisson: f64,
+    /// Density, kg/m^3.
+    pub density: f64,
+}
+
+type Bad<'a> = &'a dyn Fn(String) -> Error;
+
+fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadata> {
+    let format = read_attr_str(file, path, "format")
+        .map_err(|_| bad("not a bemdem operator file (no `format` attribute)".into()))?;
+    if format != FORMAT {
+        return Err(bad(format!("format is \"{format}\", expected \"{FORMAT}\"")));
+    }
+    let version = read_attr_f64(file, path, "schema_version")? as u32;
+    if version != SCHEMA_VERSION {
+        return Err(bad(format!(
+            "schema version {version}; this build reads version {SCHEMA_VERSION}: rebuild the operators"
+        )));
+    }
+    let method = read_attr_str(file, path, "cq_method")?;
+    let cq_method = Multistep::parse(&method)
+        .ok_or_else(|| bad(format!("cq_method is \"{method}\", expected \"bdf1\" or \"bdf2\"")))?;
+    let kind = match read_attr_str(file, path, "kind")?.as_str() {
+        "bem" => FileKind::Bem,
+        "coupled" => FileKind::Coupled,
+        other => return Err(bad(format!("kind is \"{other}\", expected \"bem\" or \"coupled\""))),
+    };
+    Ok(Metadata {
+        schema_version: version,
+        dt: read_attr_f64(file, path, "dt")?,
+        steps: read_attr_f64(file, path, "steps")? as usize,
+        cq_method,
+        material: StoredMaterial {
+            young: read_attr_f64(file, path, "young")?,
+            poisson: read_attr_f64(file, path, "poisson")?,
+            density: read_attr_f64(file, path, "density")?,
+        },
+        thickness: read_attr_f64(file, path, "thickness")?,
+        fingerprint: read_attr_str(file, path, "fingerprint")?,
+        crate_version: read_attr_str(file, path, "crate_version")?,
+        case_toml: read_attr_str(file, path, "case_toml")?,
+        kind,
+    })
+}
+
+fn read_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<Vec<f64>> {
+    file.dataset(name).and_then(|d| d.read_raw::<f64>()).map_err(h5err(path, &format!("reading {name}")))
+}
+
+fn read_mesh(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<BoundaryMesh> {
+    let nodes = read_f64(file, path, "/mesh/nodes")?;
+    let els = read_f64(file, path, "/mesh/elements")?;
+    let mesh_g = file.group("mesh").map_err(h5err(path, "opening /mesh"))?;
+    let names: Vec<String> =
+        read_attr_str(&mesh_g, path, "element_names")?.split('\n').map(String::from).collect();
+    let exterior = read_attr_f64(file, path, "exterior")? != 0.0;
+    let n = nodes.len() / 2;
+    let elements: Vec<[usize; 2]> = els.chunks_exact(2).map(|e| [e[0] as usize, e[1] as usize]).collect();
+    if names.len() != elements.len() || elements.iter().any(|e| e[0] >= n || e[1] >= n) {
+        return Err(bad("mesh datasets are inconsistent".into()));
+    }
+    Ok(BoundaryMesh {
+        nodes: nodes.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect(),
+        elements,
+        element_names: names,
+        exterior,
+    })
+}
+
+fn read_coupling(file: &hdf5::File, path: &Path, nodes: usize, bad: Bad<'_>) -> Result<CouplingData> {
+    let index = |name: &str| -> Result<Vec<usize>> {
+        let v = read_f64(file, path, name)?;
+        if v.iter().any(|&x| !(x >= 0.0 && x.fract() == 0.0)) {
+            return Err(bad(format!("{name} holds a value that is not an index")));
+        }
+        Ok(v.iter().map(|&x| x as usize).collect())
+    };
+    let interface = index("/coupling/interface")?;
+    let fixed = index("/coupling/fixed")?;
+    let particles = index("/coupling/particles")?;
+    let masses = read_f64(file, path, "/coupling/masses")?;
+    let packed = read_f64(file, path, "/coupling/K_lu")?;
+    let perm = index("/coupling/K_perm")?;
+    let m2 = 2 * interface.len();
+    if interface.iter().chain(&fixed).any(|&k| k >= nodes)
+        || particles.len() != interface.len()
+        || masses.len() != interface.len()
+        || packed.len() != m2 * m2
+    {
+        return Err(bad("/coupling datasets are inconsistent".into()));
+    }
+    let packed = faer::Mat::<f64>::from_fn(m2, m2, |i, j| packed[i * m2 + j]);
+    let k_lu = DenseLu::from_parts(packed, perm).map_err(|e| bad(format!("/coupling/K_lu: {e}")))?;
+    Ok(CouplingData { interface, fixed, particles, masses, k_lu })
+}
+
 impl OperatorFile {
     /// Opens and checks an operator file: format, schema version, shapes.
     pub fn open(path: &Path) -> Result<Self> {
         let bad = |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: "/".into(), problem };
         let file = super::open_read_only(path).map_err(h5err(path, "opening operator file"))?;
-        let format = read_attr_str(&file, path, "format")
-            .map_err(|_| bad("not a bemdem operator file (no `format` attribute)".into()))?;
-        if format != FORMAT {
-            return Err(bad(format!("format is \"{format}\", expected \"{FORMAT}\"")));
-        }
-        let version = read_attr_f64(&file, path, "schema_version")? as u32;
-        if version != SCHEMA_VERSION {
-            return Err(bad(format!(
-                "schema version {version}; this build reads version {SCHEMA_VERSION}: rebuild the operators"
-            )));
-        }
-        let meta = Metadata {
-            schema_version: version,
-            dt: read_attr_f64(&file, path, "dt")?,
-            steps: read_attr_f64(&file, path, "steps")? as usize,
-            cq_method: read_attr_str(&file, path, "cq_method")?,
-            material: (
-                read_attr_f64(&file, path, "young")?,
-                read_attr_f64(&file, path, "poisson")?,
-                read_attr_f64(&file, path, "density")?,
-            ),
-            thickness: read_attr_f64(&file, path, "thickness")?,
-            fingerprint: read_attr_str(&file, path, "fingerprint")?,
-            crate_version: read_attr_str(&file, path, "crate_version")?,
-            case_toml: read_attr_str(&file, path, "case_toml")?,
-            kind: read_attr_str(&file, path, "kind")?,
-        };
-        let read = |name: &str| -> Result<Vec<f64>> {
-            file.dataset(name)
-                .and_then(|d| d.read_raw::<f64>())
-                .map_err(h5err(path, &format!("reading {name}")))
-        };
-        let nodes = read("/mesh/nodes")?;
-        let els = read("/mesh/elements")?;
-        let mesh_g = file.group("mesh").map_err(h5err(path, "opening /mesh"))?;
-        let names: Vec<String> =
-            read_attr_str(&mesh_g, path, "element_names")?.split('\n').map(String::from).collect();
-        let exterior = read_attr_f64(&file, path, "exterior")? != 0.0;
-        let n = nodes.len() / 2;
-        let elements: Vec<[usize; 2]> = els.chunks_exact(2).map(|e| [e[0] as usize, e[1] as usize]).collect();
-        if names.len() != elements.len() || elements.iter().any(|e| e[0] >= n || e[1] >= n) {
-            return Err(bad("mesh datasets are inconsistent".into()));
-        }
-        let mesh = BoundaryMesh {
-            nodes: nodes.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect(),
-            elements,
-            element_names: names,
-            exterior,
-        };
-        let points = read("/probes/points")?.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect::<Vec<_>>();
-        let traction_to_force = read("/N")?;
-        let coupling = match meta.kind.as_str() {
-            "bem" => None,
-            "coupled" => {
-                let index = |name: &str| -> Result<Vec<usize>> {
-                    let v = read(name)?;
-                    if v.iter().any(|&x| !(x >= 0.0 && x.fract() == 0.0)) {
-                        return Err(bad(format!("{name} holds a value that is not an index")));
-                    }
-                    Ok(v.iter().map(|&x| x as usize).collect())
-                };
-                let interface = index("/coupling/interface")?;
-                let fixed = index("/coupling/fixed")?;
-                let particles = index("/coupling/particles")?;
-                let masses = read("/coupling/masses")?;
-                let packed = read("/coupling/K_lu")?;
-                let perm = index("/coupling/K_perm")?;
-                let m2 = 2 * interface.len();
-                if interface.iter().chain(&fixed).any(|&k| k >= n)
-                    || particles.len() != interface.len()
-                    || masses.len() != interface.len()
-                    || packed.len() != m2 * m2
-                {
-                    return Err(bad("/coupling datasets are inconsistent".into()));
-                }
-                let packed = faer::Mat::<f64>::from_fn(m2, m2, |i, j| packed[i * m2 + j]);
-                let k_lu =
-                    DenseLu::from_parts(packed, perm).map_err(|e| bad(format!("/coupling/K_lu: {e}")))?;
-                Some(CouplingData { interface, fixed, particles, masses, k_lu })
-            }
-            other => return Err(bad(format!("kind is \"{other}\", expected \"bem\" or \"coupled\""))),
+        let meta = read_metadata(&file, path, &bad)?;
+        let mesh = read_mesh(&file, path, &bad)?;
+        let n = mesh.node_count();
+        let points: Vec<P2> =
+            read_f64(&file, path, "/probes/points")?.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect();
+        let traction_to_force = read_f64(&file, path, "/N")?;
+        let coupling = match meta.kind {
+            FileKind::Bem => None,
+            FileKind::Coupled => Some(read_coupling(&file, path, n, &bad)?),
         };
         let has_g = file.link_exists("/cq/G");
         drop(file);
@@ -431,7 +458,7 @@ impl OperatorFile {
             return Err(Error::Mismatch {
                 path: self.path.clone(),
                 field: "kind".into(),
-                file: self.meta.kind.clone(),
+                file: self.meta.kind.name().into(),
                 case: "coupled".into(),
             });
         }
@@ -475,7 +502,7 @@ impl OperatorFile {
         };
         let c = &problem.contour;
         let mat = &problem.material;
-        let young = mat.mu * (3.0 * mat.lambda + 2.0 * mat.mu) / (mat.lambda + mat.mu);
+        let young = mat.young();
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
         if !close(m.dt, c.dt) {
             return mismatch("time.dt", m.dt.to_string(), c.dt.to_string());
@@ -483,14 +510,14 @@ impl OperatorFile {
         if m.steps != c.steps {
             return mismatch("time.duration (steps)", m.steps.to_string(), c.steps.to_string());
         }
-        if !close(m.material.0, young) {
-            return mismatch("material.young", m.material.0.to_string(), young.to_string());
+        if !close(m.material.young, young) {
+            return mismatch("material.young", m.material.young.to_string(), young.to_string());
         }
-        if !close(m.material.1, mat.poisson()) {
-            return mismatch("material.poisson", m.material.1.to_string(), mat.poisson().to_string());
+        if !close(m.material.poisson, mat.poisson()) {
+            return mismatch("material.poisson", m.material.poisson.to_string(), mat.poisson().to_string());
         }
-        if !close(m.material.2, mat.rho) {
-            return mismatch("material.density", m.material.2.to_string(), mat.rho.to_string());
+        if !close(m.material.density, mat.rho) {
+            return mismatch("material.density", m.material.density.to_string(), mat.rho.to_string());
         }
         if !close(m.thickness, problem.thickness) {
             return mismatch("model.thickness", m.thickness.to_string(), problem.thickness.to_string());

@@ -6,12 +6,12 @@
 //! particles by leapfrog in the same pass. Coupled particles get their forces f_D^(n) only:
 //! the interface solve advances them (DESIGN §5).
 
-use super::V2;
-use super::contact::{
+use crate::V2;
+use crate::contact::{
     ContactLaw, ContactOut, ContactProps, ContactState, Contacts, PairKinematics, contact_disc_disc,
 };
-use super::detect::VerletList;
-use super::particles::{Kinematics, Particles};
+use crate::detect::VerletList;
+use crate::particles::{Kinematics, Particles};
 use bemdem_model::history::History;
 use rayon::prelude::{
     IndexedParallelIterator, IntoParallelRefIterator, IntoParallelRefMutIterator, ParallelIterator,
@@ -39,7 +39,7 @@ pub struct StiffnessRule {
 impl StiffnessRule {
     /// (k_n, k_s) of the pair (i, j).
     pub fn pair(&self, p: &Particles, i: usize, j: usize) -> (f64, f64) {
-        use super::contact::pair_stiffness;
+        use crate::contact::pair_stiffness;
         let (ei, ej) = (self.e_micro[i], self.e_micro[j]);
         let (ri, rj) = (p.radius[i], p.radius[j]);
         let scale = if self.scale_by_alpha { p.alpha[i].max(p.alpha[j]) } else { 1.0 } * self.thickness;
@@ -92,32 +92,30 @@ impl Adjacency {
     }
 }
 
-/// A DEM model and its stepping.
+/// A DEM model and its stepping. It owns its data and hands it out read-only, so that the
+/// neighbour lists it keeps always match the positions: particles move only through
+/// [`DemSystem::step`] and [`DemSystem::move_coupled`].
 #[derive(Debug, Clone)]
 pub struct DemSystem {
-    /// The particles.
-    pub particles: Particles,
-    /// The contacts.
-    pub contacts: Contacts,
+    pub(crate) particles: Particles,
+    pub(crate) contacts: Contacts,
     /// Strengths and friction.
-    pub law: ContactLaw,
+    pub(crate) law: ContactLaw,
     /// Stiffness of contacts formed during the run.
-    pub stiffness: StiffnessRule,
-    /// External load.
-    pub load: ExternalLoad,
+    pub(crate) stiffness: StiffnessRule,
+    pub(crate) load: ExternalLoad,
     /// Time step, s.
-    pub dt: f64,
+    pub(crate) dt: f64,
     /// Steps taken.
-    pub step: usize,
+    pub(crate) step: usize,
     verlet: VerletList,
     /// Verlet pairs not in contact at the last build: where new contacts can appear.
     candidates: Vec<(u32, u32)>,
     adjacency: Adjacency,
     rebuild: bool,
-    /// Some particle moved more than skin/2 since the Verlet build (found in the last step).
+    /// Some particle moved more than skin/2 since the Verlet build (found in the last step or
+    /// by a coupled move).
     stale: bool,
-    /// Some particles are coupled (fixed at construction: the interface does not change).
-    has_coupled: bool,
 }
 
 impl DemSystem {
@@ -147,9 +145,7 @@ impl DemSystem {
             adjacency,
             rebuild: true,
             stale: false,
-            has_coupled: false,
         };
-        sys.has_coupled = sys.particles.kinematics.contains(&Kinematics::Coupled);
         sys.refresh_neighbours();
         sys
     }
@@ -157,6 +153,72 @@ impl DemSystem {
     /// Current time t_n.
     pub fn time(&self) -> f64 {
         self.step as f64 * self.dt
+    }
+
+    /// The particles.
+    pub fn particles(&self) -> &Particles {
+        &self.particles
+    }
+
+    /// The contacts (bonds and frictional contacts; ended ones are dropped at the next
+    /// neighbour update).
+    pub fn contacts(&self) -> &Contacts {
+        &self.contacts
+    }
+
+    /// The external load.
+    pub fn load(&self) -> &ExternalLoad {
+        &self.load
+    }
+
+    /// Time step Δt, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Steps taken, n.
+    pub fn steps_taken(&self) -> usize {
+        self.step
+    }
+
+    /// Bonds at t = 0.
+    pub fn initial_bond_count(&self) -> usize {
+        self.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2
+    }
+
+    /// Bonds still intact.
+    pub fn intact_bond_count(&self) -> usize {
+        self.contacts.state.iter().filter(|s| s.alive && s.bonded).count()
+    }
+
+    /// Moves coupled particle `p` to displacement `u` = x - x(0), with the velocity of eq. (5)
+    /// over one step, (u - u_old) / Δt: the interface solve's u^(n+1) (DESIGN §5). A particle
+    /// that moves more than half the Verlet skin marks the neighbour lists for a rebuild
+    /// before the next contact update.
+    ///
+    /// # Panics
+    /// If `p` is not a coupled particle: free and fixed ones move by the DEM's own rules.
+    pub fn move_coupled(&mut self, p: usize, u: V2) {
+        assert_eq!(self.particles.kinematics[p], Kinematics::Coupled, "particle {p} is not coupled");
+        let q = &mut self.particles;
+        let old = q.displacement(p);
+        q.x[p] = q.x0[p] + u;
+        q.v[p] = (u - old) / self.dt;
+        let anchor = self.verlet.anchor();
+        if anchor.get(p).is_none_or(|&a| self.verlet.moved_too_far(q.x[p], a)) {
+            self.stale = true;
+        }
+    }
+
+    /// Sets the velocities of every free particle from `v(x0)` (an initial condition, before
+    /// the first step).
+    pub fn set_initial_velocity(&mut self, v: impl Fn(V2) -> V2) {
+        let q = &mut self.particles;
+        for p in 0..q.len() {
+            if q.kinematics[p] == Kinematics::Free {
+                q.v[p] = v(q.x0[p]);
+            }
+        }
     }
 
     fn refresh_neighbours(&mut self) {
@@ -178,8 +240,8 @@ impl DemSystem {
 
     /// New frictional contacts where near pairs now touch; drops ended contacts.
     fn update_contacts(&mut self) {
-        // Coupled particles move after `step` (the interface solve): check them all then.
-        if self.rebuild || self.stale || (self.has_coupled && self.verlet.stale(&self.particles.x)) {
+        // Coupled particles move between steps; `move_coupled` sets `stale` for them.
+        if self.rebuild || self.stale {
             self.contacts.compact_and_sort();
             self.refresh_neighbours();
             self.adjacency = Adjacency::build(self.particles.len(), &self.contacts.props);

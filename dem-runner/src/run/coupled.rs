@@ -8,17 +8,18 @@
 //! The operators come from an operator file (memory-mapped, checked against the case) or
 //! are assembled in memory when no file is given.
 
-use crate::dem::setup::build_system;
-use crate::dem::{DemSystem, V2};
+use super::checks::{Recorded, check_finite, checkpoint, frame};
+use super::types::{CoupledTimings, CouplingPath, RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
-use crate::run::{CouplingPath, RunOptions, RunResult, RunStats, analytic_errors, frame, progress_bar};
 use crate::{Error, Result};
 use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, PaperCoupling};
-use bem_assembler::coupled_problem::{CoupledProblem, coupled_matrix};
+use bem_assembler::coupled_problem::{CoupledProblem, coupled_matrix, dem_inertia_diagonal};
 use bem_assembler::linalg::DenseLu;
 use bem_assembler::march::{StackView, internal_history};
 use bem_assembler::operators::{Operators, Wanted};
 use bem_assembler::store::operator_file::OperatorFile;
+use bemdem_dem::setup::build_system;
+use bemdem_dem::{DemSystem, V2};
 use bemdem_model::case::Case;
 use bemdem_model::packing::Packing;
 use std::time::Instant;
@@ -56,20 +57,13 @@ impl Source {
     }
 }
 
-/// Timings of a coupled run, s.
-#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
-pub struct CoupledTimings {
-    /// Reading or assembling the operators (and refactorising K when needed).
-    pub operators: f64,
-    /// DEM steps (contacts, leapfrog) of all particles.
-    pub dem: f64,
-    /// BEM history sums and the eq. (49) solves.
-    pub bem: f64,
-}
-
 /// Opens the operator file of a coupled case, or assembles the operators, and returns them
-/// with the factors of K for the case's interface masses.
-fn operators(cp: &CoupledProblem, opts: &RunOptions) -> Result<(Source, DenseLu<f64>)> {
+/// with the factors of K for the case's interface masses; notices go to `notices`.
+fn operators(
+    cp: &CoupledProblem,
+    opts: &RunOptions,
+    notices: &mut Vec<String>,
+) -> Result<(Source, DenseLu<f64>)> {
     let dt = cp.bem.contour.dt;
     match &opts.operators {
         Some(path) => {
@@ -85,10 +79,10 @@ fn operators(cp: &CoupledProblem, opts: &RunOptions) -> Result<(Source, DenseLu<
             let k = if worst == 0.0 {
                 stored.k_lu.clone()
             } else {
-                eprintln!(
-                    "notice: the interface masses differ from those of {} (largest relative difference {worst:.2e}): refactorising K = S^(0) + K_D",
+                notices.push(format!(
+                    "the interface masses differ from those of {} (largest relative difference {worst:.2e}): refactorising K = S^(0) + K_D",
                     path.display()
-                );
+                ));
                 coupled_matrix(file.stiffness_view().matrix(0), &cp.masses, dt)?
             };
             if opts.coupling == CouplingPath::Paper && file.g_and_h.is_none() {
@@ -123,9 +117,9 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     if dt > dt_cr && !opts.allow_unstable {
         return Err(Error::Unstable { dt, dt_cr, ratio: dt / dt_cr });
     }
-    debug_assert!(cp.particles.iter().zip(&cp.masses).all(|(&p, &m)| sys.particles.mass[p] == m));
+    debug_assert!(cp.particles.iter().zip(&cp.masses).all(|(&p, &m)| sys.particles().mass[p] == m));
     let mut probes = vec![];
-    let dem_probes = particle_probes(case, &sys.particles, &cp.point_probes)?;
+    let dem_probes = particle_probes(case, sys.particles(), &cp.point_probes)?;
     let mut dem_probes = dem_probes.into_iter();
     for (i, p) in case.probes.iter().enumerate() {
         match cp.point_probes.iter().position(|&k| k == i) {
@@ -141,7 +135,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         })
         .collect();
     let t_ops = Instant::now();
-    let (source, k) = operators(&cp, opts)?;
+    let mut notices = vec![];
+    let (source, k) = operators(&cp, opts, &mut notices)?;
     let views = source.views();
     let mut timings = CoupledTimings { operators: t_ops.elapsed().as_secs_f64(), ..Default::default() };
     let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
@@ -156,12 +151,12 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         if case.output.frames == 0 { usize::MAX } else { steps.div_ceil(case.output.frames).max(1) };
     let setup_seconds = t0.elapsed().as_secs_f64();
     let iface = &cp.particles;
-    let kd: Vec<f64> = cp.masses.iter().flat_map(|&m| [m / (dt * dt); 2]).collect();
+    let kd = dem_inertia_diagonal(&cp.masses, dt);
     let sample = |sys: &DemSystem, rows: &mut Vec<Vec<f64>>| {
         let mut row = vec![];
         for p in &probes {
             match p {
-                CoupledProbe::Particles(p) => p.sample(&sys.particles, &mut row),
+                CoupledProbe::Particles(p) => p.sample(sys.particles(), &mut row),
                 CoupledProbe::Bem { .. } => row.extend([0.0, 0.0]), // filled in after the run
             }
         }
@@ -169,11 +164,10 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     };
     let (mut times, mut rows, mut frames) = (vec![0.0], vec![], vec![frame(&sys)]);
     sample(&sys, &mut rows);
-    let bar = progress_bar(steps, opts.progress);
     let mut u_prev = vec![0.0; kd.len()];
     for n in 0..steps {
-        crate::run::checkpoint(opts, n, steps)?;
-        crate::run::check_finite(&sys, n, dt / dt_cr, true)?;
+        checkpoint(opts, n, steps)?;
+        check_finite(&sys, n, dt / dt_cr, true)?;
         let t_dem = Instant::now();
         sys.step();
         timings.dem += t_dem.elapsed().as_secs_f64();
@@ -181,17 +175,14 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         let un = stepper.interface_levels()[n].clone();
         let mut h_d = vec![0.0; kd.len()];
         for (a, &p) in iface.iter().enumerate() {
-            let f = sys.particles.force[p];
+            let f = sys.particles().force[p];
             h_d[2 * a] = f.x + kd[2 * a] * (2.0 * un[2 * a] - u_prev[2 * a]);
             h_d[2 * a + 1] = f.y + kd[2 * a + 1] * (2.0 * un[2 * a + 1] - u_prev[2 * a + 1]);
         }
         let next = stepper.step(&h_d);
         timings.bem += t_bem.elapsed().as_secs_f64();
         for (a, &p) in iface.iter().enumerate() {
-            let du = V2::new(next[2 * a], next[2 * a + 1]);
-            let old = sys.particles.displacement(p);
-            sys.particles.x[p] = sys.particles.x0[p] + du;
-            sys.particles.v[p] = (du - old) / dt;
+            sys.move_coupled(p, V2::new(next[2 * a], next[2 * a + 1]));
         }
         u_prev = un;
         times.push(sys.time());
@@ -199,11 +190,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         if (n + 1) % frame_every == 0 || n + 1 == steps {
             frames.push(frame(&sys));
         }
-        if n % 16 == 0 {
-            bar.set_position(n as u64);
-        }
     }
-    bar.finish_and_clear();
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).
     if !cp.point_probes.is_empty() {
         let t_bem = Instant::now();
@@ -224,16 +211,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         timings.bem += t_bem.elapsed().as_secs_f64();
     }
     let step_seconds = timings.dem + timings.bem;
-    let (analytic, errors) = analytic_errors(case, &columns, &rows, &times);
     let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
-    Ok(RunResult {
-        columns,
-        times,
-        rows,
-        analytic,
-        errors,
-        frames,
-        radius: sys.particles.radius.clone(),
-        stats,
-    })
+    let radius = sys.particles().radius.clone();
+    Ok(Recorded { columns, times, rows, frames, radius }.finish(case, stats, notices))
 }

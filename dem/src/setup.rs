@@ -2,17 +2,16 @@
 //! effective density (eqs. 50, 52), masses, micro moduli (eq. 51 or per-bond scaling),
 //! bonds, fixities and loads.
 
-use super::V2;
-use super::contact::{ContactLaw, ContactProps, ContactState, Contacts};
-use super::detect::near_pairs;
-use super::particles::{Kinematics, Particles};
-use super::system::{DemSystem, ExternalLoad, StiffnessRule};
+use crate::V2;
+use crate::contact::{ContactLaw, ContactProps, ContactState, Contacts};
+use crate::detect::near_pairs;
+use crate::particles::{Kinematics, Particles};
+use crate::system::{DemSystem, ExternalLoad, StiffnessRule};
 use crate::{Error, Result};
 use bemdem_model::case::{Case, LoadKind, StiffnessScaling};
 use bemdem_model::packing::Packing;
 
-/// Name of the boundary whose particles are coupled to the BEM.
-pub const INTERFACE: &str = "interface";
+pub use bemdem_model::geometry::INTERFACE;
 
 /// Verlet skin as a fraction of the smallest radius.
 const SKIN_FRACTION: f64 = 0.2;
@@ -120,7 +119,7 @@ mod tests {
     use super::*;
     use bemdem_model::case::Case;
 
-    const ROD: &str = include_str!("../../../data/cases/rod-dem.toml");
+    const ROD: &str = include_str!("../../data/cases/rod-dem.toml");
 
     fn system(overrides: &[&str]) -> (Case, DemSystem) {
         let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();

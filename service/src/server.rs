@@ -1,52 +1,31 @@
-//! The gRPC job service (DESIGN §9), built on the same library call as `dem-runner run`
-//! ([`crate::run::run_case`]).
+//! The gRPC server (DESIGN §9): the Bemdem service, health and reflection, the bearer token.
 //!
 //! Wire types (`bemdem_proto::v1`) are converted to domain types here and only here; the one
 //! mapping from the service's errors to `tonic::Status` is [`ServiceError`]'s `From` impl.
 
-pub mod jobs;
-pub mod store;
-
-use bem_assembler::store::SCHEMA_VERSION as STORE_SCHEMA_VERSION;
+use crate::error::ServiceError;
+use crate::executor::{Executor, OperatorSummary};
+use crate::jobs::Jobs;
+use crate::record::{JobRecord, JobState};
+use crate::store::Store;
 use bemdem_proto::v1 as pb;
 use bemdem_proto::v1::bemdem_server::{Bemdem, BemdemServer};
-use jobs::{JobRecord, JobState, Jobs};
 use std::path::{Path, PathBuf};
 use std::pin::Pin;
 use std::sync::Arc;
-use store::Store;
 use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status};
 
-/// What can go wrong in a request.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ServiceError {
-    /// A bad case, override, id or an operator mismatch.
-    #[error("{0}")]
-    Invalid(String),
-    /// An unknown operator set or job.
-    #[error("{0}")]
-    NotFound(String),
-    /// The queue is full.
-    #[error("{0}")]
-    Full(String),
-    /// The job is not in a state for this request.
-    #[error("{0}")]
-    NotReady(String),
-    /// The server's own failure (disk, corrupt store).
-    #[error("{0}")]
-    Internal(String),
-}
-
 impl From<ServiceError> for Status {
     fn from(e: ServiceError) -> Self {
+        let m = e.to_string();
         match e {
-            ServiceError::Invalid(m) => Status::invalid_argument(m),
-            ServiceError::NotFound(m) => Status::not_found(m),
-            ServiceError::Full(m) => Status::resource_exhausted(m),
-            ServiceError::NotReady(m) => Status::failed_precondition(m),
-            ServiceError::Internal(m) => Status::internal(m),
+            ServiceError::Invalid(_) | ServiceError::MalformedId { .. } => Status::invalid_argument(m),
+            ServiceError::UnknownJob(_) | ServiceError::UnknownOperators(_) => Status::not_found(m),
+            ServiceError::QueueFull { .. } => Status::resource_exhausted(m),
+            ServiceError::NotDone { .. } => Status::failed_precondition(m),
+            ServiceError::Internal { .. } => Status::internal(m),
         }
     }
 }
@@ -80,6 +59,26 @@ impl From<&JobRecord> for pb::JobStatus {
     }
 }
 
+impl From<OperatorSummary> for pb::OperatorSet {
+    fn from(o: OperatorSummary) -> Self {
+        Self {
+            id: o.id,
+            fingerprint: o.fingerprint,
+            dt: o.dt,
+            steps: o.steps as u32,
+            cq_method: o.cq_method,
+            young: o.young,
+            poisson: o.poisson,
+            density: o.density,
+            thickness: o.thickness,
+            kind: o.kind,
+            geometry: o.geometry,
+            case_name: o.case_name,
+            size_bytes: o.size_bytes,
+        }
+    }
+}
+
 /// Server settings (`dem-runner serve`).
 #[derive(Debug, Clone)]
 pub struct ServeConfig {
@@ -91,12 +90,16 @@ pub struct ServeConfig {
     pub queue: usize,
     /// Bearer token every Bemdem call must carry, if any.
     pub token: Option<String>,
+    /// Schema version of the operator files the executor reads (GetServerInfo).
+    pub store_schema_version: u32,
 }
 
 /// The service implementation.
 pub struct BemdemService {
     store: Store,
+    executor: Arc<dyn Executor>,
     jobs: Arc<Jobs>,
+    store_schema_version: u32,
 }
 
 type Stream2<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send>>;
@@ -136,8 +139,7 @@ fn output_files(dir: &Path) -> Vec<PathBuf> {
 
 /// The probe series of a probes.csv.
 fn read_probes(path: &Path) -> Result<(Vec<f64>, Vec<pb::ProbeSeries>), ServiceError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| ServiceError::Internal(format!("{}: {e}", path.display())))?;
+    let text = std::fs::read_to_string(path).map_err(|e| ServiceError::internal(path.display(), e))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     let mut times = vec![];
@@ -162,7 +164,7 @@ impl Bemdem for BemdemService {
         Ok(Response::new(pb::ServerInfo {
             name: env!("CARGO_PKG_NAME").into(),
             version: env!("CARGO_PKG_VERSION").into(),
-            store_schema_version: STORE_SCHEMA_VERSION,
+            store_schema_version: self.store_schema_version,
         }))
     }
 
@@ -170,26 +172,9 @@ impl Bemdem for BemdemService {
         &self,
         _r: Request<pb::ListOperatorsRequest>,
     ) -> Result<Response<pb::ListOperatorsResponse>, Status> {
-        let store = self.store.clone();
-        let list = blocking(move || Ok(store.list())).await?;
-        let operators = list
-            .into_iter()
-            .map(|o| pb::OperatorSet {
-                id: o.id,
-                fingerprint: o.meta.fingerprint,
-                dt: o.meta.dt,
-                steps: o.meta.steps as u32,
-                cq_method: o.meta.cq_method,
-                young: o.meta.material.0,
-                poisson: o.meta.material.1,
-                density: o.meta.material.2,
-                thickness: o.meta.thickness,
-                kind: o.meta.kind,
-                geometry: o.geometry,
-                case_name: o.case_name,
-                size_bytes: o.size_bytes,
-            })
-            .collect();
+        let (store, executor) = (self.store.clone(), self.executor.clone());
+        let list = blocking(move || Ok(store.list(executor.as_ref()))).await?;
+        let operators = list.into_iter().map(pb::OperatorSet::from).collect();
         Ok(Response::new(pb::ListOperatorsResponse { operators }))
     }
 
@@ -234,13 +219,9 @@ impl Bemdem for BemdemService {
         let r = r.into_inner();
         let record = self.jobs.get(&r.job_id)?;
         if record.state != JobState::Done {
-            return Err(ServiceError::NotReady(format!(
-                "job {} is {:?}, not done{}",
-                record.id,
-                record.state,
-                if record.reason.is_empty() { String::new() } else { format!(": {}", record.reason) }
-            ))
-            .into());
+            return Err(
+                ServiceError::NotDone { id: record.id, state: record.state, reason: record.reason }.into()
+            );
         }
         let out = self.jobs.job_dir(&record.id).join("out");
         let (tx, rx) = tokio::sync::mpsc::channel(4);
@@ -248,7 +229,7 @@ impl Bemdem for BemdemService {
             let send = |m: Result<pb::ResultPart, Status>| tx.blocking_send(m).is_ok();
             let summary = read_probes(&out.join("probes.csv")).and_then(|(times, probes)| {
                 let summary_json = std::fs::read_to_string(out.join("summary.json"))
-                    .map_err(|e| ServiceError::Internal(format!("summary.json: {e}")))?;
+                    .map_err(|e| ServiceError::internal("summary.json", e))?;
                 Ok(pb::RunSummary { times, probes, summary_json })
             });
             match summary {
@@ -326,27 +307,28 @@ impl tonic::service::Interceptor for TokenCheck {
 }
 
 /// Serves the job service, health and reflection on `listener` until `shutdown` resolves;
-/// starts `config.workers` workers. Jobs that were queued or running when the server last
+/// starts `config.workers` workers, which run jobs through `executor`. Jobs that were queued or running when the server last
 /// stopped are queued again first.
 pub async fn serve(
     config: ServeConfig,
+    executor: Arc<dyn Executor>,
     listener: tokio::net::TcpListener,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServiceError> {
     let store = Store::new(&config.store);
-    let jobs = Jobs::open(store.clone(), config.queue)?;
+    let jobs = Jobs::open(store.clone(), executor.clone(), config.queue)?;
     let mut workers = vec![];
     for _ in 0..config.workers {
         workers.push(tokio::spawn(jobs.clone().work()));
     }
-    let service = BemdemService { store, jobs };
+    let service = BemdemService { store, executor, jobs, store_schema_version: config.store_schema_version };
     let (health_reporter, health) = tonic_health::server::health_reporter();
     health_reporter.set_serving::<BemdemServer<BemdemService>>().await;
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(bemdem_proto::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1()
-        .map_err(|e| ServiceError::Internal(format!("reflection: {e}")))?;
+        .map_err(|e| ServiceError::internal("reflection", e))?;
     let guarded = tonic::service::interceptor::InterceptedService::new(
         BemdemServer::new(service),
         TokenCheck(config.token.map(Arc::from)),
@@ -357,7 +339,7 @@ pub async fn serve(
         .add_service(guarded)
         .serve_with_incoming_shutdown(tokio_stream::wrappers::TcpListenerStream::new(listener), shutdown)
         .await
-        .map_err(|e| ServiceError::Internal(format!("transport: {e}")));
+        .map_err(|e| ServiceError::internal("transport", e));
     for w in workers {
         w.abort();
     }
@@ -385,4 +367,23 @@ pub async fn shutdown_signal() {
     {
         let _ = ctrl_c.await;
     }
+}
+
+/// For command-line programs: binds `listen`, tells `on_listening` the address (port 0 picks
+/// one), and serves on a runtime of its own until SIGINT or SIGTERM.
+pub fn serve_until_signalled(
+    config: ServeConfig,
+    executor: Arc<dyn Executor>,
+    listen: &str,
+    on_listening: impl FnOnce(std::net::SocketAddr),
+) -> Result<(), ServiceError> {
+    let rt = tokio::runtime::Runtime::new().map_err(|e| ServiceError::internal("starting the runtime", e))?;
+    rt.block_on(async {
+        let listener = tokio::net::TcpListener::bind(listen)
+            .await
+            .map_err(|e| ServiceError::internal(format!("listening on {listen}"), e))?;
+        let addr = listener.local_addr().map_err(|e| ServiceError::internal("local address", e))?;
+        on_listening(addr);
+        serve(config, executor, listener, shutdown_signal()).await
+    })
 }

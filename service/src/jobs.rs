@@ -1,71 +1,22 @@
 //! Jobs of the service: records kept on disk under `STORE/jobs/ID/` (`job.json`, the case
 //! `case.toml`, the outputs in `out/`), a bounded queue and a fixed set of workers that run
-//! each job with the same library call as `dem-runner run`.
+//! each job through the [`Executor`] (the runner's: the same library call as `dem-runner run`).
 //!
 //! Every state change is written to `job.json` (to a temporary name, then renamed) before it
 //! is reported, so after a crash or SIGKILL the records say what was accepted: on start-up,
 //! jobs that were queued or running are queued again (their `attempts` count says so), and
 //! finished jobs keep their results.
 
-use super::ServiceError;
-use super::store::{Store, check_id};
-use crate::output::write_outputs;
-use crate::run::{Monitor, RunMonitor, RunOptions, run_case};
-use bemdem_model::case::Case;
-use serde::{Deserialize, Serialize};
+use crate::error::ServiceError;
+use crate::executor::{CheckError, Executor, JobProgress, RunFailure};
+use crate::record::{JobRecord, JobState};
+use crate::store::{Store, check_id, valid_id};
+use bemdem_model::files::write_atomic;
 use std::collections::{BTreeMap, VecDeque};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use tokio::sync::{Notify, watch};
-
-/// Where a job is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum JobState {
-    /// Waiting for a worker.
-    Queued,
-    /// Being run.
-    Running,
-    /// Finished with results.
-    Done,
-    /// Stopped with an error.
-    Failed,
-    /// Cancelled by a client.
-    Cancelled,
-}
-
-impl JobState {
-    /// Whether the job will not change any more.
-    pub fn is_final(self) -> bool {
-        matches!(self, Self::Done | Self::Failed | Self::Cancelled)
-    }
-}
-
-/// What is kept about a job (`job.json`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct JobRecord {
-    /// Job id.
-    pub id: String,
-    /// Operator set id.
-    pub operator_id: String,
-    /// Overrides applied to the case.
-    pub overrides: Vec<String>,
-    /// The case's model name.
-    pub case_name: String,
-    /// State.
-    pub state: JobState,
-    /// Why it failed or was cancelled.
-    pub reason: String,
-    /// Steps done.
-    pub step: u64,
-    /// Steps in all.
-    pub steps: u64,
-    /// Accepted at, ms since the Unix epoch.
-    pub submitted_unix_ms: i64,
-    /// Times a worker started it.
-    pub attempts: u32,
-}
 
 struct Entry {
     record: watch::Sender<JobRecord>,
@@ -75,6 +26,7 @@ struct Entry {
 /// The service's jobs.
 pub struct Jobs {
     store: Store,
+    executor: Arc<dyn Executor>,
     dir: PathBuf,
     table: Mutex<BTreeMap<String, Entry>>,
     queue: Mutex<VecDeque<String>>,
@@ -90,21 +42,19 @@ fn now_ms() -> i64 {
         .unwrap_or(0)
 }
 
-fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)
-}
-
 impl Jobs {
     /// The jobs of `store`, with a queue of `capacity`: records found on disk are loaded, and
     /// those that had not finished are queued again.
-    pub fn open(store: Store, capacity: usize) -> Result<Arc<Self>, ServiceError> {
+    pub fn open(
+        store: Store,
+        executor: Arc<dyn Executor>,
+        capacity: usize,
+    ) -> Result<Arc<Self>, ServiceError> {
         let dir = store.dir().join("jobs");
-        std::fs::create_dir_all(&dir)
-            .map_err(|e| ServiceError::Internal(format!("{}: {e}", dir.display())))?;
+        std::fs::create_dir_all(&dir).map_err(|e| ServiceError::internal(dir.display(), e))?;
         let jobs = Arc::new(Self {
             store,
+            executor,
             dir,
             table: Mutex::new(BTreeMap::new()),
             queue: Mutex::new(VecDeque::new()),
@@ -117,8 +67,8 @@ impl Jobs {
             for e in entries.filter_map(|e| e.ok()) {
                 let path = e.path().join("job.json");
                 match std::fs::read(&path).map(|b| serde_json::from_slice::<JobRecord>(&b)) {
-                    Ok(Ok(r)) if super::store::valid_id(&r.id) => found.push(r),
-                    Ok(_) => eprintln!("jobs: {} is not a job record; left alone", path.display()),
+                    Ok(Ok(r)) if valid_id(&r.id) => found.push(r),
+                    Ok(_) => tracing::warn!("jobs: {} is not a job record; left alone", path.display()),
                     Err(_) => {} // a directory without a record: a submit that did not complete
                 }
             }
@@ -144,16 +94,16 @@ impl Jobs {
 
     fn persist(&self, r: &JobRecord) -> Result<(), ServiceError> {
         let dir = self.job_dir(&r.id);
-        let text = serde_json::to_vec_pretty(r).map_err(|e| ServiceError::Internal(e.to_string()))?;
+        let text = serde_json::to_vec_pretty(r).map_err(|e| ServiceError::internal("job record", e))?;
         std::fs::create_dir_all(&dir)
             .and_then(|_| write_atomic(&dir.join("job.json"), &text))
-            .map_err(|e| ServiceError::Internal(format!("{}: {e}", dir.display())))
+            .map_err(|e| ServiceError::internal(dir.display(), e))
     }
 
     /// Changes a job's record: on disk first, then for its watchers.
     fn update(&self, id: &str, f: impl FnOnce(&mut JobRecord)) -> Result<JobRecord, ServiceError> {
         let table = self.table.lock().expect("table lock");
-        let entry = table.get(id).ok_or_else(|| ServiceError::NotFound(format!("no job \"{id}\"")))?;
+        let entry = table.get(id).ok_or_else(|| ServiceError::UnknownJob(id.to_owned()))?;
         let mut r = entry.record.borrow().clone();
         f(&mut r);
         self.persist(&r)?;
@@ -180,29 +130,30 @@ impl Jobs {
         overrides: &[String],
     ) -> Result<String, ServiceError> {
         let ops = self.store.path_of(operator_id)?;
-        let case =
-            Case::from_toml(case_toml, overrides).map_err(|e| ServiceError::Invalid(format!("case: {e}")))?;
-        check_compatible(&case, &ops)?;
+        let spec = self.executor.check(case_toml, overrides, &ops).map_err(|e| match e {
+            CheckError::Invalid(m) => ServiceError::Invalid(m),
+            CheckError::Unreadable(m) => ServiceError::internal(ops.display(), m),
+        })?;
         if self.queue.lock().expect("queue lock").len() >= self.capacity {
-            return Err(ServiceError::Full(format!("the queue holds {} jobs already", self.capacity)));
+            return Err(ServiceError::QueueFull { capacity: self.capacity });
         }
         let id = self.new_id();
         let record = JobRecord {
             id: id.clone(),
             operator_id: operator_id.to_owned(),
             overrides: overrides.to_vec(),
-            case_name: case.model.name.clone(),
+            case_name: spec.case_name,
             state: JobState::Queued,
             reason: String::new(),
             step: 0,
-            steps: case.time.steps() as u64,
+            steps: spec.steps,
             submitted_unix_ms: now_ms(),
             attempts: 0,
         };
         let dir = self.job_dir(&id);
         std::fs::create_dir_all(&dir)
             .and_then(|_| write_atomic(&dir.join("case.toml"), case_toml.as_bytes()))
-            .map_err(|e| ServiceError::Internal(format!("{}: {e}", dir.display())))?;
+            .map_err(|e| ServiceError::internal(dir.display(), e))?;
         self.persist(&record)?;
         let (tx, _) = watch::channel(record);
         self.table
@@ -221,17 +172,14 @@ impl Jobs {
         table
             .get(id)
             .map(|e| e.record.borrow().clone())
-            .ok_or_else(|| ServiceError::NotFound(format!("no job \"{id}\"")))
+            .ok_or_else(|| ServiceError::UnknownJob(id.to_owned()))
     }
 
     /// A watcher of a job's record.
     pub fn watch(&self, id: &str) -> Result<watch::Receiver<JobRecord>, ServiceError> {
         check_id(id, "job id")?;
         let table = self.table.lock().expect("table lock");
-        table
-            .get(id)
-            .map(|e| e.record.subscribe())
-            .ok_or_else(|| ServiceError::NotFound(format!("no job \"{id}\"")))
+        table.get(id).map(|e| e.record.subscribe()).ok_or_else(|| ServiceError::UnknownJob(id.to_owned()))
     }
 
     /// Every job, oldest first.
@@ -301,7 +249,7 @@ impl Jobs {
         // A BEM-only run is one march call with no checkpoints: a cancel that came while it
         // ran is honoured when it ends.
         let outcome = match outcome {
-            Ok(()) if cancel.load(Ordering::Relaxed) => Err(crate::Error::Cancelled),
+            Ok(()) if cancel.load(Ordering::Relaxed) => Err(RunFailure::Cancelled),
             other => other,
         };
         let _ = self.update(id, |r| match outcome {
@@ -309,78 +257,35 @@ impl Jobs {
                 r.state = JobState::Done;
                 r.step = r.steps;
             }
-            Err(crate::Error::Cancelled) => {
+            Err(RunFailure::Cancelled) => {
                 r.state = JobState::Cancelled;
                 r.reason = "cancelled by a client".into();
             }
-            Err(e) => {
+            Err(RunFailure::Failed(reason)) => {
                 r.state = JobState::Failed;
-                r.reason = error_chain(&e);
+                r.reason = reason;
             }
         });
     }
 
-    fn execute(self: &Arc<Self>, record: &JobRecord, cancel: Arc<AtomicBool>) -> crate::Result<()> {
+    fn execute(self: &Arc<Self>, record: &JobRecord, cancel: Arc<AtomicBool>) -> Result<(), RunFailure> {
         let dir = self.job_dir(&record.id);
-        let text = std::fs::read_to_string(dir.join("case.toml")).map_err(|source| crate::Error::Io {
-            path: dir.join("case.toml"),
-            what: "reading".into(),
-            source,
-        })?;
-        let case = Case::from_toml(&text, &record.overrides)?;
-        let ops = self
-            .store
-            .path_of(&record.operator_id)
-            .map_err(|e| crate::Error::case("operator_id", e.to_string()))?;
-        let monitor =
-            JobMonitor { jobs: self.clone(), id: record.id.clone(), cancel, last: AtomicU64::new(0) };
-        let opts = RunOptions {
-            operators: Some(ops),
-            monitor: Some(Monitor(Arc::new(monitor))),
-            ..Default::default()
-        };
-        let result = run_case(&case, &opts)?;
+        let failed = |what: &str, e: &dyn std::fmt::Display| RunFailure::Failed(format!("{what}: {e}"));
+        let text = std::fs::read_to_string(dir.join("case.toml"))
+            .map_err(|e| failed(&format!("reading {}", dir.join("case.toml").display()), &e))?;
+        let ops = self.store.path_of(&record.operator_id).map_err(|e| failed("operator_id", &e))?;
+        let monitor = Arc::new(JobMonitor {
+            jobs: self.clone(),
+            id: record.id.clone(),
+            cancel,
+            last: AtomicU64::new(0),
+        });
         let out = dir.join("out");
         let tmp = dir.join("out.tmp");
         let _ = std::fs::remove_dir_all(&tmp);
-        write_outputs(&tmp, &case, &result)?;
+        self.executor.run(&text, &record.overrides, &ops, &tmp, monitor)?;
         let _ = std::fs::remove_dir_all(&out);
-        std::fs::rename(&tmp, &out).map_err(|source| crate::Error::Io {
-            path: out,
-            what: "renaming".into(),
-            source,
-        })
-    }
-}
-
-/// The cause chain of an error, one line.
-fn error_chain(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut cur = e.source();
-    while let Some(c) = cur {
-        let t = c.to_string();
-        if !s.contains(&t) {
-            s.push_str(": ");
-            s.push_str(&t);
-        }
-        cur = c.source();
-    }
-    s
-}
-
-/// Refuses a case that the operator file was not built for (INVALID_ARGUMENT).
-fn check_compatible(case: &Case, ops: &Path) -> Result<(), ServiceError> {
-    use bem_assembler::coupled_problem::CoupledProblem;
-    use bem_assembler::problem::BemProblem;
-    use bem_assembler::store::operator_file::OperatorFile;
-    let invalid = |e: &dyn std::error::Error| ServiceError::Invalid(error_chain(e));
-    let file = OperatorFile::open(ops).map_err(|e| ServiceError::Internal(error_chain(&e)))?;
-    if case.has_dem() {
-        let (cp, _) = CoupledProblem::generate(case).map_err(|e| invalid(&e))?;
-        file.check_matches_coupled(&cp).map_err(|e| invalid(&e))
-    } else {
-        let p = BemProblem::from_case(case).map_err(|e| invalid(&e))?;
-        file.check_matches(&p).map_err(|e| invalid(&e))
+        std::fs::rename(&tmp, &out).map_err(|e| failed(&format!("renaming {}", out.display()), &e))
     }
 }
 
@@ -392,7 +297,7 @@ struct JobMonitor {
     last: AtomicU64,
 }
 
-impl RunMonitor for JobMonitor {
+impl JobProgress for JobMonitor {
     fn progress(&self, step: usize, steps: usize) {
         // At most every 1 % of the run: watchers need no more.
         let step = step as u64;

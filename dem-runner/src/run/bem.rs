@@ -2,7 +2,8 @@
 //! `bem_assembler::march` on the case's CQ operators, probes on boundary nodes (ring,
 //! section) and at internal points (eq. 35).
 
-use crate::run::{RunResult, RunStats, errors_against};
+use super::checks::Recorded;
+use super::types::{RunResult, RunStats};
 use crate::{Error, Result};
 use bem_assembler::march::{Prescribed, StackView, internal_history, march};
 use bem_assembler::mesh::BoundaryMesh;
@@ -213,25 +214,6 @@ pub fn run_bem_with(
         .collect();
     let times: Vec<f64> = (0..=steps).map(|n| n as f64 * dt).collect();
     let step_seconds = t1.elapsed().as_secs_f64();
-    let (analytic, errors) = match crate::analytic::case_solution(case, &times) {
-        Some((exact, scale)) => {
-            let errors = errors_against(&columns, &rows, &exact, scale);
-            (Some(exact), errors)
-        }
-        None => (None, vec![]),
-    };
-    let stats = RunStats {
-        particles: 0,
-        bonds: 0,
-        broken_bonds: 0,
-        steps,
-        dt,
-        dt_critical: f64::INFINITY,
-        dt_ratio: 0.0,
-        setup_seconds,
-        step_seconds,
-        particle_steps_per_second: 0.0,
-        coupled: None,
-    };
-    Ok(RunResult { columns, times, rows, analytic, errors, frames: vec![], radius: vec![], stats })
+    let stats = RunStats::bem_only(steps, dt, setup_seconds, step_seconds);
+    Ok(Recorded { columns, times, rows, frames: vec![], radius: vec![] }.finish(case, stats, vec![]))
 }

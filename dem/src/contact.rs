@@ -8,7 +8,7 @@
 //! angular momentum exactly (with eq. (22)'s plain radii the net moment of a contact would be
 //! (r_i + r_j - d) f_s, nonzero whenever the disks overlap or a bond spans a gap).
 
-use super::V2;
+use crate::V2;
 
 /// Strength and friction of the contacts of a model.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1,7 +1,7 @@
 //! Contact detection: a cell list builds a Verlet list of near pairs (gap below a skin), rebuilt
 //! only when some particle has moved more than half the skin since the last build.
 
-use super::V2;
+use crate::V2;
 
 /// Near pairs (i < j, gap < skin), sorted, with the positions they were found at.
 #[derive(Debug, Clone, Default)]
@@ -34,17 +34,6 @@ impl VerletList {
     /// Positions at the last build.
     pub fn anchor(&self) -> &[V2] {
         &self.anchor
-    }
-
-    /// Whether any particle moved more than skin/2 since the build.
-    pub fn stale(&self, x: &[V2]) -> bool {
-        use rayon::prelude::{IndexedParallelIterator, IntoParallelRefIterator, ParallelIterator};
-        let limit = 0.25 * self.skin * self.skin;
-        x.len() != self.anchor.len()
-            || x.par_iter()
-                .zip(self.anchor.par_iter())
-                .with_min_len(4096)
-                .any(|(a, b)| (a - b).norm_squared() > limit)
     }
 }
 

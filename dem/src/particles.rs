@@ -1,6 +1,6 @@
 //! Particle storage: one array per quantity (struct of arrays), indexed by particle.
 
-use super::V2;
+use crate::V2;
 
 /// How a particle's translation is advanced.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,10 +1,10 @@
 //! Bonded regular square lattices built directly (no case file, no packing generator): the
 //! model of the lattice tests and of the DEM benchmark.
 
-use super::V2;
-use super::contact::{ContactLaw, ContactProps, ContactState, Contacts};
-use super::particles::Particles;
-use super::system::{DemSystem, ExternalLoad, StiffnessRule};
+use crate::V2;
+use crate::contact::{ContactLaw, ContactProps, ContactState, Contacts};
+use crate::particles::Particles;
+use crate::system::{DemSystem, ExternalLoad, StiffnessRule};
 use bemdem_model::history::History;
 
 /// An nx x ny lattice of disks of diameter `d` (touching), mass `mass` each, with unbreakable
@@ -59,7 +59,7 @@ pub fn bonded_square_lattice(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dem::Kinematics;
+    use crate::Kinematics;
     use bemdem_model::rng::SplitMix64;
     use std::f64::consts::PI;
 

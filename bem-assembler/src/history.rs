@@ -1,0 +1,222 @@
+//! The CQ history sums: the one home of the discrete convolutions that every BEM march steps
+//! (eqs. 34-39), and the seam where a faster history algorithm or a Runge-Kutta method plugs in.
+//!
+//! A march at level n needs, for one or more weight sequences A_t^(k) with inputs x_t^(k),
+//!
+//! y^(n) = sum_t sign_t sum_{k<n} A_t^(n-k) x_t^(k)      (the part of eq. 34 known at step n),
+//!
+//! before it solves for x^(n). [`History`] keeps the inputs and computes y^(n) per block of
+//! [`BLOCK`] levels: the part from levels before the block (the *far* part) is one matrix
+//! product per lag for the whole block, so each A^(j) is read once per block rather than once
+//! per step (the march is memory-bound otherwise); the part from inside the block (the *near*
+//! part) is summed level by level. Both sums run in a fixed order, so the results do not
+//! depend on the thread count.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
+
+/// Levels per block of the history sums: each weight matrix is read once per block.
+pub const BLOCK: usize = 32;
+
+/// One vector per time level, n = 0..=N.
+pub type Levels = Vec<Vec<f64>>;
+
+/// A borrowed stack of matrices (k-major, row-major), in memory or memory-mapped.
+#[derive(Debug, Clone, Copy)]
+pub struct StackView<'a> {
+    /// Rows of each matrix.
+    pub rows: usize,
+    /// Columns of each matrix.
+    pub cols: usize,
+    /// All values.
+    pub data: &'a [f64],
+}
+
+impl<'a> StackView<'a> {
+    /// Number of matrices.
+    pub fn len(&self) -> usize {
+        self.data.len().checked_div(self.rows * self.cols).unwrap_or(0)
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Matrix k, row-major.
+    pub fn matrix(&self, k: usize) -> &'a [f64] {
+        let m = self.rows * self.cols;
+        &self.data[k * m..(k + 1) * m]
+    }
+}
+
+/// y += A x for a row-major A (`cols` columns) restricted to `rows`.
+pub(crate) fn gemv_rows(a: &[f64], cols: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
+    for (yi, &r) in y.iter_mut().zip(rows) {
+        let row = &a[r * cols..(r + 1) * cols];
+        *yi += row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
+    }
+}
+
+/// One convolution of a history: the weights A^(k) and the sign it enters with.
+#[derive(Debug, Clone, Copy)]
+pub struct Term<'a> {
+    /// A^(k), k = 0..; only lags k >= 1 enter the history.
+    pub weights: StackView<'a>,
+    /// +1 or -1.
+    pub sign: f64,
+}
+
+/// The history y^(n) of one or more convolutions with a common result (module docs), with
+/// their inputs x_t^(0..n).
+#[derive(Debug, Clone)]
+pub struct History<'a> {
+    terms: Vec<Term<'a>>,
+    inputs: Vec<Levels>,
+    /// far[:, n - n0] = sum_t sign_t sum_{k < n0} A_t^(n-k) x_t^(k), levels n of this block.
+    far: Mat<f64>,
+    n0: usize,
+    /// Levels that will be asked for: blocks end there.
+    end: usize,
+}
+
+impl<'a> History<'a> {
+    /// An empty history of `terms` (all with the same number of rows) whose levels will be
+    /// asked for up to `end - 1`.
+    ///
+    /// # Panics
+    /// If the terms do not have the same number of rows, or there are none.
+    pub fn new(terms: Vec<Term<'a>>, end: usize) -> Self {
+        let rows = terms.first().expect("a history of at least one convolution").weights.rows;
+        assert!(terms.iter().all(|t| t.weights.rows == rows), "every term has the same rows");
+        let inputs = vec![Vec::with_capacity(end); terms.len()];
+        Self { terms, inputs, far: Mat::zeros(rows, 0), n0: 0, end }
+    }
+
+    /// Levels pushed so far: the level n whose history [`Self::far`] gives next.
+    pub fn levels(&self) -> usize {
+        self.inputs[0].len()
+    }
+
+    /// Input t, x_t^(0..n).
+    pub fn input(&self, t: usize) -> &Levels {
+        &self.inputs[t]
+    }
+
+    /// The inputs, one sequence per term.
+    pub fn into_inputs(self) -> Vec<Levels> {
+        self.inputs
+    }
+
+    /// Appends level n of every input, one vector per term.
+    pub fn push(&mut self, level: Vec<Vec<f64>>) {
+        assert_eq!(level.len(), self.terms.len(), "one vector per term");
+        for (input, x) in self.inputs.iter_mut().zip(level) {
+            input.push(x);
+        }
+    }
+
+    /// The far part of y^(n) at `rows`, n = [`Self::levels`]: from the levels before the
+    /// current block (a new block starts at n when n is past the last one).
+    pub fn far(&mut self, rows: &[usize]) -> Vec<f64> {
+        let n = self.levels();
+        if n >= self.n0 + self.far.ncols() {
+            self.n0 = n;
+            let n1 = (n + BLOCK).min(self.end).max(n + 1);
+            self.far = Mat::zeros(self.far.nrows(), n1 - n);
+            for (term, input) in self.terms.iter().zip(&self.inputs) {
+                add_far(term.weights, input, n, n1, term.sign, &mut self.far);
+            }
+        }
+        rows.iter().map(|&r| self.far[(r, n - self.n0)]).collect()
+    }
+
+    /// out += the near part of y^(n) at `rows`: from the levels of the current block before n.
+    /// Call after [`Self::far`] for the same n.
+    pub fn add_near(&self, rows: &[usize], out: &mut [f64]) {
+        let n = self.levels();
+        for (term, input) in self.terms.iter().zip(&self.inputs) {
+            let mut acc = vec![0.0; rows.len()];
+            for (k, xk) in input.iter().enumerate().take(n).skip(self.n0) {
+                gemv_rows(term.weights.matrix(n - k), term.weights.cols, rows, xk, &mut acc);
+            }
+            for (o, a) in out.iter_mut().zip(acc) {
+                *o += term.sign * a;
+            }
+        }
+    }
+
+    /// y^(n) at `rows`: far part, then near part.
+    pub fn sum(&mut self, rows: &[usize]) -> Vec<f64> {
+        let mut y = self.far(rows);
+        self.add_near(rows, &mut y);
+        y
+    }
+}
+
+/// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels n - j < n0, for n in
+/// [n0, n1): one matrix product per lag j (A^(j) read once).
+fn add_far(stack: StackView<'_>, past: &[Vec<f64>], n0: usize, n1: usize, sign: f64, far: &mut Mat<f64>) {
+    let (rows, cols) = (stack.rows, stack.cols);
+    for j in 1..n1 {
+        let (lo, hi) = (n0.max(j), n1.min(n0 + j));
+        if lo >= hi {
+            continue;
+        }
+        let aj = MatRef::from_row_major_slice(stack.matrix(j), rows, cols);
+        let x = Mat::<f64>::from_fn(cols, hi - lo, |r, c| past[lo + c - j][r]);
+        matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, aj, x.as_ref(), sign, Par::Seq);
+    }
+}
+
+/// The full convolution sum_{k<=n} P^(n-k) u^(k) for every n (lag 0 included): the internal
+/// points of eq. (35), evaluated after a march from its whole history.
+pub fn full_convolution(p: StackView<'_>, u: &[Vec<f64>]) -> Levels {
+    let rows: Vec<usize> = (0..p.rows).collect();
+    (0..u.len())
+        .map(|n| {
+            let mut y = vec![0.0; p.rows];
+            for (k, uk) in u.iter().enumerate().take(n + 1) {
+                gemv_rows(p.matrix(n - k), p.cols, &rows, uk, &mut y);
+            }
+            y
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two random-ish stacks: the blocked sum equals the naive double loop, level by level,
+    /// across several block boundaries, for a history of one and of two signed terms.
+    #[test]
+    fn blocked_history_equals_the_naive_sum() {
+        let (rows, cols, len) = (3, 2, 3 * BLOCK + 5);
+        let val = |k: usize, i: usize, j: usize, seed: f64| ((k * 7 + i * 3 + j) as f64 * seed).sin();
+        let a: Vec<f64> = (0..len * rows * cols).map(|q| val(q / 6, q % 6 / 2, q % 2, 0.37)).collect();
+        let b: Vec<f64> = (0..len * rows * cols).map(|q| val(q / 6, q % 6 / 2, q % 2, 0.91)).collect();
+        let (va, vb) = (StackView { rows, cols, data: &a }, StackView { rows, cols, data: &b });
+        let x = |n: usize, s: f64| vec![(n as f64 * s).cos(), (n as f64 * s * 1.3).sin()];
+        let all: Vec<usize> = (0..rows).collect();
+        let mut h =
+            History::new(vec![Term { weights: va, sign: 1.0 }, Term { weights: vb, sign: -1.0 }], len);
+        let mut worst = 0.0f64;
+        for n in 0..len {
+            let got = h.sum(&all);
+            for (r, g) in got.iter().enumerate() {
+                let mut want = 0.0;
+                for k in 0..n {
+                    for c in 0..cols {
+                        want += va.matrix(n - k)[r * cols + c] * x(k, 0.2)[c]
+                            - vb.matrix(n - k)[r * cols + c] * x(k, 0.5)[c];
+                    }
+                }
+                worst = worst.max((g - want).abs());
+            }
+            h.push(vec![x(n, 0.2), x(n, 0.5)]);
+        }
+        assert!(worst < 1e-12, "blocked vs naive: {worst:e}");
+        assert_eq!(h.input(1).len(), len);
+    }
+}

@@ -1,0 +1,132 @@
+//! Checks a run loop makes as it steps: progress and cancellation, divergence, and the
+//! records it keeps (frames, errors against the analytic solution).
+
+use super::types::{Frame, ProbeError, RunOptions, RunResult, RunStats};
+use crate::analytic::normalised_errors;
+use crate::{Error, Result};
+use bemdem_dem::DemSystem;
+use bemdem_model::case::Case;
+
+/// Stops a run whose particles are no longer finite (checked every 16 steps).
+pub(crate) fn check_finite(sys: &DemSystem, step: usize, dt_ratio: f64, coupled: bool) -> Result<()> {
+    if !step.is_multiple_of(16) {
+        return Ok(());
+    }
+    match sys.first_non_finite() {
+        Some(particle) => {
+            Err(Error::Diverged { step, particle, dt_ratio, hint: divergence_hint(dt_ratio, coupled) })
+        }
+        None => Ok(()),
+    }
+}
+
+/// What to change when a run diverges. Inside the DEM's stable step a coupled run's growth
+/// comes from the BEM region: a collocation CQ-BEM can have spurious growing modes at the
+/// frequencies its mesh does not resolve, and BDF2 damps them less as Δt falls, so lowering Δt
+/// makes it worse. Measured on the 1.25 cm irregular rod (issue 5): a mode near 5.15e5 rad/s
+/// diverged at Δt = 2.5e-7 s (Δt / Δt_cr = 0.52), grew slowly at 4e-7 s and is damped at 5e-7 s;
+/// at 4e-7 s, side elements of 0.0125 m instead of 0.025 m remove it.
+fn divergence_hint(dt_ratio: f64, coupled: bool) -> &'static str {
+    if coupled && dt_ratio < 0.9 {
+        "the DEM is inside its stable step, so the growth is most likely a spurious mode of the BEM \
+         region at a frequency its mesh does not resolve; raise time.dt towards the DEM's limit \
+         (BDF2 damps such modes more at a larger step; a smaller one makes it worse) or refine the \
+         BEM mesh (geometry.element_length)"
+    } else {
+        "lower time.dt"
+    }
+}
+
+/// Reports to the monitor, if any, every 16 steps and at the end.
+pub(crate) fn checkpoint(opts: &RunOptions, step: usize, steps: usize) -> Result<()> {
+    match &opts.monitor {
+        Some(m) if step.is_multiple_of(16) || step == steps => m.check(step, steps),
+        _ => Ok(()),
+    }
+}
+
+/// The analytic series of a particle run's probes and the errors against them, where the case
+/// has an analytic solution.
+fn analytic_errors(
+    case: &Case,
+    columns: &[String],
+    rows: &[Vec<f64>],
+    times: &[f64],
+) -> (Option<Vec<Vec<f64>>>, Vec<ProbeError>) {
+    match crate::analytic::case_solution(case, times) {
+        Some((exact, scale)) => {
+            let errors = errors_against(columns, rows, &exact, scale);
+            (Some(exact), errors)
+        }
+        None => (None, vec![]),
+    }
+}
+
+/// Errors of each probe column against the analytic rows, normalised by `scale`.
+pub fn errors_against(
+    columns: &[String],
+    rows: &[Vec<f64>],
+    exact: &[Vec<f64>],
+    scale: f64,
+) -> Vec<ProbeError> {
+    columns
+        .iter()
+        .enumerate()
+        .map(|(k, col)| {
+            let num: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+            let ex: Vec<f64> = exact.iter().map(|r| r[k]).collect();
+            let (rms, max) = normalised_errors(&num, &ex, scale);
+            ProbeError { column: col.clone(), rms, max, scale }
+        })
+        .collect()
+}
+
+/// A snapshot of the particles now.
+pub(crate) fn frame(sys: &DemSystem) -> Frame {
+    let p = sys.particles();
+    let contacts = sys.contacts();
+    let mut intact = vec![0u32; p.len()];
+    for (c, s) in contacts.props.iter().zip(&contacts.state) {
+        if s.alive && s.bonded {
+            intact[c.i as usize] += 1;
+            intact[c.j as usize] += 1;
+        }
+    }
+    let damage = p
+        .initial_bonds
+        .iter()
+        .zip(&intact)
+        .map(|(&b0, &b)| if b0 == 0 { 0.0 } else { f64::from(b0.saturating_sub(b)) / f64::from(b0) })
+        .collect();
+    Frame {
+        step: sys.steps_taken(),
+        time: sys.time(),
+        position: p.x.clone(),
+        displacement: (0..p.len()).map(|q| p.displacement(q)).collect(),
+        velocity: p.v.clone(),
+        damage,
+    }
+}
+
+/// What a run loop recorded, before the comparison with the analytic solution.
+pub(crate) struct Recorded {
+    /// Probe column names.
+    pub columns: Vec<String>,
+    /// Times t_n.
+    pub times: Vec<f64>,
+    /// Probe values, one row per time.
+    pub rows: Vec<Vec<f64>>,
+    /// Frames for ParaView.
+    pub frames: Vec<Frame>,
+    /// Particle radii (empty for BEM-only runs).
+    pub radius: Vec<f64>,
+}
+
+impl Recorded {
+    /// The run's result: errors against the case's analytic solution where it has one.
+    pub(crate) fn finish(self, case: &Case, stats: RunStats, notices: Vec<String>) -> RunResult {
+        let (analytic, errors) = analytic_errors(case, &self.columns, &self.rows, &self.times);
+        let Self { columns, times, rows, frames, radius } = self;
+        RunResult { columns, times, rows, analytic, errors, frames, radius, stats, notices }
+    }
+}

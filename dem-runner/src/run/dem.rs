@@ -1,0 +1,55 @@
+//! The DEM-only run loop: step the particles, record probes and frames, compare with the
+//! analytic solution where the case has one.
+
+use super::checks::{Recorded, check_finite, checkpoint, frame};
+use super::types::{RunOptions, RunResult, RunStats};
+use crate::probe::{Probe, particle_probes};
+use crate::{Error, Result};
+use bemdem_dem::DemSystem;
+use bemdem_dem::setup::build_system;
+use bemdem_model::case::Case;
+use bemdem_model::packing::Packing;
+use std::time::Instant;
+
+/// Runs a DEM-only case on `packing` (the case's own, or one with the same geometry and
+/// packing keys). `t0` is when the set-up began (for the timings).
+pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instant) -> Result<RunResult> {
+    let mut sys = build_system(case, packing)?;
+    let dt_cr = sys.critical_time_step();
+    let ratio = case.time.dt / dt_cr;
+    if ratio > 1.0 && !opts.allow_unstable {
+        return Err(Error::Unstable { dt: case.time.dt, dt_cr, ratio });
+    }
+    let probes = particle_probes(case, sys.particles(), &[])?;
+    let columns: Vec<String> = probes.iter().flat_map(Probe::columns).collect();
+    let steps = case.time.steps();
+    let frame_every =
+        if case.output.frames == 0 { usize::MAX } else { steps.div_ceil(case.output.frames).max(1) };
+    let setup_seconds = t0.elapsed().as_secs_f64();
+    let (mut times, mut rows, mut frames) =
+        (Vec::with_capacity(steps + 1), Vec::with_capacity(steps + 1), Vec::new());
+    let record = |sys: &DemSystem, times: &mut Vec<f64>, rows: &mut Vec<Vec<f64>>| {
+        let mut row = Vec::with_capacity(columns.len());
+        for p in &probes {
+            p.sample(sys.particles(), &mut row);
+        }
+        times.push(sys.time());
+        rows.push(row);
+    };
+    record(&sys, &mut times, &mut rows);
+    frames.push(frame(&sys));
+    let t1 = Instant::now();
+    for n in 0..steps {
+        checkpoint(opts, n, steps)?;
+        check_finite(&sys, n, ratio, false)?;
+        sys.step();
+        record(&sys, &mut times, &mut rows);
+        if (n + 1) % frame_every == 0 || n + 1 == steps {
+            frames.push(frame(&sys));
+        }
+    }
+    let step_seconds = t1.elapsed().as_secs_f64();
+    let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, step_seconds, None);
+    let radius = sys.particles().radius.clone();
+    Ok(Recorded { columns, times, rows, frames, radius }.finish(case, stats, vec![]))
+}

@@ -1,0 +1,55 @@
+//! Runs of a case (DESIGN §7): the dispatcher and the three loops, DEM-only ([`dem`]),
+//! BEM-only ([`bem`]) and coupled ([`coupled`]). The loops share their types from [`types`],
+//! which imports none of them; the dispatcher here is the only module that knows all three.
+
+pub mod bem;
+mod checks;
+pub mod coupled;
+pub mod dem;
+pub mod types;
+
+pub use checks::errors_against;
+pub use types::{
+    CoupledTimings, CouplingPath, Frame, Monitor, ProbeError, RunMonitor, RunOptions, RunResult, RunStats,
+};
+
+use crate::{Error, Result};
+use bemdem_model::case::Case;
+use bemdem_model::geometry::INTERFACE;
+use bemdem_model::packing::{Packing, generate};
+use std::time::Instant;
+
+/// Runs any case: DEM-only or coupled when it has `[packing]`, BEM-only otherwise (on
+/// `opts.operators` when given, else on operators assembled in memory).
+pub fn run_case(case: &Case, opts: &RunOptions) -> Result<RunResult> {
+    match (case.has_dem(), &opts.operators) {
+        (true, _) => run_dem(case, opts),
+        (false, Some(ops)) => bem::run_bem_from_file(case, ops),
+        (false, None) => bem::run_bem(case),
+    }
+}
+
+/// Runs a case with a DEM region: DEM-only, or coupled when it has an interface.
+pub fn run_dem(case: &Case, opts: &RunOptions) -> Result<RunResult> {
+    let t0 = Instant::now();
+    let packing = packing_of(case)?;
+    run_on_packing(case, &packing, opts, t0)
+}
+
+/// The packing of a case's DEM region.
+pub fn packing_of(case: &Case) -> Result<Packing> {
+    let region = case.region()?.ok_or_else(|| Error::case("geometry", "a DEM run needs a DEM region"))?;
+    let spec = case.packing_spec().ok_or_else(|| Error::case("packing", "a DEM run needs [packing]"))?;
+    Ok(generate(&region, &spec)?)
+}
+
+/// Runs a case with a DEM region on `packing` (which must be the case's own, or one with the
+/// same geometry and packing keys); coupled when the packing has interface particles.
+/// `t0` is when the set-up began (for the timings).
+pub fn run_on_packing(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instant) -> Result<RunResult> {
+    if packing.lining.iter().any(|n| n.on(INTERFACE)) {
+        coupled::run_coupled(case, packing, opts, t0)
+    } else {
+        dem::run_dem_only(case, packing, opts, t0)
+    }
+}

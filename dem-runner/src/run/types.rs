@@ -1,0 +1,207 @@
+//! What every run loop shares: the options a caller gives, the monitor it watches with, and
+//! what a run returns. This module imports none of the loops.
+
+use crate::{Error, Result};
+use bemdem_dem::{DemSystem, V2};
+
+/// Which of the two equivalent coupled algorithms of DESIGN §5 steps the BEM region.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum CouplingPath {
+    /// Interface-condensed S^(k) (default).
+    #[default]
+    Fast,
+    /// The paper's G^(k), H^(k) of the whole boundary (eqs. 34, 36-39).
+    Paper,
+}
+
+impl std::str::FromStr for CouplingPath {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "fast" => Ok(Self::Fast),
+            "paper" => Ok(Self::Paper),
+            _ => Err(format!("\"{s}\" is not fast or paper")),
+        }
+    }
+}
+
+/// What a caller (the command line's progress bar, the job service) watches in a run:
+/// progress, and whether to stop.
+pub trait RunMonitor: Send + Sync {
+    /// Called every few steps with the steps done and the steps in all.
+    fn progress(&self, step: usize, steps: usize);
+    /// Whether the run should stop now (checked with each progress call).
+    fn cancelled(&self) -> bool;
+}
+
+/// A shared [`RunMonitor`].
+#[derive(Clone)]
+pub struct Monitor(pub std::sync::Arc<dyn RunMonitor>);
+
+impl std::fmt::Debug for Monitor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Monitor")
+    }
+}
+
+impl Monitor {
+    /// Reports progress and fails with [`Error::Cancelled`] when the run should stop.
+    pub fn check(&self, step: usize, steps: usize) -> Result<()> {
+        self.0.progress(step, steps);
+        if self.0.cancelled() { Err(Error::Cancelled) } else { Ok(()) }
+    }
+}
+
+/// Options of a run that are not part of the case.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Run even when Δt exceeds the critical step.
+    pub allow_unstable: bool,
+    /// Operator file of a coupled case (assembled in memory when absent).
+    pub operators: Option<std::path::PathBuf>,
+    /// Coupled algorithm.
+    pub coupling: CouplingPath,
+    /// Progress and cancellation hooks.
+    pub monitor: Option<Monitor>,
+}
+
+/// A snapshot of the particles for ParaView.
+#[derive(Debug, Clone)]
+pub struct Frame {
+    /// Step number.
+    pub step: usize,
+    /// Time, s.
+    pub time: f64,
+    /// Current centres.
+    pub position: Vec<V2>,
+    /// Displacements.
+    pub displacement: Vec<V2>,
+    /// Velocities (half step).
+    pub velocity: Vec<V2>,
+    /// Broken / initial bonds per particle (0 where it had none).
+    pub damage: Vec<f64>,
+}
+
+/// Error of one probe column against the analytic solution.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ProbeError {
+    /// Column name.
+    pub column: String,
+    /// RMS error over the run, divided by `scale`.
+    pub rms: f64,
+    /// Max error over the run, divided by `scale`.
+    pub max: f64,
+    /// The static displacement used to normalise, m.
+    pub scale: f64,
+}
+
+/// What a run produces.
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Probe column names (without `t`).
+    pub columns: Vec<String>,
+    /// Times t_n, n = 0..=N.
+    pub times: Vec<f64>,
+    /// Probe values, one row per time.
+    pub rows: Vec<Vec<f64>>,
+    /// Analytic solution at the same times and columns, where the case has one.
+    pub analytic: Option<Vec<Vec<f64>>>,
+    /// Errors against it.
+    pub errors: Vec<ProbeError>,
+    /// Frames for ParaView.
+    pub frames: Vec<Frame>,
+    /// Radii of the particles (constant).
+    pub radius: Vec<f64>,
+    /// Facts for summary.json.
+    pub stats: RunStats,
+    /// What the caller should tell the user (e.g. a refactorised K), one line each.
+    pub notices: Vec<String>,
+}
+
+/// Numbers about a run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunStats {
+    /// Particles.
+    pub particles: usize,
+    /// Bonds at t = 0.
+    pub bonds: usize,
+    /// Bonds broken by the end.
+    pub broken_bonds: usize,
+    /// Steps.
+    pub steps: usize,
+    /// Δt, s.
+    pub dt: f64,
+    /// Critical step, eq. (13), s.
+    pub dt_critical: f64,
+    /// Δt / Δt_cr.
+    pub dt_ratio: f64,
+    /// Seconds to build the packing and the model.
+    pub setup_seconds: f64,
+    /// Seconds of stepping.
+    pub step_seconds: f64,
+    /// Particle-steps per second of the stepping.
+    pub particle_steps_per_second: f64,
+    /// Split of a coupled run's time.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coupled: Option<CoupledTimings>,
+}
+
+impl RunStats {
+    /// The figures of a particle run that stepped `sys` `steps` times; `dem_seconds` of the
+    /// `step_seconds` went to the DEM.
+    pub fn of(
+        sys: &DemSystem,
+        steps: usize,
+        dt_critical: f64,
+        setup_seconds: f64,
+        step_seconds: f64,
+        dem_seconds: f64,
+        coupled: Option<CoupledTimings>,
+    ) -> Self {
+        let n = sys.particles().len();
+        let bonds = sys.initial_bond_count();
+        let intact = sys.intact_bond_count();
+        Self {
+            particles: n,
+            bonds,
+            broken_bonds: bonds - intact,
+            steps,
+            dt: sys.dt(),
+            dt_critical,
+            dt_ratio: sys.dt() / dt_critical,
+            setup_seconds,
+            step_seconds,
+            particle_steps_per_second: (n * steps) as f64 / dem_seconds.max(1e-12),
+            coupled,
+        }
+    }
+
+    /// The figures of a BEM-only run of `steps` steps of `dt`.
+    pub fn bem_only(steps: usize, dt: f64, setup_seconds: f64, step_seconds: f64) -> Self {
+        Self {
+            particles: 0,
+            bonds: 0,
+            broken_bonds: 0,
+            steps,
+            dt,
+            dt_critical: f64::INFINITY,
+            dt_ratio: 0.0,
+            setup_seconds,
+            step_seconds,
+            particle_steps_per_second: 0.0,
+            coupled: None,
+        }
+    }
+}
+
+/// Timings of a coupled run, s.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct CoupledTimings {
+    /// Reading or assembling the operators (and refactorising K when needed).
+    pub operators: f64,
+    /// DEM steps (contacts, leapfrog) of all particles.
+    pub dem: f64,
+    /// BEM history sums and the eq. (49) solves.
+    pub bem: f64,
+}
