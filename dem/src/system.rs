@@ -404,3 +404,33 @@ impl DemSystem {
         if lambda > 0.0 { 2.0 / lambda.sqrt() } else { f64::INFINITY }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lattice::bonded_square_lattice;
+
+    /// A coupled particle moved past half the Verlet skin must be in the rebuilt neighbour
+    /// lists at the next step; a small move must not trigger a rebuild.
+    #[test]
+    fn a_coupled_move_keeps_the_neighbour_lists_valid() {
+        let d = 0.01;
+        let mut sys = bonded_square_lattice(3, 3, d, 1.0, 1e6, 1.0, 1e-5);
+        sys.particles.kinematics[4] = Kinematics::Coupled;
+        let skin = sys.verlet.skin;
+        sys.move_coupled(4, V2::new(0.3 * skin, 0.0));
+        sys.step();
+        assert_eq!(sys.verlet.anchor()[4], sys.particles.x0[4], "a small move keeps the lists");
+        sys.move_coupled(4, V2::new(0.6 * skin, 0.0));
+        assert!((sys.particles.v[4].x - 0.3 * skin / sys.dt).abs() < 1e-9, "eq. (5) velocity");
+        sys.step();
+        assert_eq!(sys.verlet.anchor()[4], sys.particles.x[4], "a large move rebuilds them");
+    }
+
+    #[test]
+    #[should_panic(expected = "not coupled")]
+    fn only_coupled_particles_are_moved_from_outside() {
+        let mut sys = bonded_square_lattice(2, 2, 0.01, 1.0, 1e6, 1.0, 1e-5);
+        sys.move_coupled(0, V2::new(1e-4, 0.0));
+    }
+}
