@@ -89,7 +89,8 @@ impl<'a> History<'a> {
     pub fn new(terms: Vec<Term<'a>>, end: usize) -> Self {
         let rows = terms.first().expect("a history of at least one convolution").weights.rows;
         assert!(terms.iter().all(|t| t.weights.rows == rows), "every term has the same rows");
-        let inputs = vec![Vec::with_capacity(end); terms.len()];
+        // Not vec![..; n]: its clones would drop the capacity.
+        let inputs = (0..terms.len()).map(|_| Vec::with_capacity(end)).collect();
         Self { terms, inputs, far: Mat::zeros(rows, 0), n0: 0, end }
     }
 

@@ -4,6 +4,7 @@
 
 use crate::output::write_outputs;
 use crate::run::{Monitor, RunMonitor, RunOptions, run_case};
+use bem_assembler::cli::error_chain;
 use bem_assembler::coupled_problem::CoupledProblem;
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::OperatorFile;
@@ -15,21 +16,6 @@ use std::sync::Arc;
 /// Runs jobs as `dem-runner run` does.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct CaseExecutor;
-
-/// The cause chain of an error, one line.
-pub fn error_chain(e: &dyn std::error::Error) -> String {
-    let mut s = e.to_string();
-    let mut cur = e.source();
-    while let Some(c) = cur {
-        let t = c.to_string();
-        if !s.contains(&t) {
-            s.push_str(": ");
-            s.push_str(&t);
-        }
-        cur = c.source();
-    }
-    s
-}
 
 /// A job's progress hooks as a run monitor.
 struct Progress(Arc<dyn JobProgress>);
