@@ -21,14 +21,17 @@ deps:
 	  fi; \
 	fi
 
-# Best effort: a private Python environment with grpcio for the Python client example's test
-# (examples/python); the test says it skipped when there is none.
+# Best effort: a private Python environment with grpcio (the gRPC client example) and h5py,
+# matplotlib (the plotting example), for the tests of examples/python; they say they skipped
+# when there is none.
+PY_PACKAGES := grpcio grpcio-tools h5py matplotlib numpy
 pyenv:
-	@[ -x target/pyenv/bin/python ] && target/pyenv/bin/python -c "import grpc, grpc_tools" 2>/dev/null || { \
-	  python3 -m venv target/pyenv >/dev/null 2>&1 && \
-	  timeout 300 target/pyenv/bin/pip install --quiet grpcio grpcio-tools >/dev/null 2>&1 && \
-	  echo "Python client example: grpcio installed in target/pyenv"; } || \
-	  echo "Python client example: no grpcio (python3 -m venv or pip unavailable); its test will skip"
+	@[ -x target/pyenv/bin/python ] && target/pyenv/bin/python -c "import grpc, grpc_tools, h5py, matplotlib" 2>/dev/null || { \
+	  { python3 -m venv target/pyenv >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && \
+	    $(SUDO) apt-get install -y -qq python3-venv >/dev/null 2>&1 && python3 -m venv target/pyenv >/dev/null 2>&1; }; } && \
+	  timeout 300 target/pyenv/bin/pip install --quiet $(PY_PACKAGES) >/dev/null 2>&1 && \
+	  echo "Python examples: $(PY_PACKAGES) installed in target/pyenv"; } || \
+	  echo "Python examples: not all of $(PY_PACKAGES) (python3 -m venv or pip unavailable); their tests will skip"
 
 test: deps
 	-@$(MAKE) --no-print-directory pyenv

@@ -5,7 +5,7 @@
 //! of a run plus plots/*.png are written.
 
 use crate::output::write_outputs;
-use crate::plot::{PALETTE, Series, line_plot, particle_picture};
+use crate::plot::{ColourScale, PALETTE, Quantity, Series, line_plot, particle_picture};
 use crate::run::{Monitor, RunOptions, RunResult, run_dem};
 use crate::{Error, Result};
 use bem_assembler::operators::Wanted;
@@ -132,21 +132,25 @@ pub fn write_plots(out: &Path, case: &Case, r: &RunResult, example: Example) -> 
         }
     }
     let title = format!("{}: probes", case.model.name);
-    line_plot(&title, "t [s]", "u [m]", &series).save(&dir.join("probes.png"))?;
+    let (t, u) = (Quantity { name: "t", unit: "s" }, Quantity { name: "u", unit: "m" });
+    line_plot(&title, t, u, &series)?.save(&dir.join("probes.png"))?;
     if example == Example::Fracture {
+        let speed = |f: &crate::run::Frame| f.velocity.iter().map(|v| v.norm()).collect::<Vec<f64>>();
+        // One scale for every frame, so frames compare; the 99.5 % quantile keeps the few late
+        // fast fragments from darkening the rest (they are drawn in the top colour).
+        let q = Quantity { name: "speed", unit: "m/s" };
+        let speed_scale = ColourScale::covering(r.frames.iter().flat_map(speed), 0.995, q);
+        let intact_scale = ColourScale::fixed(1.0, Quantity { name: "intact bond fraction", unit: "" });
         for f in &r.frames {
             let centre: Vec<[f64; 2]> = f.position.iter().map(|p| [p.x, p.y]).collect();
-            let speed: Vec<f64> = f.velocity.iter().map(|v| v.norm()).collect();
-            // Each picture on its own scale: late fragments are much faster than the wave.
-            let vmax = speed.iter().copied().fold(1e-300, f64::max);
             let ms = (f.time * 1e3).round();
             let title = format!("velocity at {ms} ms");
-            particle_picture(&title, &centre, &r.radius, &speed, vmax, "m/s")
+            particle_picture(&title, &centre, &r.radius, &speed(f), &speed_scale)?
                 .save(&dir.join(format!("velocity-{:05}.png", f.step)))?;
             // As in the paper's Fig. 17: yellow intact, dark blue all bonds broken.
             let intact: Vec<f64> = f.damage.iter().map(|d| 1.0 - d).collect();
             let title = format!("damage at {ms} ms (dark = broken)");
-            particle_picture(&title, &centre, &r.radius, &intact, 1.0, "intact")
+            particle_picture(&title, &centre, &r.radius, &intact, &intact_scale)?
                 .save(&dir.join(format!("damage-{:05}.png", f.step)))?;
         }
     }

@@ -52,6 +52,14 @@ pub enum Error {
     /// The run was stopped by its monitor (a cancelled job).
     #[error("cancelled")]
     Cancelled,
+    /// A picture that could not be drawn.
+    #[error("drawing {what}: {problem}")]
+    Plot {
+        /// Which picture.
+        what: String,
+        /// What the plotting library reported.
+        problem: String,
+    },
     /// An I/O error on a named file or directory.
     #[error("{path}: {what}: {source}")]
     Io {

@@ -102,3 +102,51 @@ fn demo_plots_are_written_as_png() {
     let bytes = std::fs::read(out.path().join("plots/probes.png")).unwrap();
     assert_eq!(&bytes[1..4], b"PNG");
 }
+
+/// A Python with the given modules: target/pyenv (prepared by `make test`) or python3.
+fn python_with(modules: &str) -> Option<String> {
+    let venv = Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/pyenv/bin/python");
+    [venv.to_string_lossy().into_owned(), "python3".to_owned()].into_iter().find(|p| {
+        Command::new(p)
+            .args(["-c", &format!("import {modules}")])
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    })
+}
+
+#[test]
+fn the_python_plot_script_draws_probes_and_frames_from_results_h5() {
+    let Some(python) = python_with("h5py, matplotlib, numpy") else {
+        eprintln!("skipped: python3 with h5py, matplotlib and numpy is not installed");
+        return;
+    };
+    let out = tempfile::tempdir().unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+        .args(["run", rod_case().to_str().unwrap(), "--out", out.path().to_str().unwrap()])
+        .args(["--set", "time.duration=2e-4"])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/python/plot_results.py");
+    let figures = out.path().join("figures");
+    let plot = |extra: &[&str]| {
+        Command::new(&python)
+            .arg(&script)
+            .arg(out.path().join("results.h5"))
+            .args(["--out", figures.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let ok = plot(&["--frames", "0,1", "--field", "speed"]);
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    for name in ["probes.png", "frame-00000-speed.png", "frame-00001-speed.png"] {
+        let bytes = std::fs::read(figures.join(name)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{name}");
+    }
+    // A wrong probe name is named, with the ones there are.
+    let bad = plot(&["--probes", "nope"]);
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && stderr.contains("nope") && stderr.contains("tip.ux"), "{stderr}");
+}
