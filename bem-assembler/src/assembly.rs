@@ -47,9 +47,89 @@ fn relation(ts: &TractionSpace, mesh: &BoundaryMesh, i: usize, e: usize) -> Rela
     }
 }
 
-fn nearest(xi: P2, pa: P2, pb: P2) -> f64 {
-    let t = ((xi - pa).dot(&(pb - pa)) / (pb - pa).norm_squared()).clamp(0.0, 1.0);
-    (pa + (pb - pa) * t - xi).norm()
+/// An element as the integrator sees it: its ends, length and normal, and the nodes of its
+/// two linear traction shapes (columns of G) and two displacement shapes (columns of H).
+#[derive(Debug, Clone, Copy)]
+struct Element {
+    pa: P2,
+    pb: P2,
+    len: f64,
+    normal: P2,
+    traction: [usize; 2],
+    nodes: [usize; 2],
+}
+
+impl Element {
+    fn of(mesh: &BoundaryMesh, ts: &TractionSpace, e: usize) -> Self {
+        let [a, b] = mesh.elements[e];
+        let (len, normal) = (mesh.length(e), mesh.normal(e));
+        Self {
+            pa: mesh.nodes[a],
+            pb: mesh.nodes[b],
+            len,
+            normal,
+            traction: ts.element_nodes[e],
+            nodes: [a, b],
+        }
+    }
+}
+
+/// An entry of G or H: `f64` for the static operators, `c64` in the Laplace domain, with the
+/// scalar type of its kernel blocks.
+trait Entry: Copy {
+    type Block: nalgebra::Scalar + Copy;
+    /// `self += b * w`.
+    fn add(&mut self, b: Self::Block, w: f64);
+}
+
+impl Entry for f64 {
+    type Block = f64;
+    fn add(&mut self, b: f64, w: f64) {
+        *self += b * w;
+    }
+}
+
+impl Entry for c64 {
+    type Block = C64;
+    fn add(&mut self, b: C64, w: f64) {
+        let v = b * w;
+        *self += c64::new(v.re, v.im);
+    }
+}
+
+/// Adds the 2x2 block `b * w` at block row `row`, block column `col` of `m`.
+fn add_block<E: Entry>(m: &mut Mat<E>, row: usize, col: usize, b: &Matrix2<E::Block>, w: f64) {
+    for l in 0..2 {
+        for c in 0..2 {
+            m[(2 * row + l, 2 * col + c)].add(b[(l, c)], w);
+        }
+    }
+}
+
+/// The element integrator of eqs. (30)-(32): adds int_e U(x - xi) psi_k dGamma to G's columns
+/// of the element's traction nodes and int_e T(x - xi) phi_j dGamma to H's columns of its
+/// displacement nodes, block row `row`. `rule` holds points q in [0, 1] with weights in q; the
+/// shapes are 1 - q at the first end and q at the second. `kernel(x - xi, n)` gives the (U, T)
+/// blocks: Kelvin's, the Laplace-domain kernels, their difference, or its negative.
+fn integrate_element<E: Entry, Fail>(
+    el: &Element,
+    xi: P2,
+    rule: &[(f64, f64)],
+    row: usize,
+    (g, h): (&mut Mat<E>, &mut Mat<E>),
+    mut kernel: impl FnMut(P2, P2) -> std::result::Result<(Matrix2<E::Block>, Matrix2<E::Block>), Fail>,
+) -> std::result::Result<(), Fail> {
+    for &(q, w) in rule {
+        let (u, t) = kernel(el.pa + (el.pb - el.pa) * q - xi, el.normal)?;
+        let shape = [(1.0 - q) * w * el.len, q * w * el.len];
+        for (&node, &w) in el.traction.iter().zip(&shape) {
+            add_block(g, row, node, &u, w);
+        }
+        for (&node, &w) in el.nodes.iter().zip(&shape) {
+            add_block(h, row, node, &t, w);
+        }
+    }
+    Ok(())
 }
 
 /// The largest S-wave number |k2| = |s| / c_s that each element pair meets over a set of
@@ -139,23 +219,6 @@ pub struct StaticOperators {
     pub h: Mat<f64>,
 }
 
-fn add_real(m: &mut Mat<f64>, row: usize, col: usize, b: &Matrix2<f64>, w: f64) {
-    for l in 0..2 {
-        for c in 0..2 {
-            m[(2 * row + l, 2 * col + c)] += b[(l, c)] * w;
-        }
-    }
-}
-
-fn add_cplx(m: &mut Mat<c64>, row: usize, col: usize, b: &Matrix2<C64>, w: f64) {
-    for l in 0..2 {
-        for c in 0..2 {
-            let v = b[(l, c)] * w;
-            m[(2 * row + l, 2 * col + c)] += c64::new(v.re, v.im);
-        }
-    }
-}
-
 /// int_{-a}^{b} ln|x| dx and int_{-a}^{b} x ln|x| dx.
 fn log_moments(a: f64, b: f64) -> (f64, f64) {
     let xlx = |x: f64| if x > 0.0 { x * x.ln() } else { 0.0 };
@@ -182,13 +245,10 @@ pub fn static_operators(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic) 
             let rel = relation(ts, mesh, i, e);
             match rel {
                 Relation::Regular => {
-                    for (q, w) in rule(rel, nearest(xi, pa, pb) / len, 0.0) {
-                        let (u, t) = kelvin(mat, pa + (pb - pa) * q - xi, nrm);
-                        add_real(&mut g, i, ta, &u, (1.0 - q) * w * len);
-                        add_real(&mut g, i, tb, &u, q * w * len);
-                        add_real(&mut h, i, a, &t, (1.0 - q) * w * len);
-                        add_real(&mut h, i, b, &t, q * w * len);
-                    }
+                    let pair_rule = rule(rel, mesh.distance_to_element(e, xi) / len, 0.0);
+                    let el = Element::of(mesh, ts, e);
+                    let statics = |d, n| Ok::<_, std::convert::Infallible>(kelvin(mat, d, n));
+                    let Ok(()) = integrate_element(&el, xi, &pair_rule, i, (&mut g, &mut h), statics);
                 }
                 Relation::AtEnd(qc) | Relation::Inside(qc) => {
                     // G: analytic. x = distance along tau from the point, on [-A, B].
@@ -201,7 +261,7 @@ pub fn static_operators(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic) 
                             let delta = if l == c { 1.0 } else { 0.0 };
                             cu * (-(3.0 - 4.0 * nu) * lg * delta + 0.5 * len * tau[l] * tau[c])
                         });
-                        add_real(&mut g, i, tnode, &blk, 1.0);
+                        add_block(&mut g, i, tnode, &blk, 1.0);
                     }
                     if let Relation::AtEnd(_) = rel {
                         // The far node of the element: T_s phi is bounded there.
@@ -209,7 +269,7 @@ pub fn static_operators(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic) 
                         for (q, w) in rule(rel, 0.0, 0.0) {
                             let (_, t) = kelvin(mat, pa + (pb - pa) * q - xi, nrm);
                             let phi = if qc == 0.0 { q } else { 1.0 - q };
-                            add_real(&mut h, i, other, &t, phi * w * len);
+                            add_block(&mut h, i, other, &t, phi * w * len);
                         }
                     } else {
                         own = Some((e, qc));
@@ -236,8 +296,8 @@ pub fn static_operators(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic) 
                     free(l, c) - (0..n).map(|k| h[(2 * i + l, 2 * k + c)]).sum::<f64>()
                 });
                 let anti = Matrix2::from_fn(|l, c| kappa * (tau[l] * nrm[c] - tau[c] * nrm[l]));
-                add_real(&mut h, i, a, &(x * (1.0 - qc) - anti), 1.0);
-                add_real(&mut h, i, b, &(x * qc + anti), 1.0);
+                add_block(&mut h, i, a, &(x * (1.0 - qc) - anti), 1.0);
+                add_block(&mut h, i, b, &(x * qc + anti), 1.0);
             }
             (Collocation::InElement { .. }, None) => {
                 unreachable!("a collocation point inside an element sees it")
@@ -273,36 +333,27 @@ pub fn assemble(
     let mut h = Mat::<c64>::from_fn(stat.h.nrows(), stat.h.ncols(), |r, c| c64::new(stat.h[(r, c)], 0.0));
     for i in 0..ts.len() {
         let xi = ts.point(mesh, i);
-        for (e, &[a, b]) in mesh.elements.iter().enumerate() {
-            let (pa, pb) = (mesh.nodes[a], mesh.nodes[b]);
-            let (len, nrm) = (mesh.length(e), mesh.normal(e));
-            let [ta, tb] = ts.element_nodes[e];
+        for e in 0..mesh.elements.len() {
+            let el = Element::of(mesh, ts, e);
             let rel = relation(ts, mesh, i, e);
-            let near = nearest(xi, pa, pb);
-            let pair_rule = rule(rel, near / len, waves.k2_within(near) * len);
+            let near = mesh.distance_to_element(e, xi);
+            let pair_rule = rule(rel, near / el.len, waves.k2_within(near) * el.len);
+            let gh = (&mut g, &mut h);
             if rel == Relation::Regular && decayed(re_k1, near) {
                 // The dynamic kernels vanish here: G, H = static + (0 - static), the static
                 // part integrated as in the other branch, so that nothing jumps at the switch.
-                for &(q, w) in &pair_rule {
-                    let (u, t) = kelvin(mat, pa + (pb - pa) * q - xi, nrm);
-                    let (u, t) = (to_c(&u), to_c(&t));
-                    add_cplx(&mut g, i, ta, &u, -(1.0 - q) * w * len);
-                    add_cplx(&mut g, i, tb, &u, -q * w * len);
-                    add_cplx(&mut h, i, a, &t, -(1.0 - q) * w * len);
-                    add_cplx(&mut h, i, b, &t, -q * w * len);
-                }
-                continue;
-            }
-            for &(q, w) in &pair_rule {
-                let d = pa + (pb - pa) * q - xi;
-                let kp = kernel.eval(d, nrm)?;
-                let (us, tst) = kelvin(mat, d, nrm);
-                let (du, dt) = (kp.u - to_c(&us), kp.t - to_c(&tst));
-                let wl = w * len;
-                add_cplx(&mut g, i, ta, &du, (1.0 - q) * wl);
-                add_cplx(&mut g, i, tb, &du, q * wl);
-                add_cplx(&mut h, i, a, &dt, (1.0 - q) * wl);
-                add_cplx(&mut h, i, b, &dt, q * wl);
+                let minus_kelvin = |d, n| {
+                    let (u, t) = kelvin(mat, d, n);
+                    Ok::<_, crate::Error>((-to_c(&u), -to_c(&t)))
+                };
+                integrate_element(&el, xi, &pair_rule, i, gh, minus_kelvin)?;
+            } else {
+                let remainder = |d, n| {
+                    let kp = kernel.eval(d, n)?;
+                    let (us, tst) = kelvin(mat, d, n);
+                    Ok::<_, crate::Error>((kp.u - to_c(&us), kp.t - to_c(&tst)))
+                };
+                integrate_element(&el, xi, &pair_rule, i, gh, remainder)?;
             }
         }
     }
@@ -323,18 +374,12 @@ pub fn internal(
     let mut g = Mat::<c64>::zeros(2 * np, 2 * nt);
     let mut h = Mat::<c64>::zeros(2 * np, 2 * n);
     for (p, &xi) in points.iter().enumerate() {
-        for (e, &[a, b]) in mesh.elements.iter().enumerate() {
-            let (pa, pb) = (mesh.nodes[a], mesh.nodes[b]);
-            let (len, nrm) = (mesh.length(e), mesh.normal(e));
-            let [ta, tb] = ts.element_nodes[e];
-            let near = nearest(xi, pa, pb);
-            for (q, w) in rule(Relation::Regular, near / len, waves.k2_within(near) * len) {
-                let kp = kernel.eval(pa + (pb - pa) * q - xi, nrm)?;
-                add_cplx(&mut g, p, ta, &kp.u, (1.0 - q) * w * len);
-                add_cplx(&mut g, p, tb, &kp.u, q * w * len);
-                add_cplx(&mut h, p, a, &kp.t, (1.0 - q) * w * len);
-                add_cplx(&mut h, p, b, &kp.t, q * w * len);
-            }
+        for e in 0..mesh.elements.len() {
+            let el = Element::of(mesh, ts, e);
+            let near = mesh.distance_to_element(e, xi);
+            let pair_rule = rule(Relation::Regular, near / el.len, waves.k2_within(near) * el.len);
+            let laplace = |d, n| kernel.eval(d, n).map(|kp| (kp.u, kp.t));
+            integrate_element(&el, xi, &pair_rule, p, (&mut g, &mut h), laplace)?;
         }
     }
     Ok(Influence { g, h })
@@ -386,6 +431,38 @@ mod tests {
         let err = (0..lhs.nrows()).map(|r| (lhs[(r, 0)] - rhs[(r, 0)]).norm()).fold(0.0, f64::max);
         let scale = (0..rhs.nrows()).map(|r| rhs[(r, 0)].norm()).fold(0.0, f64::max);
         err / scale
+    }
+
+    #[test]
+    fn the_element_integrator_gives_the_moments_of_the_linear_shapes() {
+        // Kernel blocks U = I, T = x-component of the distance times I: G gets int psi_k = L/2
+        // per traction node, H gets int (x - xi) phi_j = L^2 (1/6, 1/3) along x from the first end.
+        let el = Element {
+            pa: P2::new(0.0, 0.0),
+            pb: P2::new(2.0, 0.0),
+            len: 2.0,
+            normal: P2::new(0.0, -1.0),
+            traction: [1, 2],
+            nodes: [0, 2],
+        };
+        let (mut g, mut h) = (Mat::<f64>::zeros(2, 6), Mat::<f64>::zeros(2, 6));
+        let rule: Vec<(f64, f64)> = {
+            let (x, w) = gauss_legendre(4);
+            x.iter().copied().zip(w.iter().copied()).collect()
+        };
+        let blocks =
+            |d: P2, _| Ok::<_, std::convert::Infallible>((Matrix2::identity(), Matrix2::identity() * d.x));
+        let Ok(()) = integrate_element(&el, P2::zeros(), &rule, 0, (&mut g, &mut h), blocks);
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-14;
+        for (col, want) in [(0, 0.0), (2, 1.0), (4, 1.0)] {
+            assert!(
+                close(g[(0, col)], want) && close(g[(1, col + 1)], want) && g[(0, col + 1)] == 0.0,
+                "G col {col}"
+            );
+        }
+        for (col, want) in [(0, 4.0 / 6.0), (2, 0.0), (4, 4.0 / 3.0)] {
+            assert!(close(h[(0, col)], want) && close(h[(1, col + 1)], want), "H col {col}: {}", h[(0, col)]);
+        }
     }
 
     #[test]

@@ -102,6 +102,14 @@ impl BoundaryMesh {
         (self.nodes[b] - self.nodes[a]).norm()
     }
 
+    /// Distance from `q` to element e (to its nearest point, an end point included).
+    pub fn distance_to_element(&self, e: usize, q: P2) -> f64 {
+        let [a, b] = self.elements[e];
+        let (pa, pb) = (self.nodes[a], self.nodes[b]);
+        let t = ((q - pa).dot(&(pb - pa)) / (pb - pa).norm_squared()).clamp(0.0, 1.0);
+        (pa + (pb - pa) * t - q).norm()
+    }
+
     /// Unit outward normal of element e (right-hand normal of b - a).
     pub fn normal(&self, e: usize) -> P2 {
         let [a, b] = self.elements[e];

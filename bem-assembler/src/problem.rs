@@ -97,8 +97,7 @@ pub fn contour_of(case: &Case) -> Result<Contour> {
 /// Refuses point probe number `i` at `q` unless it lies inside the BEM domain of `mesh`, at
 /// least half an element from its boundary (closer, eq. (35)'s integrals are nearly singular).
 pub fn point_probe_inside(mesh: &BoundaryMesh, i: usize, q: P2) -> Result<()> {
-    let near =
-        (0..mesh.elements.len()).map(|e| distance_to_element(mesh, e, q)).fold(f64::INFINITY, f64::min);
+    let near = (0..mesh.elements.len()).map(|e| mesh.distance_to_element(e, q)).fold(f64::INFINITY, f64::min);
     let min_len = (0..mesh.elements.len()).map(|e| mesh.length(e)).fold(f64::INFINITY, f64::min);
     let (x, y) = (q.x, q.y);
     if near < 0.5 * min_len {
@@ -113,13 +112,6 @@ pub fn point_probe_inside(mesh: &BoundaryMesh, i: usize, q: P2) -> Result<()> {
         return Err(invalid(&format!("probe[{i}].at"), format!("({x}, {y}) is outside the BEM domain")));
     }
     Ok(())
-}
-
-fn distance_to_element(mesh: &BoundaryMesh, e: usize, q: P2) -> f64 {
-    let [a, b] = mesh.elements[e];
-    let (pa, pb) = (mesh.nodes[a], mesh.nodes[b]);
-    let t = ((q - pa).dot(&(pb - pa)) / (pb - pa).norm_squared()).clamp(0.0, 1.0);
-    (pa + (pb - pa) * t - q).norm()
 }
 
 /// Whether q is in the BEM domain (winding number of the boundary; exterior meshes wind -1
