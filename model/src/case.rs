@@ -522,6 +522,29 @@ impl Case {
         if self.time.steps() == 0 {
             return Err(Error::invalid("time.duration", "shorter than half a time step"));
         }
+        self.validate_geometry()?;
+        if let Some(p) = &self.packing {
+            positive("packing.d_ref", p.d_ref)?;
+            if self.contact.is_none() {
+                return Err(Error::invalid("contact", "a case with [packing] needs a [contact] section"));
+            }
+            if self.region_opt().is_none() {
+                return Err(Error::invalid(
+                    "geometry",
+                    "this geometry has no DEM region: give dem_length (rod) or outer_radius (cavity)",
+                ));
+            }
+        }
+        self.validate_contact()?;
+        if !self.load.magnitude.is_finite() {
+            return Err(Error::invalid("load.magnitude", "must be finite"));
+        }
+        self.load.history()?;
+        self.validate_probes()
+    }
+
+    /// The `[geometry]` sizes.
+    fn validate_geometry(&self) -> Result<()> {
         match &self.geometry {
             Geometry::Rod { length, height, dem_length, element_length } => {
                 positive("geometry.length", *length)?;
@@ -557,18 +580,11 @@ impl Case {
                 self.region()?;
             }
         }
-        if let Some(p) = &self.packing {
-            positive("packing.d_ref", p.d_ref)?;
-            if self.contact.is_none() {
-                return Err(Error::invalid("contact", "a case with [packing] needs a [contact] section"));
-            }
-            if self.region_opt().is_none() {
-                return Err(Error::invalid(
-                    "geometry",
-                    "this geometry has no DEM region: give dem_length (rod) or outer_radius (cavity)",
-                ));
-            }
-        }
+        Ok(())
+    }
+
+    /// The `[contact]` law's parameters.
+    fn validate_contact(&self) -> Result<()> {
         if let Some(c) = &self.contact {
             positive("contact.f_e", c.f_e)?;
             positive("contact.eta", c.eta)?;
@@ -591,10 +607,11 @@ impl Case {
                 ));
             }
         }
-        if !self.load.magnitude.is_finite() {
-            return Err(Error::invalid("load.magnitude", "must be finite"));
-        }
-        self.load.history()?;
+        Ok(())
+    }
+
+    /// Probe names (usable as columns, unique) and the fields each kind needs.
+    fn validate_probes(&self) -> Result<()> {
         let mut names = std::collections::BTreeSet::new();
         for (i, p) in self.probes.iter().enumerate() {
             let key = |k: &str| format!("probe[{i}].{k}");

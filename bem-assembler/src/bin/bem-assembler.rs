@@ -20,35 +20,48 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Assemble the operators of CASE and write them to an HDF5 operator file.
-    Build {
-        /// The case file (TOML).
-        case: PathBuf,
-        /// Output operator file.
-        #[arg(short, long, required_unless_present = "store", conflicts_with = "store")]
-        output: Option<PathBuf>,
-        /// Operator store directory: the file is DIR/ID.h5, ID the fingerprint, printed last.
-        #[arg(long)]
-        store: Option<PathBuf>,
-        /// Rebuild even when the store already holds this ID.
-        #[arg(long)]
-        force: bool,
-        /// Override a case key, e.g. --set time.dt=5e-4 (repeatable).
-        #[arg(long = "set", value_name = "KEY=VALUE")]
-        set: Vec<String>,
-        /// Skip the G^(k), H^(k) stacks (the paper path); S^(k) and P^(k) are always written.
-        #[arg(long)]
-        no_g_h: bool,
-    },
+    Build(BuildArgs),
     /// Print what an operator file holds.
-    Info {
-        /// The operator file (HDF5).
-        operators: PathBuf,
-    },
+    Info(InfoArgs),
+}
+
+/// Arguments of `bem-assembler build`.
+#[derive(clap::Args)]
+struct BuildArgs {
+    /// The case file (TOML).
+    case: PathBuf,
+    /// Output operator file.
+    #[arg(short, long, required_unless_present = "store", conflicts_with = "store")]
+    output: Option<PathBuf>,
+    /// Operator store directory: the file is DIR/ID.h5, ID the fingerprint, printed last.
+    #[arg(long)]
+    store: Option<PathBuf>,
+    /// Rebuild even when the store already holds this ID.
+    #[arg(long)]
+    force: bool,
+    /// Override a case key, e.g. --set time.dt=5e-4 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Skip the G^(k), H^(k) stacks (the paper path); S^(k) and P^(k) are always written.
+    #[arg(long)]
+    no_g_h: bool,
+}
+
+/// Arguments of `bem-assembler info`.
+#[derive(clap::Args)]
+struct InfoArgs {
+    /// The operator file (HDF5).
+    operators: PathBuf,
 }
 
 fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let done = match cli.command {
+        Command::Build(args) => build(args),
+        Command::Info(args) => info(args),
+    };
     // Errors are for users: the message chain, not a backtrace.
-    match run(Cli::parse()) {
+    match done {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", bem_assembler::cli::user_message(&e));
@@ -57,112 +70,104 @@ fn main() -> std::process::ExitCode {
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
-    match cli.command {
-        Command::Build { case, output, store, force, set, no_g_h } => {
-            let parsed = Case::load(&case, &set)?;
-            if let Some(note) = parsed.time.rounding_note() {
-                eprintln!("notice: {note}");
-            }
-            let (problem, coupled, id) =
-                problem_of(&parsed).with_context(|| format!("reading {}", case.display()))?;
-            let output = match (output, &store) {
-                (Some(o), _) => o,
-                (None, Some(dir)) => {
-                    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-                    dir.join(format!("{id}.h5"))
-                }
-                (None, None) => bail!("give -o FILE or --store DIR"),
-            };
-            if store.is_some() && output.exists() && !force {
-                eprintln!("{} is already in the store (--force rebuilds it)", output.display());
-                println!("{id}");
-                return Ok(());
-            }
-            let c = &problem.contour;
-            eprintln!(
-                "{} nodes, {} elements, N = {} steps of {:e} s, {} frequencies; beta = c_p Δt / element length = {:.3}",
-                problem.mesh.node_count(),
-                problem.mesh.elements.len(),
-                c.steps,
-                c.dt,
-                c.samples_needed(),
-                problem.beta()
-            );
-            if let Some(cp) = &coupled {
-                eprintln!(
-                    "coupled: {} interface nodes, {} fixed",
-                    cp.particles.len(),
-                    cp.condensation.fixed.len()
-                );
-            }
-            if problem.beta() < 0.1 {
-                eprintln!(
-                    "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)"
-                );
-            }
-            let bar = if std::io::stderr().is_terminal() {
-                indicatif::ProgressBar::new(c.samples_needed() as u64)
-            } else {
-                indicatif::ProgressBar::hidden()
-            };
-            let t0 = Instant::now();
-            let progress = |done: usize| bar.set_position(done as u64);
-            let built =
-                assemble_problem(problem, coupled, id.clone(), Wanted { g_and_h: !no_g_h }, &progress)?;
-            bar.finish_and_clear();
-            let secs = t0.elapsed().as_secs_f64();
-            built.write(&output, &parsed)?;
-            let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
-            eprintln!(
-                "assembled in {secs:.2} s; wrote {} ({:.1} MiB)",
-                output.display(),
-                size as f64 / 1048576.0
-            );
-            println!("{}", if store.is_some() { id } else { output.display().to_string() });
-            Ok(())
-        }
-        Command::Info { operators } => {
-            let f = OperatorFile::open(&operators)?;
-            let m = &f.meta;
-            println!("file           {}", operators.display());
-            println!("schema         {} (written by bem-assembler {})", m.schema_version, m.crate_version);
-            println!("fingerprint    {}", m.fingerprint);
-            println!("time           dt = {:e} s, N = {} steps, CQ {}", m.dt, m.steps, m.cq_method.name());
-            println!(
-                "material       E = {:e} Pa, nu = {}, rho = {} kg/m^3, thickness {} m",
-                m.material.young, m.material.poisson, m.material.density, m.thickness
-            );
-            println!(
-                "mesh           {} nodes, {} elements, {}",
-                f.mesh.node_count(),
-                f.mesh.elements.len(),
-                if f.mesh.exterior { "exterior (infinite) domain" } else { "bounded domain" }
-            );
-            let mut names = f.mesh.element_names.clone();
-            names.dedup();
-            println!("boundaries     {}", names.join(", "));
-            println!(
-                "probe points   {}",
-                f.points.iter().map(|p| format!("({}, {})", p.x, p.y)).collect::<Vec<_>>().join(" ")
-            );
-            println!("stacks         S {:?}, P {:?}", f.stiffness.shape(), f.probes.shape());
-            match f.g_and_h_views() {
-                Some((g, h)) => {
-                    println!("paper path     G {}x{}, H {}x{} per step", g.rows, g.cols, h.rows, h.cols)
-                }
-                None => println!("paper path     no G, H stacks (built with --no-g-h)"),
-            }
-            if let Some(c) = &f.coupling {
-                let total: f64 = c.masses.iter().sum();
-                println!(
-                    "coupling       {} interface nodes, {} fixed; interface mass {total:.6e} kg; K factorised ({} DOFs)",
-                    c.interface.len(),
-                    c.fixed.len(),
-                    c.k_lu.dim()
-                );
-            }
-            Ok(())
-        }
+/// Assembles the case's operators into a file or the store.
+fn build(args: BuildArgs) -> Result<()> {
+    let BuildArgs { case, output, store, force, set, no_g_h } = args;
+    let parsed = Case::load(&case, &set)?;
+    if let Some(note) = parsed.time.rounding_note() {
+        eprintln!("notice: {note}");
     }
+    let (problem, coupled, id) =
+        problem_of(&parsed).with_context(|| format!("reading {}", case.display()))?;
+    let output = match (output, &store) {
+        (Some(o), _) => o,
+        (None, Some(dir)) => {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            dir.join(format!("{id}.h5"))
+        }
+        (None, None) => bail!("give -o FILE or --store DIR"),
+    };
+    if store.is_some() && output.exists() && !force {
+        eprintln!("{} is already in the store (--force rebuilds it)", output.display());
+        println!("{id}");
+        return Ok(());
+    }
+    let c = &problem.contour;
+    eprintln!(
+        "{} nodes, {} elements, N = {} steps of {:e} s, {} frequencies; beta = c_p Δt / element length = {:.3}",
+        problem.mesh.node_count(),
+        problem.mesh.elements.len(),
+        c.steps,
+        c.dt,
+        c.samples_needed(),
+        problem.beta()
+    );
+    if let Some(cp) = &coupled {
+        eprintln!("coupled: {} interface nodes, {} fixed", cp.particles.len(), cp.condensation.fixed.len());
+    }
+    if problem.beta() < 0.1 {
+        eprintln!(
+            "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)"
+        );
+    }
+    let bar = if std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::new(c.samples_needed() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let t0 = Instant::now();
+    let progress = |done: usize| bar.set_position(done as u64);
+    let built = assemble_problem(problem, coupled, id.clone(), Wanted { g_and_h: !no_g_h }, &progress)?;
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    built.write(&output, &parsed)?;
+    let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
+    eprintln!("assembled in {secs:.2} s; wrote {} ({:.1} MiB)", output.display(), size as f64 / 1048576.0);
+    println!("{}", if store.is_some() { id } else { output.display().to_string() });
+    Ok(())
+}
+
+/// Prints what an operator file holds.
+fn info(args: InfoArgs) -> Result<()> {
+    let InfoArgs { operators } = args;
+    let f = OperatorFile::open(&operators)?;
+    let m = &f.meta;
+    println!("file           {}", operators.display());
+    println!("schema         {} (written by bem-assembler {})", m.schema_version, m.crate_version);
+    println!("fingerprint    {}", m.fingerprint);
+    println!("time           dt = {:e} s, N = {} steps, CQ {}", m.dt, m.steps, m.cq_method.name());
+    println!(
+        "material       E = {:e} Pa, nu = {}, rho = {} kg/m^3, thickness {} m",
+        m.material.young, m.material.poisson, m.material.density, m.thickness
+    );
+    println!(
+        "mesh           {} nodes, {} elements, {}",
+        f.mesh.node_count(),
+        f.mesh.elements.len(),
+        if f.mesh.exterior { "exterior (infinite) domain" } else { "bounded domain" }
+    );
+    let mut names = f.mesh.element_names.clone();
+    names.dedup();
+    println!("boundaries     {}", names.join(", "));
+    println!(
+        "probe points   {}",
+        f.points.iter().map(|p| format!("({}, {})", p.x, p.y)).collect::<Vec<_>>().join(" ")
+    );
+    println!("stacks         S {:?}, P {:?}", f.stiffness.shape(), f.probes.shape());
+    match f.g_and_h_views() {
+        Some((g, h)) => {
+            println!("paper path     G {}x{}, H {}x{} per step", g.rows, g.cols, h.rows, h.cols)
+        }
+        None => println!("paper path     no G, H stacks (built with --no-g-h)"),
+    }
+    if let Some(c) = &f.coupling {
+        let total: f64 = c.masses.iter().sum();
+        println!(
+            "coupling       {} interface nodes, {} fixed; interface mass {total:.6e} kg; K factorised ({} DOFs)",
+            c.interface.len(),
+            c.fixed.len(),
+            c.k_lu.dim()
+        );
+    }
+    Ok(())
 }

@@ -108,6 +108,60 @@ enum CoupledProbe {
     Bem { name: String, point: usize },
 }
 
+/// The probes of a coupled case in the case's order, and their column names.
+fn coupled_probes(
+    case: &Case,
+    sys: &DemSystem,
+    cp: &CoupledProblem,
+) -> Result<(Vec<CoupledProbe>, Vec<String>)> {
+    let mut probes = vec![];
+    let mut dem_probes = particle_probes(case, sys.particles(), &cp.point_probes)?.into_iter();
+    for (i, p) in case.probes.iter().enumerate() {
+        match cp.point_probes.iter().position(|&k| k == i) {
+            Some(point) => probes.push(CoupledProbe::Bem { name: p.name.clone(), point }),
+            None => probes.push(CoupledProbe::Particles(dem_probes.next().expect("one per DEM probe"))),
+        }
+    }
+    let columns = probes
+        .iter()
+        .flat_map(|p| match p {
+            CoupledProbe::Particles(p) => p.columns(),
+            CoupledProbe::Bem { name, .. } => vec![format!("{name}.ux"), format!("{name}.uy")],
+        })
+        .collect();
+    Ok((probes, columns))
+}
+
+/// The right-hand side of the interface equation (eq. 43): h_D = f_D + K_D (2 u^(n) - u^(n-1))
+/// per interface particle, with f_D the DEM contact forces on it.
+fn interface_load(sys: &DemSystem, iface: &[usize], kd: &[f64], un: &[f64], u_prev: &[f64]) -> Vec<f64> {
+    let mut h_d = vec![0.0; kd.len()];
+    for (a, &p) in iface.iter().enumerate() {
+        let f = sys.particles().force[p];
+        h_d[2 * a] = f.x + kd[2 * a] * (2.0 * un[2 * a] - u_prev[2 * a]);
+        h_d[2 * a + 1] = f.y + kd[2 * a + 1] * (2.0 * un[2 * a + 1] - u_prev[2 * a + 1]);
+    }
+    h_d
+}
+
+/// Writes the internal-point displacements `u_int` (one row per level) into the probe columns
+/// of the BEM point probes.
+fn fill_internal_points(probes: &[CoupledProbe], rows: &mut [Vec<f64>], u_int: &[Vec<f64>]) {
+    let mut col = 0;
+    for p in probes {
+        match p {
+            CoupledProbe::Particles(p) => col += p.columns().len(),
+            CoupledProbe::Bem { point, .. } => {
+                for (row, ui) in rows.iter_mut().zip(u_int) {
+                    row[col] = ui[2 * point];
+                    row[col + 1] = ui[2 * point + 1];
+                }
+                col += 2;
+            }
+        }
+    }
+}
+
 /// Runs a coupled case on its packing.
 pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instant) -> Result<RunResult> {
     let cp = CoupledProblem::from_case(case, packing)?;
@@ -118,22 +172,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         return Err(Error::Unstable { dt, dt_cr, ratio: dt / dt_cr });
     }
     debug_assert!(cp.particles.iter().zip(&cp.masses).all(|(&p, &m)| sys.particles().mass[p] == m));
-    let mut probes = vec![];
-    let dem_probes = particle_probes(case, sys.particles(), &cp.point_probes)?;
-    let mut dem_probes = dem_probes.into_iter();
-    for (i, p) in case.probes.iter().enumerate() {
-        match cp.point_probes.iter().position(|&k| k == i) {
-            Some(point) => probes.push(CoupledProbe::Bem { name: p.name.clone(), point }),
-            None => probes.push(CoupledProbe::Particles(dem_probes.next().expect("one per DEM probe"))),
-        }
-    }
-    let columns: Vec<String> = probes
-        .iter()
-        .flat_map(|p| match p {
-            CoupledProbe::Particles(p) => p.columns(),
-            CoupledProbe::Bem { name, .. } => vec![format!("{name}.ux"), format!("{name}.uy")],
-        })
-        .collect();
+    let (probes, columns) = coupled_probes(case, &sys, &cp)?;
     let t_ops = Instant::now();
     let mut notices = vec![];
     let (source, k) = operators(&cp, opts, &mut notices)?;
@@ -173,13 +212,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         timings.dem += t_dem.elapsed().as_secs_f64();
         let t_bem = Instant::now();
         let un = stepper.interface_levels()[n].clone();
-        let mut h_d = vec![0.0; kd.len()];
-        for (a, &p) in iface.iter().enumerate() {
-            let f = sys.particles().force[p];
-            h_d[2 * a] = f.x + kd[2 * a] * (2.0 * un[2 * a] - u_prev[2 * a]);
-            h_d[2 * a + 1] = f.y + kd[2 * a + 1] * (2.0 * un[2 * a + 1] - u_prev[2 * a + 1]);
-        }
-        let next = stepper.step(&h_d);
+        let next = stepper.step(&interface_load(&sys, iface, &kd, &un, &u_prev));
         timings.bem += t_bem.elapsed().as_secs_f64();
         for (a, &p) in iface.iter().enumerate() {
             sys.move_coupled(p, V2::new(next[2 * a], next[2 * a + 1]));
@@ -194,20 +227,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).
     if !cp.point_probes.is_empty() {
         let t_bem = Instant::now();
-        let u_int = internal_history(views.p, stepper.interface_levels());
-        let mut col = 0;
-        for p in &probes {
-            match p {
-                CoupledProbe::Particles(p) => col += p.columns().len(),
-                CoupledProbe::Bem { point, .. } => {
-                    for (row, ui) in rows.iter_mut().zip(&u_int) {
-                        row[col] = ui[2 * point];
-                        row[col + 1] = ui[2 * point + 1];
-                    }
-                    col += 2;
-                }
-            }
-        }
+        fill_internal_points(&probes, &mut rows, &internal_history(views.p, stepper.interface_levels()));
         timings.bem += t_bem.elapsed().as_secs_f64();
     }
     let step_seconds = timings.dem + timings.bem;
