@@ -4,7 +4,7 @@
 //! id is the fingerprint of what they depend on), the case runs against them, and the outputs
 //! of a run plus plots/*.png are written.
 
-use crate::output::write_outputs;
+use crate::output::write_outputs_into;
 use crate::plot::{ColourScale, PALETTE, Quantity, Series, line_plot, particle_picture};
 use crate::run::{Monitor, RunOptions, RunResult, run_dem};
 use crate::{Error, Result};
@@ -90,15 +90,17 @@ pub fn run_demo(
     monitor: Option<Monitor>,
     say: &dyn Fn(&str),
 ) -> Result<RunResult> {
-    std::fs::create_dir_all(out).map_err(io(out, "creating the output directory"))?;
+    // Everything (case, outputs, plots) goes into one set, in place only when complete.
+    let set = crate::output_set::OutputSet::begin(out)?;
     let (name, text) = example.case_text();
-    let case_path = out.join(name);
+    let case_path = set.dir().join(name);
     crate::output::write_atomic(&case_path, text.as_bytes())?;
     let case = Case::load(&case_path, &[]).map_err(|e| Error::case("(demo case)", e.to_string()))?;
     let ops = cached_operators(&case, cache, say)?;
     let result = run_dem(&case, &RunOptions { operators: Some(ops), monitor, ..Default::default() })?;
-    write_outputs(out, &case, &result)?;
-    write_plots(out, &case, &result, example)?;
+    write_outputs_into(set.dir(), &case, &result)?;
+    write_plots(set.dir(), &case, &result, example)?;
+    set.commit()?;
     Ok(result)
 }
 

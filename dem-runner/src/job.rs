@@ -5,17 +5,26 @@
 use crate::output::write_outputs;
 use crate::run::{Monitor, RunMonitor, RunOptions, run_case};
 use bem_assembler::cli::error_chain;
-use bem_assembler::coupled_problem::CoupledProblem;
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::OperatorFile;
-use bemdem_model::case::Case;
+use bemdem_model::case::{Case, MAX_CASE_BYTES};
+use bemdem_model::limits::{Estimate, Limits, Use};
 use bemdem_service::{CheckError, Executor, JobProgress, JobSpec, OperatorSummary, RunFailure};
 use std::path::Path;
 use std::sync::Arc;
 
-/// Runs jobs as `dem-runner run` does.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct CaseExecutor;
+/// Runs jobs as `dem-runner run` does, each within `limits`.
+#[derive(Debug, Clone, Copy)]
+pub struct CaseExecutor {
+    /// What one job may use (memory per job, steps, particles, ...).
+    pub limits: Limits,
+}
+
+impl Default for CaseExecutor {
+    fn default() -> Self {
+        Self { limits: Limits::for_this_machine() }
+    }
+}
 
 /// A job's progress hooks as a run monitor.
 struct Progress(Arc<dyn JobProgress>);
@@ -31,15 +40,24 @@ impl RunMonitor for Progress {
 }
 
 impl Executor for CaseExecutor {
+    /// Cheap checks only, so that a submit answers at once and cannot pin the server: the
+    /// case parses and validates, its estimated sizes are within the limits, and the operator
+    /// file's kind, time step and material match. The coupled geometry (which needs the
+    /// packing) is checked by the job itself when it starts.
     fn check(&self, case_toml: &str, overrides: &[String], operators: &Path) -> Result<JobSpec, CheckError> {
+        if case_toml.len() as u64 > MAX_CASE_BYTES {
+            return Err(CheckError::Invalid(format!(
+                "case: {} bytes, more than the {MAX_CASE_BYTES} a case file may have",
+                case_toml.len()
+            )));
+        }
         let case =
             Case::from_toml(case_toml, overrides).map_err(|e| CheckError::Invalid(format!("case: {e}")))?;
         let invalid = |e: &dyn std::error::Error| CheckError::Invalid(error_chain(e));
+        self.limits.check(&Estimate::of(&case), Use::RunMapped).map_err(|e| invalid(&e))?;
         let file = OperatorFile::open(operators).map_err(|e| CheckError::Unreadable(error_chain(&e)))?;
-        if case.has_dem() {
-            let (cp, _) = CoupledProblem::generate(&case).map_err(|e| invalid(&e))?;
-            file.check_matches_coupled(&cp).map_err(|e| invalid(&e))?;
-        } else {
+        file.check_case_scalars(&case).map_err(|e| invalid(&e))?;
+        if !case.has_dem() {
             let p = BemProblem::from_case(&case).map_err(|e| invalid(&e))?;
             file.check_matches(&p).map_err(|e| invalid(&e))?;
         }
@@ -59,6 +77,7 @@ impl Executor for CaseExecutor {
         let opts = RunOptions {
             operators: Some(operators.to_path_buf()),
             monitor: Some(Monitor(Arc::new(Progress(progress)))),
+            limits: Some(self.limits),
             ..Default::default()
         };
         let result = match run_case(&case, &opts) {

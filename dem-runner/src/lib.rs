@@ -10,6 +10,7 @@ pub mod error;
 #[cfg(feature = "server")]
 pub mod job;
 pub mod output;
+pub mod output_set;
 pub mod plot;
 pub mod probe;
 pub mod run;

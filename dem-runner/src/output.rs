@@ -46,9 +46,16 @@ pub fn probes_csv(result: &RunResult) -> String {
     s
 }
 
-/// Writes every output of a run into `dir`.
+/// Writes every output of a run as the folder `dir`, replacing a previous output there whole
+/// ([`OutputSet`](crate::output_set::OutputSet)).
 pub fn write_outputs(dir: &Path, case: &Case, result: &RunResult) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(io(dir, "creating the output directory"))?;
+    let set = crate::output_set::OutputSet::begin(dir)?;
+    write_outputs_into(set.dir(), case, result)?;
+    set.commit()
+}
+
+/// Writes every output of a run into the existing folder `dir`.
+pub fn write_outputs_into(dir: &Path, case: &Case, result: &RunResult) -> Result<()> {
     let resolved = case.to_toml();
     write_atomic(&dir.join("probes.csv"), probes_csv(result).as_bytes())?;
     let summary = serde_json::json!({

@@ -48,9 +48,10 @@ async fn start(store: &Path, workers: usize, queue: usize, token: Option<&str>) 
         queue,
         token: token.map(str::to_owned),
         store_schema_version: bem_assembler::store::SCHEMA_VERSION,
+        insecure: false,
     };
     let task = tokio::spawn(async move {
-        serve(config, std::sync::Arc::new(dem_runner::job::CaseExecutor), listener, async {
+        serve(config, std::sync::Arc::new(dem_runner::job::CaseExecutor::default()), listener, async {
             let _ = rx.await;
         })
         .await

@@ -148,7 +148,9 @@ pub struct PackingSection {
     #[serde(default = "default_spread")]
     pub spread: f64,
     /// Seed of the irregular fill. Default 1.
-    #[serde(default = "default_seed")]
+    /// Any u64: TOML integers stop at 2^63 - 1, so larger seeds are written as strings
+    /// (`seed = "18446744073709551615"`), and are written back that way.
+    #[serde(default = "default_seed", deserialize_with = "seed_de", serialize_with = "seed_ser")]
     pub seed: u64,
     /// Target solid fraction of the "relax" fill. Default 0.84.
     #[serde(default = "default_solid_fraction")]
@@ -175,6 +177,31 @@ fn default_spread() -> f64 {
 }
 fn default_seed() -> u64 {
     1
+}
+
+fn seed_de<'de, D: Deserializer<'de>>(d: D) -> std::result::Result<u64, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Seed {
+        Int(i64),
+        Text(String),
+    }
+    match Seed::deserialize(d)? {
+        Seed::Int(i) => {
+            u64::try_from(i).map_err(|_| serde::de::Error::custom(format!("a seed is at least 0, got {i}")))
+        }
+        Seed::Text(t) => t
+            .trim()
+            .parse::<u64>()
+            .map_err(|_| serde::de::Error::custom(format!("\"{t}\" is not a whole number in [0, 2^64)"))),
+    }
+}
+
+fn seed_ser<S: serde::Serializer>(seed: &u64, s: S) -> std::result::Result<S::Ok, S::Error> {
+    match i64::try_from(*seed) {
+        Ok(i) => s.serialize_i64(i),
+        Err(_) => s.serialize_str(&seed.to_string()),
+    }
 }
 fn default_solid_fraction() -> f64 {
     0.84
@@ -480,8 +507,8 @@ impl Case {
     /// Reads, overrides, parses and validates a case file.
     pub fn load(path: &Path, overrides: &[String]) -> std::result::Result<Self, CaseFileError> {
         let wrap = |source| CaseFileError { path: path.to_path_buf(), source };
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| wrap(Error::invalid("(file)", format!("cannot read: {e}"))))?;
+        let text = crate::files::read_text_capped(path, MAX_CASE_BYTES)
+            .map_err(|e| wrap(Error::invalid("(file)", e)))?;
         Self::from_toml(&text, overrides).map_err(wrap)
     }
 
@@ -503,6 +530,16 @@ impl Case {
         toml::to_string(self).unwrap_or_else(|e| format!("# could not serialise the case: {e}"))
     }
 
+    /// Whether the case has a BEM region (BEM-only or coupled): a rod with no or a partial
+    /// `dem_length`, a cavity; not a polygon or a rod that is DEM over its whole length.
+    pub fn has_bem(&self) -> bool {
+        match &self.geometry {
+            Geometry::Rod { length, dem_length, .. } => dem_length.is_none_or(|d| d < length * (1.0 - 1e-12)),
+            Geometry::Cavity { .. } => true,
+            Geometry::Polygon { .. } => false,
+        }
+    }
+
     /// Whether the case has a DEM part.
     pub fn has_dem(&self) -> bool {
         self.packing.is_some()
@@ -510,21 +547,46 @@ impl Case {
 
     /// Checks every value; errors name the key.
     pub fn validate(&self) -> Result<()> {
-        positive("model.thickness", self.model.thickness)?;
-        positive("material.young", self.material.young)?;
-        positive("material.density", self.material.density)?;
+        // Ranges wide enough for any rock, soil or lab material, narrow enough that no product
+        // of them overflows (a young of 1e308 would otherwise surface as a singular matrix).
+        within("model.thickness", self.model.thickness, LENGTH, "m")?;
+        within("material.young", self.material.young, (1.0, 1e13), "Pa")?;
+        within("material.density", self.material.density, (1e-3, 1e6), "kg/m^3")?;
         let nu = self.material.poisson;
         if !(0.0..0.5).contains(&nu) {
             return Err(Error::invalid("material.poisson", format!("must be in [0, 0.5), got {nu}")));
         }
-        positive("time.dt", self.time.dt)?;
-        positive("time.duration", self.time.duration)?;
+        within("time.dt", self.time.dt, (1e-12, 1e6), "s")?;
+        within("time.duration", self.time.duration, (1e-12, 1e9), "s")?;
+        let steps = self.time.duration / self.time.dt;
+        if steps > MAX_STEPS {
+            return Err(Error::invalid(
+                "time.duration",
+                format!("N = duration / dt = {steps:.3e} steps; at most {MAX_STEPS:e} (raise time.dt)"),
+            ));
+        }
         if self.time.steps() == 0 {
             return Err(Error::invalid("time.duration", "shorter than half a time step"));
         }
+        if !(1e-16..1e-2).contains(&self.bem.cq_eps) {
+            return Err(Error::invalid(
+                "bem.cq_eps",
+                format!("must be in [1e-16, 0.01), got {}", self.bem.cq_eps),
+            ));
+        }
         self.validate_geometry()?;
         if let Some(p) = &self.packing {
-            positive("packing.d_ref", p.d_ref)?;
+            within("packing.d_ref", p.d_ref, LENGTH, "m")?;
+            if !(0.0..=crate::packing::MAX_SPREAD).contains(&p.spread) {
+                return Err(Error::invalid(
+                    "packing.spread",
+                    format!(
+                        "must be in [0, {}], got {} (wider, the holes fill with ever smaller disks: counts and fill time grow without bound)",
+                        crate::packing::MAX_SPREAD,
+                        p.spread
+                    ),
+                ));
+            }
             if self.contact.is_none() {
                 return Err(Error::invalid("contact", "a case with [packing] needs a [contact] section"));
             }
@@ -536,8 +598,17 @@ impl Case {
             }
         }
         self.validate_contact()?;
-        if !self.load.magnitude.is_finite() {
-            return Err(Error::invalid("load.magnitude", "must be finite"));
+        if !bounded(self.load.magnitude, 1e15) {
+            return Err(Error::invalid(
+                "load.magnitude",
+                format!("must be finite and at most 1e15 in size, got {}", self.load.magnitude),
+            ));
+        }
+        if self.output.frames > 100_000 {
+            return Err(Error::invalid(
+                "output.frames",
+                format!("at most 100000, got {}", self.output.frames),
+            ));
         }
         self.load.history()?;
         self.validate_probes()
@@ -547,10 +618,10 @@ impl Case {
     fn validate_geometry(&self) -> Result<()> {
         match &self.geometry {
             Geometry::Rod { length, height, dem_length, element_length } => {
-                positive("geometry.length", *length)?;
-                positive("geometry.height", *height)?;
+                within("geometry.length", *length, LENGTH, "m")?;
+                within("geometry.height", *height, LENGTH, "m")?;
                 if let Some(d) = dem_length {
-                    positive("geometry.dem_length", *d)?;
+                    within("geometry.dem_length", *d, LENGTH, "m")?;
                     if *d > *length * (1.0 + 1e-12) {
                         return Err(Error::invalid(
                             "geometry.dem_length",
@@ -559,11 +630,14 @@ impl Case {
                     }
                 }
                 if let Some(e) = element_length {
-                    positive("geometry.element_length", *e)?;
+                    within("geometry.element_length", *e, LENGTH, "m")?;
                 }
             }
             Geometry::Cavity { inner_radius, outer_radius, element_length } => {
-                positive("geometry.inner_radius", *inner_radius)?;
+                within("geometry.inner_radius", *inner_radius, LENGTH, "m")?;
+                if let Some(r2) = outer_radius {
+                    within("geometry.outer_radius", *r2, LENGTH, "m")?;
+                }
                 if let Some(r2) = outer_radius
                     && *r2 <= *inner_radius
                 {
@@ -573,10 +647,23 @@ impl Case {
                     ));
                 }
                 if let Some(e) = element_length {
-                    positive("geometry.element_length", *e)?;
+                    within("geometry.element_length", *e, LENGTH, "m")?;
                 }
             }
-            Geometry::Polygon { .. } => {
+            Geometry::Polygon { outer, holes, .. } => {
+                for (k, v) in std::iter::once(outer).chain(holes).enumerate() {
+                    if v.iter().flatten().any(|&x| !bounded(x, LENGTH.1)) {
+                        let key = if k == 0 {
+                            "geometry.outer".to_owned()
+                        } else {
+                            format!("geometry.holes[{}]", k - 1)
+                        };
+                        return Err(Error::invalid(
+                            key,
+                            format!("coordinates must be finite and at most {:e} m", LENGTH.1),
+                        ));
+                    }
+                }
                 self.region()?;
             }
         }
@@ -586,8 +673,8 @@ impl Case {
     /// The `[contact]` law's parameters.
     fn validate_contact(&self) -> Result<()> {
         if let Some(c) = &self.contact {
-            positive("contact.f_e", c.f_e)?;
-            positive("contact.eta", c.eta)?;
+            within("contact.f_e", c.f_e, (1e-6, 1e6), "")?;
+            within("contact.eta", c.eta, (1e-6, 1e6), "")?;
             if c.normal_cohesion.0.is_nan() || c.normal_cohesion.0 <= 0.0 {
                 return Err(Error::invalid("contact.normal_cohesion", "must be > 0 N or \"inf\""));
             }
@@ -625,9 +712,23 @@ impl Case {
                 return Err(Error::invalid(key("name"), format!("\"{}\" is used twice", p.name)));
             }
             match (p.kind, &p.at, p.radius) {
-                (ProbeKind::Point, Some(At::Point(_)), None) | (ProbeKind::Section, Some(At::X(_)), None) => {
+                (ProbeKind::Point, Some(At::Point(x)), None) => {
+                    if x.iter().any(|&v| !bounded(v, LENGTH.1)) {
+                        return Err(Error::invalid(
+                            key("at"),
+                            format!("coordinates must be finite and at most {:e} m", LENGTH.1),
+                        ));
+                    }
                 }
-                (ProbeKind::Ring, None, Some(r)) => positive(&key("radius"), r)?,
+                (ProbeKind::Section, Some(At::X(x)), None) => {
+                    if !bounded(*x, LENGTH.1) {
+                        return Err(Error::invalid(
+                            key("at"),
+                            format!("must be finite and at most {:e} m", LENGTH.1),
+                        ));
+                    }
+                }
+                (ProbeKind::Ring, None, Some(r)) => within(&key("radius"), r, LENGTH, "m")?,
                 (ProbeKind::Point, ..) => {
                     return Err(Error::invalid(key("at"), "a point probe needs at = [x, y]"));
                 }
@@ -740,8 +841,36 @@ fn schema_error(e: toml::de::Error) -> Error {
     }
 }
 
-fn positive(key: &str, x: f64) -> Result<()> {
-    if x.is_finite() && x > 0.0 { Ok(()) } else { Err(Error::invalid(key, format!("must be > 0, got {x}"))) }
+/// Largest case file read, bytes (the paper's cases are about 2 KB).
+pub const MAX_CASE_BYTES: u64 = 1 << 20;
+
+/// Lengths a case may give, m: a micrometre to a thousand kilometres.
+const LENGTH: (f64, f64) = (1e-6, 1e6);
+/// Most time steps a case may ask for (a bound that keeps every count far from overflow; the
+/// machine's limits, `limits`, are usually lower).
+pub const MAX_STEPS: f64 = 1e9;
+
+/// `x` finite and in `[lo, hi]` (unit for the message).
+fn within(key: &str, x: f64, (lo, hi): (f64, f64), unit: &str) -> Result<()> {
+    if x >= lo && x <= hi {
+        Ok(())
+    } else {
+        Err(Error::invalid(key, format!("must be in [{lo:e}, {hi:e}] {unit}, got {}", short(x))))
+    }
+}
+
+/// `x` finite and at most `max` in size.
+fn bounded(x: f64, max: f64) -> bool {
+    x.is_finite() && x.abs() <= max
+}
+
+/// A number as a user would write it: `1e-300`, not three hundred zeros.
+fn short(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-4..1e7).contains(&x.abs()) {
+        format!("{x:e}")
+    } else {
+        format!("{x}")
+    }
 }
 
 /// Applies `a.b.c=value` to a parsed case. The value is read as TOML (`2.5`, `"irregular"`,

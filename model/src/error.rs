@@ -14,6 +14,23 @@ pub enum Error {
         /// What is wrong, with the value.
         problem: String,
     },
+    /// Work given up because its caller asked (a cancelled job).
+    #[error("stopped before it finished")]
+    Stopped,
+    /// A size the case implies is above a limit (`limits`).
+    #[error("{key}: {what} would be about {estimate}, above the limit of {limit} ({hint})")]
+    TooLarge {
+        /// The case key that sets the size.
+        key: &'static str,
+        /// Which size.
+        what: &'static str,
+        /// The estimate, with its unit.
+        estimate: String,
+        /// The limit, with its unit.
+        limit: String,
+        /// What to change.
+        hint: &'static str,
+    },
 }
 
 impl Error {

@@ -10,6 +10,7 @@
 //! disk: the bonded network has no rattlers and no soft boundary layer, which is what makes
 //! the DEM's elastic response close to the continuum's after calibrating a single f_E.
 
+use crate::Result;
 use crate::geometry::{P2, Region};
 use crate::rng::SplitMix64;
 use std::collections::{HashMap, VecDeque};
@@ -88,7 +89,8 @@ pub(crate) fn fill_front(
     lr: &[f64],
     (rmin, rmax): (f64, f64),
     rng: &mut SplitMix64,
-) -> (Vec<P2>, Vec<f64>) {
+    stop: &dyn Fn() -> bool,
+) -> Result<(Vec<P2>, Vec<f64>)> {
     let largest = lr.iter().copied().fold(rmax, f64::max);
     let mut d = Disks { centre: vec![], radius: vec![], cell: 2.0 * largest, cells: HashMap::new() };
     for (&c, &r) in lc.iter().zip(lr) {
@@ -117,7 +119,12 @@ pub(crate) fn fill_front(
     let fits = |d: &Disks, c: P2, r: f64, skip: [usize; 2]| {
         region.contains(c) && region.nearest_boundary(c).0 >= r * (1.0 - 1e-9) && d.clear(c, r, skip)
     };
+    let mut popped = 0usize;
     while let Some((a, b)) = front.pop_front() {
+        popped += 1;
+        if popped.is_multiple_of(4096) && stop() {
+            return Err(crate::Error::Stopped);
+        }
         let drawn = rng.range(rmin, rmax);
         let mut placed = None;
         'sizes: for r in [drawn, rmin] {
@@ -135,5 +142,5 @@ pub(crate) fn fill_front(
             front.extend(pairs_of(&d, k, false));
         }
     }
-    (d.centre.split_off(n_lining), d.radius.split_off(n_lining))
+    Ok((d.centre.split_off(n_lining), d.radius.split_off(n_lining)))
 }

@@ -10,6 +10,7 @@ pub mod files;
 pub mod front_fill;
 pub mod geometry;
 pub mod history;
+pub mod limits;
 pub mod packing;
 pub mod rng;
 

@@ -30,6 +30,11 @@ pub enum PackingKind {
     Irregular,
 }
 
+/// Widest diameter distribution (relative half-width) of an irregular packing. Wider, the holes
+/// left by the relaxation fill with ever smaller disks: on the 35 cm cavity 378 disks at 0.8,
+/// 1408 at 0.9, 4556 at 0.95, and no end within 100 s at 0.99.
+pub const MAX_SPREAD: f64 = 0.8;
+
 /// What to generate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PackingSpec {
@@ -132,6 +137,12 @@ impl Packing {
 
 /// Generates the packing of `region` described by `spec`.
 pub fn generate(region: &Region, spec: &PackingSpec) -> Result<Packing> {
+    generate_until(region, spec, &|| false)
+}
+
+/// [`generate`], giving up with [`Error::Stopped`](crate::Error::Stopped) soon after `stop`
+/// turns true (a cancelled job: a large fill takes minutes).
+pub fn generate_until(region: &Region, spec: &PackingSpec, stop: &dyn Fn() -> bool) -> Result<Packing> {
     if !(spec.d_ref.is_finite() && spec.d_ref > 0.0) {
         return Err(Error::invalid("packing.d_ref", format!("must be > 0, got {}", spec.d_ref)));
     }
@@ -143,8 +154,11 @@ pub fn generate(region: &Region, spec: &PackingSpec) -> Result<Packing> {
             format!("{} m is larger than half the domain's smallest extent ({} m)", spec.d_ref, extent),
         ));
     }
-    if !(0.0..1.0).contains(&spec.spread) {
-        return Err(Error::invalid("packing.spread", format!("must be in [0, 1), got {}", spec.spread)));
+    if !(0.0..=MAX_SPREAD).contains(&spec.spread) {
+        return Err(Error::invalid(
+            "packing.spread",
+            format!("must be in [0, {MAX_SPREAD}], got {}", spec.spread),
+        ));
     }
     let (mut centre, mut radius, lining) = line_boundaries(region, spec.d_ref);
     let (ic, ir) = match spec.kind {
@@ -158,9 +172,10 @@ pub fn generate(region: &Region, spec: &PackingSpec) -> Result<Packing> {
                 &radius,
                 (half(1.0 - spec.spread), half(1.0 + spec.spread)),
                 &mut rng,
-            )
+                stop,
+            )?
         }
-        PackingKind::Irregular => fill_irregular(region, spec, &centre, &radius)?,
+        PackingKind::Irregular => fill_irregular(region, spec, &centre, &radius, stop)?,
     };
     centre.extend(ic);
     radius.extend(ir);
@@ -560,7 +575,13 @@ const GROW_SWEEPS: usize = 1500;
 /// Sweeps at full size before jammed particles start being removed.
 const SETTLE_SWEEPS: usize = 4000;
 
-fn fill_irregular(region: &Region, spec: &PackingSpec, lc: &[P2], lr: &[f64]) -> Result<(Vec<P2>, Vec<f64>)> {
+fn fill_irregular(
+    region: &Region,
+    spec: &PackingSpec,
+    lc: &[P2],
+    lr: &[f64],
+    stop: &dyn Fn() -> bool,
+) -> Result<(Vec<P2>, Vec<f64>)> {
     if !(0.3..=0.9).contains(&spec.solid_fraction) {
         return Err(Error::invalid(
             "packing.solid_fraction",
@@ -604,6 +625,9 @@ fn fill_irregular(region: &Region, spec: &PackingSpec, lc: &[P2], lr: &[f64]) ->
     loop {
         let lambda = (0.7 + 0.3 * sweep as f64 / grow as f64).min(1.0);
         if sweep.is_multiple_of(8) {
+            if stop() {
+                return Err(Error::Stopped);
+            }
             grid = Grid::new(lo, hi, cell, &centre);
         }
         let max_rel = relax_sweep(&walls, &grid, &mut centre, &radius, lambda, &alive, &mut worst);
@@ -633,7 +657,7 @@ fn fill_irregular(region: &Region, spec: &PackingSpec, lc: &[P2], lr: &[f64]) ->
     // distribution with the advancing front, started from all the disks placed so far.
     let placed_c: Vec<P2> = lc.iter().chain(&centre).copied().collect();
     let placed_r: Vec<f64> = lr.iter().chain(&radius).copied().collect();
-    let (hc, hr) = crate::front_fill::fill_front(region, &placed_c, &placed_r, (rmin, rmax), &mut rng);
+    let (hc, hr) = crate::front_fill::fill_front(region, &placed_c, &placed_r, (rmin, rmax), &mut rng, stop)?;
     if std::env::var_os("BEMDEM_PACKING_DEBUG").is_some() {
         eprintln!("fill: {} disks put in holes", hc.len());
     }

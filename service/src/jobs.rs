@@ -30,6 +30,9 @@ pub struct Jobs {
     dir: PathBuf,
     table: Mutex<BTreeMap<String, Entry>>,
     queue: Mutex<VecDeque<String>>,
+    /// Submits between their slot check and their push onto the queue (under `queue`'s
+    /// lock with it, so that the bound holds for concurrent submits).
+    reserved: Mutex<usize>,
     ready: Notify,
     capacity: usize,
     seq: AtomicU64,
@@ -58,6 +61,7 @@ impl Jobs {
             dir,
             table: Mutex::new(BTreeMap::new()),
             queue: Mutex::new(VecDeque::new()),
+            reserved: Mutex::new(0),
             ready: Notify::new(),
             capacity,
             seq: AtomicU64::new(0),
@@ -106,7 +110,15 @@ impl Jobs {
         let entry = table.get(id).ok_or_else(|| ServiceError::UnknownJob(id.to_owned()))?;
         let mut r = entry.record.borrow().clone();
         f(&mut r);
-        self.persist(&r)?;
+        if let Err(e) = self.persist(&r) {
+            // The job cannot go on without its record: it fails, visibly in memory (watchers
+            // see it end) though not on disk; a restart queues it again.
+            r.state = JobState::Failed;
+            r.reason = format!("the job record could not be written: {e}");
+            entry.record.send_replace(r);
+            let _ = std::fs::remove_dir_all(self.job_dir(id).join("out.tmp"));
+            return Err(e);
+        }
         entry.record.send_replace(r.clone());
         Ok(r)
     }
@@ -134,9 +146,7 @@ impl Jobs {
             CheckError::Invalid(m) => ServiceError::Invalid(m),
             CheckError::Unreadable(m) => ServiceError::internal(ops.display(), m),
         })?;
-        if self.queue.lock().expect("queue lock").len() >= self.capacity {
-            return Err(ServiceError::QueueFull { capacity: self.capacity });
-        }
+        let slot = self.reserve_slot()?;
         let id = self.new_id();
         let record = JobRecord {
             id: id.clone(),
@@ -151,18 +161,34 @@ impl Jobs {
             attempts: 0,
         };
         let dir = self.job_dir(&id);
-        std::fs::create_dir_all(&dir)
+        let written = std::fs::create_dir_all(&dir)
             .and_then(|_| write_atomic(&dir.join("case.toml"), case_toml.as_bytes()))
-            .map_err(|e| ServiceError::internal(dir.display(), e))?;
-        self.persist(&record)?;
+            .map_err(|e| ServiceError::internal(dir.display(), e))
+            .and_then(|()| self.persist(&record));
+        if let Err(e) = written {
+            // Nothing half-made stays behind (a full disk): the folder goes, the slot frees.
+            let _ = std::fs::remove_dir_all(&dir);
+            return Err(e);
+        }
         let (tx, _) = watch::channel(record);
         self.table
             .lock()
             .expect("table lock")
             .insert(id.clone(), Entry { record: tx, cancel: Arc::default() });
-        self.queue.lock().expect("queue lock").push_back(id.clone());
+        slot.push(id.clone());
         self.ready.notify_one();
         Ok(id)
+    }
+
+    /// A place in the queue, or QueueFull: held until pushed or dropped.
+    fn reserve_slot(&self) -> Result<Slot<'_>, ServiceError> {
+        let queue = self.queue.lock().expect("queue lock");
+        let mut reserved = self.reserved.lock().expect("reserved lock");
+        if queue.len() + *reserved >= self.capacity {
+            return Err(ServiceError::QueueFull { capacity: self.capacity });
+        }
+        *reserved += 1;
+        Ok(Slot { jobs: self, pushed: false })
     }
 
     /// A job's record.
@@ -283,9 +309,37 @@ impl Jobs {
         let out = dir.join("out");
         let tmp = dir.join("out.tmp");
         let _ = std::fs::remove_dir_all(&tmp);
-        self.executor.run(&text, &record.overrides, &ops, &tmp, monitor)?;
+        if let Err(e) = self.executor.run(&text, &record.overrides, &ops, &tmp, monitor) {
+            let _ = std::fs::remove_dir_all(&tmp);
+            return Err(e);
+        }
         let _ = std::fs::remove_dir_all(&out);
         std::fs::rename(&tmp, &out).map_err(|e| failed(&format!("renaming {}", out.display()), &e))
+    }
+}
+
+/// A reserved place in the queue.
+struct Slot<'a> {
+    jobs: &'a Jobs,
+    pushed: bool,
+}
+
+impl Slot<'_> {
+    /// Puts the job in its place.
+    fn push(mut self, id: String) {
+        let mut queue = self.jobs.queue.lock().expect("queue lock");
+        *self.jobs.reserved.lock().expect("reserved lock") -= 1;
+        queue.push_back(id);
+        self.pushed = true;
+    }
+}
+
+impl Drop for Slot<'_> {
+    fn drop(&mut self) {
+        if !self.pushed {
+            let _queue = self.jobs.queue.lock().expect("queue lock");
+            *self.jobs.reserved.lock().expect("reserved lock") -= 1;
+        }
     }
 }
 

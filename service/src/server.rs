@@ -25,7 +25,7 @@ impl From<ServiceError> for Status {
             ServiceError::UnknownJob(_) | ServiceError::UnknownOperators(_) => Status::not_found(m),
             ServiceError::QueueFull { .. } => Status::resource_exhausted(m),
             ServiceError::NotDone { .. } => Status::failed_precondition(m),
-            ServiceError::Internal { .. } => Status::internal(m),
+            ServiceError::Internal { .. } | ServiceError::Insecure { .. } => Status::internal(m),
         }
     }
 }
@@ -92,6 +92,8 @@ pub struct ServeConfig {
     pub token: Option<String>,
     /// Schema version of the operator files the executor reads (GetServerInfo).
     pub store_schema_version: u32,
+    /// Serve a non-loopback address without a token (`--insecure`); refused otherwise.
+    pub insecure: bool,
 }
 
 /// The service implementation.
@@ -135,6 +137,33 @@ fn output_files(dir: &Path) -> Vec<PathBuf> {
     }
     out.sort();
     out
+}
+
+/// Streams one output file in chunks of [`CHUNK`] bytes, read as they are sent (a file is never
+/// held whole in memory). Returns early, without an error, when the client has gone.
+fn send_file(
+    out: &Path,
+    rel: &Path,
+    send: &dyn Fn(Result<pb::ResultPart, Status>) -> bool,
+) -> Result<(), Status> {
+    use std::io::Read;
+    let path = out.join(rel);
+    let io = |e: std::io::Error| Status::internal(format!("{}: {e}", rel.display()));
+    let mut file = std::fs::File::open(&path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    let name = rel.to_string_lossy().replace('\\', "/");
+    let mut offset = 0u64;
+    let mut buf = vec![0u8; CHUNK];
+    loop {
+        let want = CHUNK.min((len - offset) as usize);
+        file.read_exact(&mut buf[..want]).map_err(io)?;
+        let last = offset + want as u64 == len;
+        let chunk = pb::FileChunk { path: name.clone(), offset, data: buf[..want].to_vec(), last };
+        if !send(Ok(pb::ResultPart { part: Some(pb::result_part::Part::File(chunk)) })) || last {
+            return Ok(());
+        }
+        offset += want as u64;
+    }
 }
 
 /// The probe series of a probes.csv.
@@ -247,30 +276,9 @@ impl Bemdem for BemdemService {
                 return;
             }
             for rel in output_files(&out) {
-                let bytes = match std::fs::read(out.join(&rel)) {
-                    Ok(b) => b,
-                    Err(e) => {
-                        send(Err(Status::internal(format!("{}: {e}", rel.display()))));
-                        return;
-                    }
-                };
-                let path = rel.to_string_lossy().replace('\\', "/");
-                let mut offset = 0;
-                loop {
-                    let end = (offset + CHUNK).min(bytes.len());
-                    let chunk = pb::FileChunk {
-                        path: path.clone(),
-                        offset: offset as u64,
-                        data: bytes[offset..end].to_vec(),
-                        last: end == bytes.len(),
-                    };
-                    if !send(Ok(pb::ResultPart { part: Some(pb::result_part::Part::File(chunk)) })) {
-                        return;
-                    }
-                    offset = end;
-                    if offset == bytes.len() {
-                        break;
-                    }
+                if let Err(e) = send_file(&out, &rel, &send) {
+                    send(Err(e));
+                    return;
                 }
             }
         });
@@ -315,6 +323,10 @@ pub async fn serve(
     listener: tokio::net::TcpListener,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServiceError> {
+    let addr = listener.local_addr().map_err(|e| ServiceError::internal("local address", e))?;
+    if config.token.is_none() && !addr.ip().is_loopback() && !config.insecure {
+        return Err(ServiceError::Insecure { addr: addr.to_string() });
+    }
     let store = Store::new(&config.store);
     let jobs = Jobs::open(store.clone(), executor.clone(), config.queue)?;
     let mut workers = vec![];

@@ -5,6 +5,7 @@ use bem_assembler::operators::Wanted;
 use bem_assembler::store::build::{assemble_problem, problem_of};
 use bem_assembler::store::operator_file::OperatorFile;
 use bemdem_model::case::Case;
+use bemdem_model::limits::{Estimate, Limits, Use};
 use clap::{Parser, Subcommand};
 use std::io::IsTerminal;
 use std::path::PathBuf;
@@ -45,6 +46,10 @@ struct BuildArgs {
     /// Skip the G^(k), H^(k) stacks (the paper path); S^(k) and P^(k) are always written.
     #[arg(long)]
     no_g_h: bool,
+    /// Memory the assembly may use (e.g. 8GiB); the case is refused before it starts when its
+    /// estimate is above. Default: the memory available now.
+    #[arg(long, value_name = "SIZE", value_parser = bemdem_model::limits::parse_bytes)]
+    max_memory: Option<f64>,
 }
 
 /// Arguments of `bem-assembler info`.
@@ -72,8 +77,16 @@ fn main() -> std::process::ExitCode {
 
 /// Assembles the case's operators into a file or the store.
 fn build(args: BuildArgs) -> Result<()> {
-    let BuildArgs { case, output, store, force, set, no_g_h } = args;
+    let BuildArgs { case, output, store, force, set, no_g_h, max_memory } = args;
     let parsed = Case::load(&case, &set)?;
+    let limits = Limits {
+        max_memory: max_memory.unwrap_or(Limits::for_this_machine().max_memory),
+        ..Limits::default()
+    };
+    let estimate = Estimate::of(&parsed);
+    limits
+        .check(&estimate, Use::Build { g_and_h: !no_g_h })
+        .with_context(|| format!("{} is too large to assemble here", case.display()))?;
     if let Some(note) = parsed.time.rounding_note() {
         eprintln!("notice: {note}");
     }

@@ -28,6 +28,14 @@ pub struct Assembled {
 /// The BEM region of a case and, for a coupled case, its coupled problem (the packing is
 /// generated to find the interface nodes), with the store id.
 pub fn problem_of(case: &Case) -> Result<(BemProblem, Option<CoupledProblem>, String)> {
+    if !case.has_bem() {
+        return Err(crate::Error::Case {
+            key: "geometry".into(),
+            problem:
+                "this case is DEM-only (no BEM region): it needs no operator file; run it with dem-runner run"
+                    .into(),
+        });
+    }
     if case.has_dem() {
         let cp = CoupledProblem::generate(case)?.0;
         let id = coupled_fingerprint(&cp);

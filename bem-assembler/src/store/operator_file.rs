@@ -25,6 +25,7 @@ use crate::operators::Operators;
 use crate::problem::BemProblem;
 use crate::traction_space::TractionSpace;
 use crate::{Error, Result};
+use bemdem_model::case::Case;
 use hdf5::types::VarLenUnicode;
 use std::path::{Path, PathBuf};
 
@@ -237,6 +238,30 @@ pub struct Metadata {
     pub case_toml: String,
     /// BEM-only or coupled.
     pub kind: FileKind,
+}
+
+/// The scalars an operator file and a case must share.
+struct Scalars {
+    dt: f64,
+    steps: usize,
+    young: f64,
+    poisson: f64,
+    density: f64,
+    thickness: f64,
+}
+
+impl Scalars {
+    fn of(p: &BemProblem) -> Self {
+        let (c, mat) = (&p.contour, &p.material);
+        Self {
+            dt: c.dt,
+            steps: c.steps,
+            young: mat.young(),
+            poisson: mat.poisson(),
+            density: mat.rho,
+            thickness: p.thickness,
+        }
+    }
 }
 
 /// An operator file opened for a run: metadata in memory, stacks memory-mapped.
@@ -462,7 +487,7 @@ impl OperatorFile {
                 case: "coupled".into(),
             });
         }
-        self.check_scalars(&cp.bem)?;
+        self.check_scalars(Scalars::of(&cp.bem))?;
         self.check_fingerprint(
             coupled_fingerprint(cp),
             "geometry (interface nodes, mesh, probes or CQ options)",
@@ -479,7 +504,7 @@ impl OperatorFile {
                 case: "bem".into(),
             });
         }
-        self.check_scalars(problem)?;
+        self.check_scalars(Scalars::of(problem))?;
         self.check_fingerprint(fingerprint(problem), "geometry (mesh, probes or CQ options)")
     }
 
@@ -495,32 +520,52 @@ impl OperatorFile {
         Ok(())
     }
 
-    fn check_scalars(&self, problem: &BemProblem) -> Result<()> {
+    /// The checks that need no packing: the file's kind (coupled or BEM-only) and its time
+    /// step, step count, material and thickness against the case's. Cheap; the geometry
+    /// (fingerprint) is checked when the run builds its problem.
+    pub fn check_case_scalars(&self, case: &Case) -> Result<()> {
+        let coupled = self.coupling.is_some();
+        if coupled != case.has_dem() {
+            let name = |c: bool| if c { "coupled" } else { "bem" };
+            return Err(Error::Mismatch {
+                path: self.path.clone(),
+                field: "kind".into(),
+                file: name(coupled).into(),
+                case: name(case.has_dem()).into(),
+            });
+        }
+        let m = &case.material;
+        self.check_scalars(Scalars {
+            dt: case.time.dt,
+            steps: case.time.steps(),
+            young: m.young,
+            poisson: m.poisson,
+            density: m.density,
+            thickness: case.model.thickness,
+        })
+    }
+
+    fn check_scalars(&self, want: Scalars) -> Result<()> {
         let m = &self.meta;
         let mismatch = |field: &str, file: String, case: String| {
             Err(Error::Mismatch { path: self.path.clone(), field: field.to_owned(), file, case })
         };
-        let c = &problem.contour;
-        let mat = &problem.material;
-        let young = mat.young();
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
-        if !close(m.dt, c.dt) {
-            return mismatch("time.dt", m.dt.to_string(), c.dt.to_string());
+        if !close(m.dt, want.dt) {
+            return mismatch("time.dt", m.dt.to_string(), want.dt.to_string());
         }
-        if m.steps != c.steps {
-            return mismatch("time.duration (steps)", m.steps.to_string(), c.steps.to_string());
+        if m.steps != want.steps {
+            return mismatch("time.duration (steps)", m.steps.to_string(), want.steps.to_string());
         }
-        if !close(m.material.young, young) {
-            return mismatch("material.young", m.material.young.to_string(), young.to_string());
-        }
-        if !close(m.material.poisson, mat.poisson()) {
-            return mismatch("material.poisson", m.material.poisson.to_string(), mat.poisson().to_string());
-        }
-        if !close(m.material.density, mat.rho) {
-            return mismatch("material.density", m.material.density.to_string(), mat.rho.to_string());
-        }
-        if !close(m.thickness, problem.thickness) {
-            return mismatch("model.thickness", m.thickness.to_string(), problem.thickness.to_string());
+        for (field, file, case) in [
+            ("material.young", m.material.young, want.young),
+            ("material.poisson", m.material.poisson, want.poisson),
+            ("material.density", m.material.density, want.density),
+            ("model.thickness", m.thickness, want.thickness),
+        ] {
+            if !close(file, case) {
+                return mismatch(field, file.to_string(), case.to_string());
+            }
         }
         Ok(())
     }

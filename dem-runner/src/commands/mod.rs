@@ -10,6 +10,14 @@ pub(crate) mod run;
 
 use dem_runner::run::{Monitor, ProbeError, RunMonitor};
 
+/// The run limits of this machine, with `--max-memory` when given.
+fn limits(max_memory: Option<f64>) -> Option<bemdem_model::limits::Limits> {
+    max_memory.map(|m| bemdem_model::limits::Limits {
+        max_memory: m,
+        ..bemdem_model::limits::Limits::for_this_machine()
+    })
+}
+
 /// The errors against the analytic solution, one line per probe column.
 fn print_errors(errors: &[ProbeError]) {
     for e in errors {

@@ -22,11 +22,19 @@ pub(crate) struct ServeArgs {
     /// File holding a bearer token that every call must carry.
     #[arg(long)]
     pub(crate) token_file: Option<PathBuf>,
+    /// Serve an address other than loopback without a token (anyone who reaches it can run
+    /// jobs); refused without this flag.
+    #[arg(long)]
+    pub(crate) insecure: bool,
+    /// Memory one job may use (e.g. 4GiB); larger cases are refused at submit. Default: the
+    /// memory available at start-up divided by the workers.
+    #[arg(long, value_name = "SIZE", value_parser = bemdem_model::limits::parse_bytes)]
+    pub(crate) max_memory_per_job: Option<f64>,
 }
 
 /// Serves until SIGINT or SIGTERM.
 pub(crate) fn serve(args: ServeArgs) -> Result<()> {
-    let ServeArgs { store, listen, workers, queue, token_file } = args;
+    let ServeArgs { store, listen, workers, queue, token_file, insecure, max_memory_per_job } = args;
     // The service reports skipped files and the like through `tracing`.
     tracing_subscriber::fmt().with_writer(std::io::stderr).with_target(false).init();
     let token = token_file.as_deref().map(bemdem_service::client::read_token).transpose()?;
@@ -39,8 +47,12 @@ pub(crate) fn serve(args: ServeArgs) -> Result<()> {
         if token.is_some() { ", token required" } else { "" }
     );
     let store_schema_version = bem_assembler::store::SCHEMA_VERSION;
-    let config = bemdem_service::ServeConfig { store, workers, queue, token, store_schema_version };
-    let executor = std::sync::Arc::new(dem_runner::job::CaseExecutor);
+    let config = bemdem_service::ServeConfig { store, workers, queue, token, store_schema_version, insecure };
+    let machine = bemdem_model::limits::Limits::for_this_machine();
+    let per_job = max_memory_per_job.unwrap_or(machine.max_memory / workers.max(1) as f64);
+    eprintln!("each job may use {} of memory", bemdem_model::limits::bytes(per_job));
+    let limits = bemdem_model::limits::Limits { max_memory: per_job, ..machine };
+    let executor = std::sync::Arc::new(dem_runner::job::CaseExecutor { limits });
     bemdem_service::serve_until_signalled(config, executor, &listen, |addr| {
         use std::io::Write;
         println!("listening on {addr}");

@@ -26,17 +26,22 @@ pub(crate) struct Args {
     /// Coupled algorithm: fast (condensed S^(k)) or paper (G^(k), H^(k), eqs. 36-39).
     #[arg(long, default_value = "fast")]
     pub(crate) coupling: CouplingPath,
+    /// Memory the run may use (e.g. 8GiB); the case is refused before it starts when its
+    /// estimate is above. Default: the memory available now.
+    #[arg(long, value_name = "SIZE", value_parser = bemdem_model::limits::parse_bytes)]
+    pub(crate) max_memory: Option<f64>,
 }
 
 /// Runs the case and writes its outputs.
 pub(crate) fn run(args: Args) -> Result<()> {
-    let Args { case, out, operators, set, allow_unstable, coupling } = args;
+    let Args { case, out, operators, set, allow_unstable, coupling, max_memory } = args;
+    let limits = super::limits(max_memory);
     let parsed = Case::load(&case, &set)?;
     if let Some(note) = parsed.time.rounding_note() {
         eprintln!("notice: {note}");
     }
     let result = with_progress(|monitor| {
-        run_case(&parsed, &RunOptions { allow_unstable, operators, coupling, monitor })
+        run_case(&parsed, &RunOptions { allow_unstable, operators, coupling, monitor, limits })
     })
     .with_context(|| format!("running {}", case.display()))?;
     for note in &result.notices {

@@ -16,12 +16,14 @@ pub use types::{
 use crate::{Error, Result};
 use bemdem_model::case::Case;
 use bemdem_model::geometry::INTERFACE;
-use bemdem_model::packing::{Packing, generate};
+use bemdem_model::limits::{Estimate, Limits, Use};
+use bemdem_model::packing::{Packing, generate, generate_until};
 use std::time::Instant;
 
 /// Runs any case: DEM-only or coupled when it has `[packing]`, BEM-only otherwise (on
 /// `opts.operators` when given, else on operators assembled in memory).
 pub fn run_case(case: &Case, opts: &RunOptions) -> Result<RunResult> {
+    check_limits(case, opts)?;
     match (case.has_dem(), &opts.operators) {
         (true, _) => run_dem(case, opts),
         (false, Some(ops)) => bem::run_bem_from_file(case, ops),
@@ -31,9 +33,30 @@ pub fn run_case(case: &Case, opts: &RunOptions) -> Result<RunResult> {
 
 /// Runs a case with a DEM region: DEM-only, or coupled when it has an interface.
 pub fn run_dem(case: &Case, opts: &RunOptions) -> Result<RunResult> {
+    check_limits(case, opts)?;
     let t0 = Instant::now();
-    let packing = packing_of(case)?;
+    let region = case.region()?.ok_or_else(|| Error::case("geometry", "a DEM run needs a DEM region"))?;
+    let spec = case.packing_spec().ok_or_else(|| Error::case("packing", "a DEM run needs [packing]"))?;
+    let cancelled = || opts.monitor.as_ref().is_some_and(|m| m.0.cancelled());
+    let packing = generate_until(&region, &spec, &cancelled).map_err(|e| match e {
+        bemdem_model::Error::Stopped => Error::Cancelled,
+        e => e.into(),
+    })?;
     run_on_packing(case, &packing, opts, t0)
+}
+
+/// Refuses a case whose estimated sizes (steps, particles, BEM nodes, memory, output) exceed
+/// `opts.limits`, before anything is allocated; returns the estimate.
+pub fn check_limits(case: &Case, opts: &RunOptions) -> Result<Estimate> {
+    let limits = opts.limits.unwrap_or_else(Limits::for_this_machine);
+    let use_ = match &opts.operators {
+        Some(_) => Use::RunMapped,
+        // G^(k), H^(k) are assembled only for the coupled paper path.
+        None => Use::RunInMemory { g_and_h: case.has_dem() && opts.coupling == CouplingPath::Paper },
+    };
+    let estimate = Estimate::of(case);
+    limits.check(&estimate, use_)?;
+    Ok(estimate)
 }
 
 /// The packing of a case's DEM region.

@@ -64,6 +64,8 @@ pub struct RunOptions {
     pub coupling: CouplingPath,
     /// Progress and cancellation hooks.
     pub monitor: Option<Monitor>,
+    /// Sizes the run may reach; `None`: [`Limits::for_this_machine`](bemdem_model::limits::Limits::for_this_machine).
+    pub limits: Option<bemdem_model::limits::Limits>,
 }
 
 /// A snapshot of the particles for ParaView.
