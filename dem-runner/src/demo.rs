@@ -64,8 +64,18 @@ pub fn cached_operators(case: &Case, cache: &Path, say: &dyn Fn(&str)) -> Result
     let (problem, coupled, id) = problem_of(case)?;
     let path = cache.join(format!("{id}.h5"));
     if path.exists() {
-        say(&format!("operators: {} (cached)", path.display()));
-        return Ok(path);
+        // Reused only when whole: a damaged or outdated file (another schema) is rebuilt.
+        match bem_assembler::store::operator_file::OperatorFile::open(&path) {
+            Ok(_) => {
+                say(&format!("operators: {} (cached, verified)", path.display()));
+                return Ok(path);
+            }
+            Err(e) => say(&format!(
+                "operators: rebuilding {}: {}",
+                path.display(),
+                bem_assembler::cli::error_chain(&e)
+            )),
+        }
     }
     std::fs::create_dir_all(cache).map_err(io(cache, "creating the operator cache"))?;
     say(&format!(

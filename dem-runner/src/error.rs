@@ -49,6 +49,18 @@ pub enum Error {
         /// What to change.
         hint: &'static str,
     },
+    /// A probe value that is not finite: nothing is written.
+    #[error(
+        "probe {column} is {value} at step {step}: the run diverged or its operators are damaged (bem-assembler verify checks a file); nothing was written"
+    )]
+    NonFinite {
+        /// The probe column.
+        column: String,
+        /// The step (row of probes.csv).
+        step: usize,
+        /// The value.
+        value: f64,
+    },
     /// The run was stopped by its monitor (a cancelled job).
     #[error("cancelled")]
     Cancelled,

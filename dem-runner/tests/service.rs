@@ -394,3 +394,97 @@ async fn the_client_commands_submit_wait_list_and_show() {
     child.kill().unwrap();
     child.wait().unwrap();
 }
+
+/// A store with the operators of a small coupled cavity (35 cm packing, 20 steps).
+fn coupled_store() -> (tempfile::TempDir, String, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-35cm.toml");
+    let text = std::fs::read_to_string(path).unwrap().replace("duration = 0.6", "duration = 0.02");
+    let case = Case::from_toml(&text, &[]).unwrap();
+    let built = assemble(&case, Wanted { g_and_h: false }, &|_| {}).unwrap();
+    built.write(&dir.path().join(format!("{}.h5", built.id)), &case).unwrap();
+    (dir, built.id, text)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn hostile_submits_are_refused_at_once_or_stopped_and_other_jobs_run_on() {
+    let (dir, id, text) = coupled_store();
+    let server = start(dir.path(), 2, 8, None).await;
+    let mut c = Client::connect(&server.url, None).await.unwrap();
+    // Refused by the cheap checks, each in well under a second (they used to abort the
+    // server or pin a core).
+    for (set, key) in [
+        ("packing.d_ref=1e-5", "packing.d_ref"),
+        ("bem.cq_points=1000000000", "bem.cq_points"),
+        ("time.duration=1e9", "time.duration"),
+    ] {
+        let t0 = Instant::now();
+        let e = c.submit(text.clone(), id.clone(), vec![set.into()]).await.unwrap_err().to_string();
+        assert!(e.starts_with("InvalidArgument") && e.contains(key), "{set}: {e}");
+        assert!(t0.elapsed() < Duration::from_secs(5), "{set}: {:?}", t0.elapsed());
+    }
+    // d_ref = 4 mm is within the limits (about a million disks): accepted at once, its fill
+    // runs in the job, and a cancel stops it there.
+    let t0 = Instant::now();
+    let big = c.submit(text.clone(), id.clone(), vec!["packing.d_ref=0.004".into()]).await.unwrap();
+    assert!(t0.elapsed() < Duration::from_secs(5), "the submit took {:?}", t0.elapsed());
+    // Meanwhile an ordinary job on the other worker finishes.
+    let small = c.submit(text.clone(), id.clone(), vec![]).await.unwrap();
+    let done = c.watch(&small, |_| {}).await.unwrap();
+    assert_eq!(done.state, pb::JobState::Done as i32, "{done:?}");
+    assert_eq!(c.show(&big).await.unwrap().state, pb::JobState::Running as i32);
+    c.cancel(&big).await.unwrap();
+    let t0 = Instant::now();
+    let last = c.watch(&big, |_| {}).await.unwrap();
+    assert_eq!(last.state, pb::JobState::Cancelled as i32, "{last:?}");
+    assert!(t0.elapsed() < Duration::from_secs(20), "the cancel took {:?}", t0.elapsed());
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_submits_never_exceed_the_queue_bound() {
+    let (dir, id) = store();
+    // No workers: accepted jobs stay queued, so exactly `queue` of each burst fit.
+    let server = start(dir.path(), 0, 4, None).await;
+    let c = Client::connect(&server.url, None).await.unwrap();
+    for round in 0..20 {
+        let mut tasks = tokio::task::JoinSet::new();
+        for _ in 0..200 {
+            let (mut c, id) = (c.clone(), id.clone());
+            tasks.spawn(async move { c.submit(cavity_text(&[]), id, vec![]).await });
+        }
+        let mut accepted = vec![];
+        while let Some(r) = tasks.join_next().await {
+            match r.unwrap() {
+                Ok(job) => accepted.push(job),
+                Err(e) => assert!(e.to_string().starts_with("ResourceExhausted"), "{e}"),
+            }
+        }
+        assert_eq!(accepted.len(), 4, "round {round}: {} accepted against a queue of 4", accepted.len());
+        let mut c = c.clone();
+        for job in accepted {
+            c.cancel(&job).await.unwrap();
+        }
+    }
+    server.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_public_address_without_a_token_needs_insecure() {
+    let (dir, _) = store();
+    let config = |insecure| ServeConfig {
+        store: dir.path().to_path_buf(),
+        workers: 0,
+        queue: 1,
+        token: None,
+        store_schema_version: bem_assembler::store::SCHEMA_VERSION,
+        insecure,
+    };
+    let executor = || std::sync::Arc::new(dem_runner::job::CaseExecutor::default());
+    let listener = tokio::net::TcpListener::bind("0.0.0.0:0").await.unwrap();
+    let e = serve(config(false), executor(), listener, async {}).await.unwrap_err().to_string();
+    assert!(e.contains("without a token") && e.contains("--insecure"), "{e}");
+    let listener = tokio::net::TcpListener::bind("0.0.0.0:0").await.unwrap();
+    // With --insecure it serves (and stops at once here).
+    assert!(serve(config(true), executor(), listener, async {}).await.is_ok());
+}

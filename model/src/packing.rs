@@ -140,7 +140,7 @@ pub fn generate(region: &Region, spec: &PackingSpec) -> Result<Packing> {
     generate_until(region, spec, &|| false)
 }
 
-/// [`generate`], giving up with [`Error::Stopped`](crate::Error::Stopped) soon after `stop`
+/// [`generate`], giving up with [`Error::Stopped`] soon after `stop`
 /// turns true (a cancelled job: a large fill takes minutes).
 pub fn generate_until(region: &Region, spec: &PackingSpec, stop: &dyn Fn() -> bool) -> Result<Packing> {
     if !(spec.d_ref.is_finite() && spec.d_ref > 0.0) {

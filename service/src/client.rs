@@ -7,7 +7,8 @@ use tonic::Request;
 use tonic::metadata::MetadataValue;
 use tonic::transport::Channel;
 
-/// A connected client that adds the bearer token to every call.
+/// A connected client that adds the bearer token to every call. Clones share the connection.
+#[derive(Clone)]
 pub struct Client {
     inner: BemdemClient<Channel>,
     token: Option<String>,

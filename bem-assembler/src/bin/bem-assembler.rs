@@ -24,6 +24,16 @@ enum Command {
     Build(BuildArgs),
     /// Print what an operator file holds.
     Info(InfoArgs),
+    /// Check every checksum of operator files; exit code 1 when one is damaged.
+    Verify(VerifyArgs),
+}
+
+/// Arguments of `bem-assembler verify`.
+#[derive(clap::Args)]
+struct VerifyArgs {
+    /// The operator files (HDF5).
+    #[arg(required = true)]
+    operators: Vec<PathBuf>,
 }
 
 /// Arguments of `bem-assembler build`.
@@ -64,6 +74,7 @@ fn main() -> std::process::ExitCode {
     let done = match cli.command {
         Command::Build(args) => build(args),
         Command::Info(args) => info(args),
+        Command::Verify(args) => verify(args),
     };
     // Errors are for users: the message chain, not a backtrace.
     match done {
@@ -100,10 +111,21 @@ fn build(args: BuildArgs) -> Result<()> {
         }
         (None, None) => bail!("give -o FILE or --store DIR"),
     };
+    if output.is_dir() {
+        bail!("{} is a directory; -o takes the operator file's name (or use --store DIR)", output.display());
+    }
     if store.is_some() && output.exists() && !force {
-        eprintln!("{} is already in the store (--force rebuilds it)", output.display());
-        println!("{id}");
-        return Ok(());
+        // Reused only when whole: a damaged or outdated file is rebuilt.
+        match OperatorFile::open(&output) {
+            Ok(_) => {
+                eprintln!("{} is already in the store, verified (--force rebuilds it)", output.display());
+                println!("{id}");
+                return Ok(());
+            }
+            Err(e) => {
+                eprintln!("notice: rebuilding {}: {}", output.display(), bem_assembler::cli::error_chain(&e))
+            }
+        }
     }
     let c = &problem.contour;
     eprintln!(
@@ -181,6 +203,31 @@ fn info(args: InfoArgs) -> Result<()> {
             c.fixed.len(),
             c.k_lu.dim()
         );
+    }
+    Ok(())
+}
+
+/// Verifies each file, one line per file; fails if any is damaged.
+fn verify(args: VerifyArgs) -> Result<()> {
+    let mut bad = 0;
+    for path in &args.operators {
+        let t0 = Instant::now();
+        match bem_assembler::store::verify::verify_file(path) {
+            Ok(v) => println!(
+                "ok {}: {} datasets, {:.1} MiB in {:.2} s",
+                path.display(),
+                v.datasets,
+                v.bytes as f64 / 1048576.0,
+                t0.elapsed().as_secs_f64()
+            ),
+            Err(e) => {
+                bad += 1;
+                println!("damaged {}: {}", path.display(), bem_assembler::cli::error_chain(&e));
+            }
+        }
+    }
+    if bad > 0 {
+        bail!("{bad} of {} files damaged", args.operators.len());
     }
     Ok(())
 }

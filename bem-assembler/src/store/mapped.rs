@@ -11,8 +11,46 @@ use hdf5::dataset::Layout;
 use memmap2::Mmap;
 use std::path::{Path, PathBuf};
 
+/// The attribute of every dataset that holds the XXH3-64 checksum of its values' bytes.
+pub const CHECKSUM_ATTR: &str = "xxh3";
+
+/// The bytes of a slice of plain numbers.
+fn bytes_of<T: Copy>(data: &[T]) -> &[u8] {
+    // SAFETY: f64 and u64 have no padding and every byte of them is initialised.
+    unsafe { std::slice::from_raw_parts(data.as_ptr().cast::<u8>(), std::mem::size_of_val(data)) }
+}
+
+/// XXH3-64 of the values' native bytes (what the file holds).
+pub fn checksum<T: Copy>(data: &[T]) -> u64 {
+    xxhash_rust::xxh3::xxh3_64(bytes_of(data))
+}
+
+fn write_checksum(ds: &hdf5::Dataset, path: &Path, name: &str, sum: u64) -> Result<()> {
+    ds.new_attr::<u64>().create(CHECKSUM_ATTR).and_then(|a| a.write_scalar(&sum)).map_err(|source| {
+        Error::Hdf5 { path: path.to_path_buf(), what: format!("writing the checksum of {name}"), source }
+    })
+}
+
+/// Writes indices as a contiguous u64 dataset `name` under `parent`, with its checksum.
+pub fn write_u64(parent: &Location, path: &Path, name: &str, data: &[u64]) -> Result<()> {
+    let h5 = |what: &str| {
+        let what = format!("{what} dataset {name}");
+        move |source| Error::Hdf5 { path: path.to_path_buf(), what, source }
+    };
+    let ds = parent
+        .as_group()
+        .map_err(h5("opening parent of"))?
+        .new_dataset::<u64>()
+        .shape([data.len()])
+        .create(name)
+        .map_err(h5("creating"))?;
+    ds.write_raw(data).map_err(h5("writing"))?;
+    write_checksum(&ds, path, name, checksum(data))
+}
+
 /// Writes `data` (row-major, of `shape`) as a contiguous, unfiltered f64 dataset `name` under
-/// `parent`. The file must have been created with [`DATA_ALIGNMENT`] so that it maps aligned.
+/// `parent`, with its checksum. The file must have been created with [`DATA_ALIGNMENT`] so
+/// that it maps aligned.
 pub fn write_contiguous_f64(
     parent: &Location,
     path: &Path,
@@ -40,12 +78,14 @@ pub fn write_contiguous_f64(
         .create(name)
         .map_err(h5("creating"))?;
     ds.write_raw(data).map_err(h5("writing"))?;
-    Ok(())
+    write_checksum(&ds, path, name, checksum(data))
 }
 
 /// An f64 dataset viewed in place through a read-only memory map of its file.
 #[derive(Debug)]
 pub struct MappedF64 {
+    // Before `map`: unregistered before the mapping goes.
+    guard: super::sigbus::Guard,
     map: Mmap,
     /// Byte offset of the first value in the file.
     offset: usize,
@@ -114,7 +154,19 @@ impl MappedF64 {
                 "data at byte {offset} is not 8-byte aligned (write with alignment {DATA_ALIGNMENT})"
             )));
         }
-        Ok(Self { map, offset, len, shape })
+        let guard = super::sigbus::Guard::watch(map.as_ptr(), map.len());
+        Ok(Self { guard, map, offset, len, shape })
+    }
+
+    /// Whether a read of the mapping faulted because the file shrank under it (the values read
+    /// since are zeros, not the file's).
+    pub fn damaged(&self) -> bool {
+        self.guard.hit()
+    }
+
+    /// The values' bytes, as the file holds them.
+    pub fn bytes(&self) -> &[u8] {
+        &self.map[self.offset..self.offset + 8 * self.len]
     }
 
     /// Shape of the dataset, row-major.

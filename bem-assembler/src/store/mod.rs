@@ -3,12 +3,16 @@
 pub mod build;
 mod mapped;
 pub mod operator_file;
+mod sigbus;
+pub mod verify;
 
-pub use mapped::{MappedF64, create_aligned, open_read_only, write_contiguous_f64};
+pub use mapped::{
+    CHECKSUM_ATTR, MappedF64, checksum, create_aligned, open_read_only, write_contiguous_f64, write_u64,
+};
 
 /// Byte alignment of every dataset written by bemdem, so that a memory map can view the
 /// data as `&[f64]` in place (HDF5's default is no alignment at all).
 pub const DATA_ALIGNMENT: u64 = 64;
 
 /// Schema version of the operator store; bumped whenever the layout of a file changes.
-pub const SCHEMA_VERSION: u32 = 2;
+pub const SCHEMA_VERSION: u32 = 3;

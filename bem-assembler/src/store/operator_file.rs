@@ -4,17 +4,21 @@
 //! - root attributes: `format` = "bemdem-operators", `schema_version`, `dt`, `steps`,
 //!   `cq_method`, `cq_radius`, `cq_points`, `young`, `poisson`, `density`,
 //!   `thickness`, `exterior`, `fingerprint`, `crate_version`, `case_toml` (the resolved case);
-//! - `/mesh/nodes` (n x 2), `/mesh/elements` (ne x 2, node indices as f64),
+//! - `/mesh/nodes` (n x 2), `/mesh/elements` (ne x 2, node indices, u64),
 //!   attribute `/mesh` `element_names` (one per line);
 //! - `/probes/points` (p x 2);
 //! - `/cq/S` (N+1, 2n, 2n), `/cq/P` (N+1, 2p, 2n), `/cq/G` (N+1, 2nt, 2nt),
 //!   `/cq/H` (N+1, 2nt, 2n), `/N` (2n, 2nt), nt the traction nodes
-//!   ([`crate::traction_space`]): contiguous, unfiltered, 64-byte aligned f64.
+//!   ([`crate::traction_space`]): contiguous, unfiltered, 64-byte aligned f64;
+//! - coupled files: `/coupling/interface`, `fixed`, `particles`, `K_perm` (indices, u64),
+//!   `masses`, `K_lu` (f64).
 //!
-//! The file is written as `NAME.tmp` and renamed when complete.
+//! Every dataset has the attribute `xxh3` (XXH3-64 of its bytes) and the root `meta_xxh3`
+//! (of every attribute), checked before first use ([`super::verify`]). The file is written as
+//! `NAME.tmp` and renamed when complete.
 
 use super::SCHEMA_VERSION;
-use super::mapped::{MappedF64, create_aligned, write_contiguous_f64};
+use super::mapped::{MappedF64, create_aligned, write_contiguous_f64, write_u64};
 use crate::coupled_problem::{CoupledProblem, CouplingData};
 use crate::cq::Multistep;
 use crate::linalg::DenseLu;
@@ -170,8 +174,8 @@ fn write_inner(
     let mesh_g = file.create_group("mesh").map_err(h5err(path, "creating /mesh"))?;
     let nodes: Vec<f64> = problem.mesh.nodes.iter().flat_map(|p| [p.x, p.y]).collect();
     write_contiguous_f64(&mesh_g, path, "nodes", &[problem.mesh.node_count(), 2], &nodes)?;
-    let els: Vec<f64> = problem.mesh.elements.iter().flat_map(|e| [e[0] as f64, e[1] as f64]).collect();
-    write_contiguous_f64(&mesh_g, path, "elements", &[problem.mesh.elements.len(), 2], &els)?;
+    let els: Vec<u64> = problem.mesh.elements.iter().flat_map(|e| [e[0] as u64, e[1] as u64]).collect();
+    write_u64(&mesh_g, path, "elements", &els)?;
     attr_str(&mesh_g, path, "element_names", &problem.mesh.element_names.join("\n"))?;
     let probes_g = file.create_group("probes").map_err(h5err(path, "creating /probes"))?;
     let pts: Vec<f64> = problem.points.iter().flat_map(|p| [p.x, p.y]).collect();
@@ -200,17 +204,22 @@ fn write_inner(
     )?;
     if let Some(c) = coupling {
         let g = file.create_group("coupling").map_err(h5err(path, "creating /coupling"))?;
-        let as_f64 = |v: &[usize]| v.iter().map(|&k| k as f64).collect::<Vec<f64>>();
-        write_contiguous_f64(&g, path, "interface", &[c.interface.len()], &as_f64(&c.interface))?;
-        write_contiguous_f64(&g, path, "fixed", &[c.fixed.len()], &as_f64(&c.fixed))?;
-        write_contiguous_f64(&g, path, "particles", &[c.particles.len()], &as_f64(&c.particles))?;
+        let as_u64 = |v: &[usize]| v.iter().map(|&k| k as u64).collect::<Vec<u64>>();
+        write_u64(&g, path, "interface", &as_u64(&c.interface))?;
+        write_u64(&g, path, "fixed", &as_u64(&c.fixed))?;
+        write_u64(&g, path, "particles", &as_u64(&c.particles))?;
         write_contiguous_f64(&g, path, "masses", &[c.masses.len()], &c.masses)?;
         let lu = c.k_lu.packed();
         let n = lu.nrows();
         let packed: Vec<f64> = (0..n).flat_map(|i| (0..n).map(move |j| lu[(i, j)])).collect();
         write_contiguous_f64(&g, path, "K_lu", &[n, n], &packed)?;
-        write_contiguous_f64(&g, path, "K_perm", &[n], &as_f64(c.k_lu.row_perm()))?;
+        write_u64(&g, path, "K_perm", &as_u64(c.k_lu.row_perm()))?;
     }
+    let meta = super::verify::meta_digest(&file, path)?;
+    file.new_attr::<u64>()
+        .create(super::verify::META_CHECKSUM_ATTR)
+        .and_then(|a| a.write_scalar(&meta))
+        .map_err(h5err(path, "writing the attributes' checksum"))?;
     file.flush().map_err(h5err(path, "flushing"))?;
     Ok(())
 }
@@ -285,6 +294,8 @@ pub struct OperatorFile {
     pub g_and_h: Option<(MappedF64, MappedF64)>,
     /// The coupling data of a coupled file.
     pub coupling: Option<CouplingData>,
+    /// The file's identity when it was verified; [`OperatorFile::unchanged`] compares.
+    pub identity: super::verify::FileIdentity,
 }
 
 fn read_attr_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<f64> {
@@ -374,16 +385,21 @@ fn read_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<Vec<f64>> {
     file.dataset(name).and_then(|d| d.read_raw::<f64>()).map_err(h5err(path, &format!("reading {name}")))
 }
 
+fn read_u64(file: &hdf5::File, path: &Path, name: &str) -> Result<Vec<u64>> {
+    file.dataset(name).and_then(|d| d.read_raw::<u64>()).map_err(h5err(path, &format!("reading {name}")))
+}
+
 fn read_mesh(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<BoundaryMesh> {
     let nodes = read_f64(file, path, "/mesh/nodes")?;
-    let els = read_f64(file, path, "/mesh/elements")?;
+    let els = read_u64(file, path, "/mesh/elements")?;
     let mesh_g = file.group("mesh").map_err(h5err(path, "opening /mesh"))?;
     let names: Vec<String> =
         read_attr_str(&mesh_g, path, "element_names")?.split('\n').map(String::from).collect();
     let exterior = read_attr_f64(file, path, "exterior")? != 0.0;
     let n = nodes.len() / 2;
-    let elements: Vec<[usize; 2]> = els.chunks_exact(2).map(|e| [e[0] as usize, e[1] as usize]).collect();
-    if names.len() != elements.len() || elements.iter().any(|e| e[0] >= n || e[1] >= n) {
+    let index = |k: u64| usize::try_from(k).unwrap_or(usize::MAX);
+    let elements: Vec<[usize; 2]> = els.chunks_exact(2).map(|e| [index(e[0]), index(e[1])]).collect();
+    if names.len() != elements.len() || elements.iter().any(|e| e[0] >= n || e[1] >= n || e[0] == e[1]) {
         return Err(bad("mesh datasets are inconsistent".into()));
     }
     Ok(BoundaryMesh {
@@ -396,11 +412,10 @@ fn read_mesh(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<BoundaryMes
 
 fn read_coupling(file: &hdf5::File, path: &Path, nodes: usize, bad: Bad<'_>) -> Result<CouplingData> {
     let index = |name: &str| -> Result<Vec<usize>> {
-        let v = read_f64(file, path, name)?;
-        if v.iter().any(|&x| !(x >= 0.0 && x.fract() == 0.0)) {
-            return Err(bad(format!("{name} holds a value that is not an index")));
-        }
-        Ok(v.iter().map(|&x| x as usize).collect())
+        let v = read_u64(file, path, name)?;
+        v.iter()
+            .map(|&k| usize::try_from(k).map_err(|_| bad(format!("{name} holds {k}, not an index"))))
+            .collect()
     };
     let interface = index("/coupling/interface")?;
     let fixed = index("/coupling/fixed")?;
@@ -426,7 +441,10 @@ impl OperatorFile {
     pub fn open(path: &Path) -> Result<Self> {
         let bad = |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: "/".into(), problem };
         let file = super::open_read_only(path).map_err(h5err(path, "opening operator file"))?;
+        // The format and schema first (an old file is "rebuild", not "damaged"), then every
+        // checksum, before any value is used.
         let meta = read_metadata(&file, path, &bad)?;
+        let identity = super::verify::verify_cached(path)?;
         let mesh = read_mesh(&file, path, &bad)?;
         let n = mesh.node_count();
         let points: Vec<P2> =
@@ -474,6 +492,7 @@ impl OperatorFile {
             traction_to_force,
             g_and_h,
             coupling,
+            identity,
         })
     }
 
@@ -568,6 +587,22 @@ impl OperatorFile {
             }
         }
         Ok(())
+    }
+
+    /// Fails when the file is no longer the one verified at open (rewritten, truncated or
+    /// replaced since): results read from it cannot be trusted.
+    pub fn unchanged(&self) -> Result<()> {
+        let faulted = self.stiffness.damaged()
+            || self.probes.damaged()
+            || self.g_and_h.as_ref().is_some_and(|(g, h)| g.damaged() || h.damaged());
+        match super::verify::FileIdentity::of(&self.path) {
+            Ok(now) if now == self.identity && !faulted => Ok(()),
+            _ => Err(Error::Dataset {
+                path: self.path.clone(),
+                dataset: "/".into(),
+                problem: "the file changed while it was in use (rewritten or replaced): results from it are discarded".into(),
+            }),
+        }
     }
 
     /// The stiffness sequence.

@@ -161,7 +161,9 @@ pub fn run_bem_from_file(case: &Case, path: &std::path::Path) -> Result<RunResul
     let problem = BemProblem::from_case(case)?;
     let file = OperatorFile::open(path)?;
     file.check_matches(&problem)?;
-    run_bem_with(case, &problem, (&file).into(), t0)
+    let result = run_bem_with(case, &problem, (&file).into(), t0)?;
+    file.unchanged()?;
+    Ok(result)
 }
 
 /// Runs a BEM-only case on given operators.
@@ -215,5 +217,5 @@ pub fn run_bem_with(
     let times: Vec<f64> = (0..=steps).map(|n| n as f64 * dt).collect();
     let step_seconds = t1.elapsed().as_secs_f64();
     let stats = RunStats::bem_only(steps, dt, setup_seconds, step_seconds);
-    Ok(Recorded { columns, times, rows, frames: vec![], radius: vec![] }.finish(case, stats, vec![]))
+    Recorded { columns, times, rows, frames: vec![], radius: vec![] }.finish(case, stats, vec![])
 }

@@ -124,9 +124,16 @@ pub(crate) struct Recorded {
 
 impl Recorded {
     /// The run's result: errors against the case's analytic solution where it has one.
-    pub(crate) fn finish(self, case: &Case, stats: RunStats, notices: Vec<String>) -> RunResult {
+    /// Every probe value must be finite (in every kind of run, so that damaged operators or a
+    /// BEM region that diverged never reach probes.csv).
+    pub(crate) fn finish(self, case: &Case, stats: RunStats, notices: Vec<String>) -> Result<RunResult> {
+        for (step, row) in self.rows.iter().enumerate() {
+            if let Some(k) = row.iter().position(|v| !v.is_finite()) {
+                return Err(Error::NonFinite { column: self.columns[k].clone(), step, value: row[k] });
+            }
+        }
         let (analytic, errors) = analytic_errors(case, &self.columns, &self.rows, &self.times);
         let Self { columns, times, rows, frames, radius } = self;
-        RunResult { columns, times, rows, analytic, errors, frames, radius, stats, notices }
+        Ok(RunResult { columns, times, rows, analytic, errors, frames, radius, stats, notices })
     }
 }

@@ -233,5 +233,9 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let step_seconds = timings.dem + timings.bem;
     let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
     let radius = sys.particles().radius.clone();
-    Ok(Recorded { columns, times, rows, frames, radius }.finish(case, stats, notices))
+    // Operators read from a file that changed meanwhile cannot be trusted.
+    if let Source::File(file) = &source {
+        file.unchanged()?;
+    }
+    Recorded { columns, times, rows, frames, radius }.finish(case, stats, notices)
 }

@@ -51,5 +51,5 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
     let step_seconds = t1.elapsed().as_secs_f64();
     let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, step_seconds, None);
     let radius = sys.particles().radius.clone();
-    Ok(Recorded { columns, times, rows, frames, radius }.finish(case, stats, vec![]))
+    Recorded { columns, times, rows, frames, radius }.finish(case, stats, vec![])
 }
