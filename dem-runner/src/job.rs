@@ -54,6 +54,11 @@ impl Executor for CaseExecutor {
         let case =
             Case::from_toml(case_toml, overrides).map_err(|e| CheckError::Invalid(format!("case: {e}")))?;
         let invalid = |e: &dyn std::error::Error| CheckError::Invalid(error_chain(e));
+        if !case.has_bem() {
+            return Err(CheckError::Invalid(
+                "geometry: this case is DEM-only (no BEM region): it needs no operator set; run it with dem-runner run".into(),
+            ));
+        }
         self.limits.check(&Estimate::of(&case), Use::RunMapped).map_err(|e| invalid(&e))?;
         let file = OperatorFile::open(operators).map_err(|e| CheckError::Unreadable(error_chain(&e)))?;
         file.check_case_scalars(&case).map_err(|e| invalid(&e))?;

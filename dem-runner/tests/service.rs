@@ -488,3 +488,29 @@ async fn a_public_address_without_a_token_needs_insecure() {
     // With --insecure it serves (and stops at once here).
     assert!(serve(config(true), executor(), listener, async {}).await.is_ok());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_whose_record_cannot_be_written_fails_visibly() {
+    let (dir, id) = store();
+    let server = start(dir.path(), 0, 4, None).await;
+    let mut c = Client::connect(&server.url, None).await.unwrap();
+    let job = c.submit(cavity_text(&[]), id.clone(), vec![]).await.unwrap();
+    // The job's folder becomes unwritable (here: a file stands where the folder was; a full
+    // disk does the same to the record).
+    let folder = dir.path().join("jobs").join(&job);
+    std::fs::remove_dir_all(&folder).unwrap();
+    std::fs::write(&folder, "in the way").unwrap();
+    let e = c.cancel(&job).await.unwrap_err().to_string();
+    assert!(e.starts_with("Internal"), "{e}");
+    // Watchers see it end, failed, with the reason.
+    let last = c.watch(&job, |_| {}).await.unwrap();
+    assert_eq!(last.state, pb::JobState::Failed as i32, "{last:?}");
+    assert!(last.reason.contains("could not be written"), "{}", last.reason);
+    // A DEM-only case is refused by name, not by a packing message.
+    let rod =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/rod-dem.toml"))
+            .unwrap();
+    let e = c.submit(rod, id, vec![]).await.unwrap_err().to_string();
+    assert!(e.starts_with("InvalidArgument") && e.contains("DEM-only") && !e.contains("d_ref"), "{e}");
+    server.stop().await;
+}
