@@ -43,6 +43,12 @@ impl<'a> StackView<'a> {
         self.len() == 0
     }
 
+    /// The first `count` matrices (all of them if there are fewer).
+    pub fn first(self, count: usize) -> Self {
+        let m = self.rows * self.cols;
+        Self { data: &self.data[..(count * m).min(self.data.len())], ..self }
+    }
+
     /// Matrix k, row-major.
     pub fn matrix(&self, k: usize) -> &'a [f64] {
         let m = self.rows * self.cols;

@@ -66,10 +66,16 @@ pub fn cached_operators(case: &Case, cache: &Path, say: &dyn Fn(&str)) -> Result
     if path.exists() {
         // Reused only when whole: a damaged or outdated file (another schema) is rebuilt.
         match bem_assembler::store::operator_file::OperatorFile::open(&path) {
-            Ok(_) => {
+            Ok(f) if f.meta.steps >= problem.contour.steps => {
                 say(&format!("operators: {} (cached, verified)", path.display()));
                 return Ok(path);
             }
+            Ok(f) => say(&format!(
+                "operators: rebuilding {} (it holds {} steps, the case needs {})",
+                path.display(),
+                f.meta.steps,
+                problem.contour.steps
+            )),
             Err(e) => say(&format!(
                 "operators: rebuilding {}: {}",
                 path.display(),

@@ -6,7 +6,7 @@ use crate::output::write_outputs;
 use crate::run::{Monitor, RunMonitor, RunOptions, run_case};
 use bem_assembler::cli::error_chain;
 use bem_assembler::problem::BemProblem;
-use bem_assembler::store::operator_file::OperatorFile;
+use bem_assembler::store::operator_file::{OperatorFile, read_summary};
 use bemdem_model::case::{Case, MAX_CASE_BYTES};
 use bemdem_model::limits::{Estimate, Limits, Use};
 use bemdem_service::{CheckError, Executor, JobProgress, JobSpec, OperatorSummary, RunFailure};
@@ -93,19 +93,12 @@ impl Executor for CaseExecutor {
         write_outputs(out, &case, &result).map_err(|e| failed(&e))
     }
 
+    /// Cheap: attributes and shapes, no verification (a listing of 100 files stays fast);
+    /// runs verify when they open a file.
     fn describe(&self, path: &Path) -> Result<OperatorSummary, String> {
-        let f = OperatorFile::open(path).map_err(|e| error_chain(&e))?;
-        let case_name = Case::from_toml(&f.meta.case_toml, &[]).map(|c| c.model.name).unwrap_or_default();
-        let geometry = format!(
-            "{} domain, {} nodes{}",
-            if f.mesh.exterior { "exterior" } else { "bounded" },
-            f.mesh.node_count(),
-            f.coupling
-                .as_ref()
-                .map(|c| format!(", {} interface nodes", c.interface.len()))
-                .unwrap_or_default()
-        );
-        let m = &f.meta;
+        let entry = bem_assembler::store::catalog::entry(path).map_err(|e| error_chain(&e))?;
+        let s = read_summary(path).map_err(|e| error_chain(&e))?;
+        let m = &s.meta;
         Ok(OperatorSummary {
             id: String::new(),
             fingerprint: m.fingerprint.clone(),
@@ -117,9 +110,21 @@ impl Executor for CaseExecutor {
             density: m.material.density,
             thickness: m.thickness,
             kind: m.kind.name().into(),
-            geometry,
-            case_name,
+            geometry: s.geometry.clone(),
+            case_name: s.case_name.clone(),
             size_bytes: 0,
+            created_unix_ms: unix_ms(entry.as_ref().map(|e| e.created)),
+            last_used_unix_ms: unix_ms(entry.as_ref().map(|e| e.last_used)),
+            in_use: entry.is_some_and(|e| e.in_use),
         })
     }
+
+    fn remove(&self, path: &Path) -> Result<(), String> {
+        bem_assembler::store::catalog::remove_file(path).map_err(|e| error_chain(&e))
+    }
+}
+
+/// Milliseconds since the Unix epoch (0 when unknown).
+fn unix_ms(t: Option<std::time::SystemTime>) -> i64 {
+    t.and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or(0, |d| d.as_millis() as i64)
 }

@@ -217,6 +217,13 @@ impl Client {
         Ok(self.inner.cancel_job(r).await?.into_inner())
     }
 
+    /// Removes an operator set from the server's store (refused while in use).
+    pub async fn delete_operators(&mut self, operator_id: &str) -> Result<()> {
+        let req = self.request(pb::DeleteOperatorsRequest { operator_id: operator_id.to_owned() })?;
+        self.inner.delete_operators(req).await?;
+        Ok(())
+    }
+
     /// Every job.
     pub async fn list(&mut self) -> Result<Vec<pb::JobStatus>> {
         let r = self.request(pb::ListJobsRequest {})?;

@@ -40,6 +40,14 @@ pub enum ServiceError {
         /// Why it failed or was cancelled.
         reason: String,
     },
+    /// An operator set that cannot be removed now.
+    #[error("operator set {id} is in use: {reason}")]
+    InUse {
+        /// The set.
+        id: String,
+        /// Why.
+        reason: String,
+    },
     /// A non-loopback address without a token and without `--insecure`.
     #[error(
         "refusing to serve {addr} without a token: any host that reaches it could run jobs; give --token-file, listen on 127.0.0.1, or pass --insecure"

@@ -72,6 +72,12 @@ pub struct OperatorSummary {
     pub case_name: String,
     /// File size, bytes; filled in by the store.
     pub size_bytes: u64,
+    /// Written, ms since the Unix epoch.
+    pub created_unix_ms: i64,
+    /// Last opened by a run, ms since the Unix epoch.
+    pub last_used_unix_ms: i64,
+    /// Open in a run now (the service adds its queued and running jobs).
+    pub in_use: bool,
 }
 
 /// The physics behind the service.
@@ -93,4 +99,7 @@ pub trait Executor: Send + Sync + 'static {
 
     /// Describes the operator file at `path` (the store fills in id and size).
     fn describe(&self, path: &Path) -> Result<OperatorSummary, String>;
+
+    /// Removes the operator file at `path`; refused (with the reason) while a run has it open.
+    fn remove(&self, path: &Path) -> Result<(), String>;
 }

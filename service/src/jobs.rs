@@ -208,6 +208,17 @@ impl Jobs {
         table.get(id).map(|e| e.record.subscribe()).ok_or_else(|| ServiceError::UnknownJob(id.to_owned()))
     }
 
+    /// The operator sets that queued or running jobs will read.
+    pub fn operators_in_use(&self) -> std::collections::BTreeSet<String> {
+        let table = self.table.lock().expect("table lock");
+        table
+            .values()
+            .map(|e| e.record.borrow().clone())
+            .filter(|r| !r.state.is_final())
+            .map(|r| r.operator_id)
+            .collect()
+    }
+
     /// Every job, oldest first.
     pub fn list(&self) -> Vec<JobRecord> {
         self.table.lock().expect("table lock").values().map(|e| e.record.borrow().clone()).collect()

@@ -24,7 +24,7 @@ impl From<ServiceError> for Status {
             ServiceError::Invalid(_) | ServiceError::MalformedId { .. } => Status::invalid_argument(m),
             ServiceError::UnknownJob(_) | ServiceError::UnknownOperators(_) => Status::not_found(m),
             ServiceError::QueueFull { .. } => Status::resource_exhausted(m),
-            ServiceError::NotDone { .. } => Status::failed_precondition(m),
+            ServiceError::NotDone { .. } | ServiceError::InUse { .. } => Status::failed_precondition(m),
             ServiceError::Internal { .. } | ServiceError::Insecure { .. } => Status::internal(m),
         }
     }
@@ -75,6 +75,9 @@ impl From<OperatorSummary> for pb::OperatorSet {
             geometry: o.geometry,
             case_name: o.case_name,
             size_bytes: o.size_bytes,
+            created_unix_ms: o.created_unix_ms,
+            last_used_unix_ms: o.last_used_unix_ms,
+            in_use: o.in_use,
         }
     }
 }
@@ -203,7 +206,14 @@ impl Bemdem for BemdemService {
     ) -> Result<Response<pb::ListOperatorsResponse>, Status> {
         let (store, executor) = (self.store.clone(), self.executor.clone());
         let list = blocking(move || Ok(store.list(executor.as_ref()))).await?;
-        let operators = list.into_iter().map(pb::OperatorSet::from).collect();
+        let busy = self.jobs.operators_in_use();
+        let operators = list
+            .into_iter()
+            .map(|o| {
+                let in_use = o.in_use || busy.contains(&o.id);
+                pb::OperatorSet { in_use, ..pb::OperatorSet::from(o) }
+            })
+            .collect();
         Ok(Response::new(pb::ListOperatorsResponse { operators }))
     }
 
@@ -283,6 +293,20 @@ impl Bemdem for BemdemService {
             }
         });
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+
+    async fn delete_operators(
+        &self,
+        r: Request<pb::DeleteOperatorsRequest>,
+    ) -> Result<Response<pb::DeleteOperatorsResponse>, Status> {
+        let id = r.into_inner().operator_id;
+        let path = self.store.path_of(&id)?;
+        if self.jobs.operators_in_use().contains(&id) {
+            return Err(ServiceError::InUse { id, reason: "a queued or running job uses it".into() }.into());
+        }
+        let executor = self.executor.clone();
+        blocking(move || executor.remove(&path).map_err(|reason| ServiceError::InUse { id, reason })).await?;
+        Ok(Response::new(pb::DeleteOperatorsResponse {}))
     }
 
     async fn cancel_job(&self, r: Request<pb::CancelJobRequest>) -> Result<Response<pb::JobStatus>, Status> {

@@ -26,6 +26,41 @@ enum Command {
     Info(InfoArgs),
     /// Check every checksum of operator files; exit code 1 when one is damaged.
     Verify(VerifyArgs),
+    /// Manage a store directory: list, rm, gc, verify.
+    #[command(subcommand)]
+    Store(StoreCommand),
+}
+
+/// `bem-assembler store ...`.
+#[derive(Subcommand)]
+enum StoreCommand {
+    /// Id, case, geometry, Δt, N, method, size, created, last used (and "in use") per file.
+    List {
+        /// The store directory.
+        dir: PathBuf,
+    },
+    /// Remove operator files (refused for a file a run has open).
+    Rm {
+        /// The store directory.
+        dir: PathBuf,
+        /// Ids to remove.
+        #[arg(required = true)]
+        ids: Vec<String>,
+    },
+    /// Remove the least recently used files until the store is at most --max-size (files in
+    /// use are kept).
+    Gc {
+        /// The store directory.
+        dir: PathBuf,
+        /// Size to keep the store under, e.g. 20G.
+        #[arg(long, value_parser = bemdem_model::limits::parse_bytes)]
+        max_size: f64,
+    },
+    /// Verify every file of the store; exit code 1 when one is damaged.
+    Verify {
+        /// The store directory.
+        dir: PathBuf,
+    },
 }
 
 /// Arguments of `bem-assembler verify`.
@@ -75,6 +110,7 @@ fn main() -> std::process::ExitCode {
         Command::Build(args) => build(args),
         Command::Info(args) => info(args),
         Command::Verify(args) => verify(args),
+        Command::Store(c) => store(c),
     };
     // Errors are for users: the message chain, not a backtrace.
     match done {
@@ -107,6 +143,7 @@ fn build(args: BuildArgs) -> Result<()> {
         (Some(o), _) => o,
         (None, Some(dir)) => {
             std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            bem_assembler::store::catalog::mark_store(dir)?;
             dir.join(format!("{id}.h5"))
         }
         (None, None) => bail!("give -o FILE or --store DIR"),
@@ -117,11 +154,22 @@ fn build(args: BuildArgs) -> Result<()> {
     if store.is_some() && output.exists() && !force {
         // Reused only when whole: a damaged or outdated file is rebuilt.
         match OperatorFile::open(&output) {
-            Ok(_) => {
-                eprintln!("{} is already in the store, verified (--force rebuilds it)", output.display());
+            Ok(f) if f.meta.steps >= problem.contour.steps => {
+                eprintln!(
+                    "{} is already in the store with N = {} steps (the case needs {}), verified; reused (--force rebuilds it)",
+                    output.display(),
+                    f.meta.steps,
+                    problem.contour.steps
+                );
                 println!("{id}");
                 return Ok(());
             }
+            Ok(f) => eprintln!(
+                "notice: {} holds N = {} steps, the case needs {}: rebuilding it for the longer duration",
+                output.display(),
+                f.meta.steps,
+                problem.contour.steps
+            ),
             Err(e) => {
                 eprintln!("notice: rebuilding {}: {}", output.display(), bem_assembler::cli::error_chain(&e))
             }
@@ -230,4 +278,58 @@ fn verify(args: VerifyArgs) -> Result<()> {
         bail!("{bad} of {} files damaged", args.operators.len());
     }
     Ok(())
+}
+
+/// `store list | rm | gc | verify`.
+fn store(c: StoreCommand) -> Result<()> {
+    use bem_assembler::store::catalog;
+    let mib = |b: u64| b as f64 / 1048576.0;
+    let when = |t: std::time::SystemTime| {
+        t.duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs()).to_string()
+    };
+    match c {
+        StoreCommand::List { dir } => {
+            let entries = catalog::list(&dir)?;
+            println!(
+                "id               case                      dt        N      method size_MiB  created_unix last_used_unix geometry"
+            );
+            for e in &entries {
+                println!(
+                    "{} {:<25} {:<9e} {:<6} {:<6} {:>8.1}  {} {}{} {}",
+                    e.id,
+                    e.case_name,
+                    e.dt,
+                    e.steps,
+                    e.method,
+                    mib(e.size),
+                    when(e.created),
+                    when(e.last_used),
+                    if e.in_use { " (in use)" } else { "" },
+                    e.geometry
+                );
+            }
+            eprintln!("{} files, {:.1} MiB", entries.len(), mib(entries.iter().map(|e| e.size).sum()));
+            Ok(())
+        }
+        StoreCommand::Rm { dir, ids } => {
+            for id in ids {
+                catalog::remove(&dir, &id)?;
+                println!("removed {id}");
+            }
+            Ok(())
+        }
+        StoreCommand::Gc { dir, max_size } => {
+            let removed = catalog::gc(&dir, max_size as u64)?;
+            for e in &removed {
+                println!("removed {} ({:.1} MiB, last used {})", e.id, mib(e.size), when(e.last_used));
+            }
+            let left: u64 = catalog::list(&dir)?.iter().map(|e| e.size).sum();
+            eprintln!("{} removed; the store holds {:.1} MiB", removed.len(), mib(left));
+            Ok(())
+        }
+        StoreCommand::Verify { dir } => {
+            let files: Vec<PathBuf> = catalog::list(&dir)?.into_iter().map(|e| e.path).collect();
+            verify(VerifyArgs { operators: files })
+        }
+    }
 }

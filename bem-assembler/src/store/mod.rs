@@ -1,6 +1,7 @@
 //! The HDF5 operator store (DESIGN §6): writer and memory-mapped reader.
 
 pub mod build;
+pub mod catalog;
 mod mapped;
 pub mod operator_file;
 mod sigbus;

@@ -36,7 +36,10 @@ use std::path::{Path, PathBuf};
 /// Value of the root attribute `format`.
 pub const FORMAT: &str = "bemdem-operators";
 
-/// Fingerprint of what the operators depend on: mesh, material, thickness, contour, points.
+/// Fingerprint of what the operators depend on: mesh, material, thickness, Δt and CQ method,
+/// points. Not the step count: a file of N steps serves every case of at most N steps (the
+/// weights of an N-step contour differ from an n-step one's only by the contour error), so the
+/// store keeps one file per geometry, the longest built.
 pub fn fingerprint(problem: &BemProblem) -> String {
     fingerprint_with(problem, None)
 }
@@ -59,15 +62,7 @@ fn fingerprint_with(problem: &BemProblem, cond: Option<&Condensation>) -> String
         f(e[1] as f64);
     }
     let m = &problem.material;
-    for x in [
-        m.mu,
-        m.lambda,
-        m.rho,
-        problem.thickness,
-        problem.contour.dt,
-        problem.contour.steps as f64,
-        problem.contour.radius,
-    ] {
+    for x in [m.mu, m.lambda, m.rho, problem.thickness, problem.contour.dt] {
         f(x);
     }
     for p in &problem.points {
@@ -296,6 +291,39 @@ pub struct OperatorFile {
     pub coupling: Option<CouplingData>,
     /// The file's identity when it was verified; [`OperatorFile::unchanged`] compares.
     pub identity: super::verify::FileIdentity,
+    /// Steps the views give (the first `steps_used + 1` weights); `meta.steps` until
+    /// [`OperatorFile::use_steps`].
+    pub steps_used: usize,
+    /// Holds the shared lock that marks the file in use ([`super::catalog`]).
+    _in_use: std::fs::File,
+}
+
+/// What a store listing shows of a file, read without verifying it (cheap: attributes and
+/// dataset shapes only).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// The scalar metadata.
+    pub meta: Metadata,
+    /// Model name of the case it was built from.
+    pub case_name: String,
+    /// Kind and node counts, in words.
+    pub geometry: String,
+}
+
+/// The metadata of the operator file at `path`, for listings.
+pub fn read_summary(path: &Path) -> Result<Summary> {
+    let bad = |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: "/".into(), problem };
+    let file = super::open_read_only(path).map_err(h5err(path, "opening operator file"))?;
+    let meta = read_metadata(&file, path, &bad)?;
+    let nodes = file.dataset("/mesh/nodes").map(|d| d.shape().first().copied().unwrap_or(0)).unwrap_or(0);
+    let exterior = read_attr_f64(&file, path, "exterior").map(|e| e != 0.0).unwrap_or(false);
+    let domain = if exterior { "exterior" } else { "bounded" };
+    let geometry = match file.dataset("/coupling/interface").map(|d| d.size()) {
+        Ok(m) => format!("{domain} domain, {nodes} nodes, {m} interface nodes"),
+        Err(_) => format!("{domain} domain, {nodes} nodes"),
+    };
+    let case_name = Case::from_toml(&meta.case_toml, &[]).map(|c| c.model.name).unwrap_or_default();
+    Ok(Summary { meta, case_name, geometry })
 }
 
 fn read_attr_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<f64> {
@@ -440,6 +468,12 @@ impl OperatorFile {
     /// Opens and checks an operator file: format, schema version, shapes.
     pub fn open(path: &Path) -> Result<Self> {
         let bad = |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: "/".into(), problem };
+        let in_use = std::fs::File::open(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            what: "opening".into(),
+            source,
+        })?;
+        super::catalog::lock_shared(&in_use, path)?;
         let file = super::open_read_only(path).map_err(h5err(path, "opening operator file"))?;
         // The format and schema first (an old file is "rebuild", not "damaged"), then every
         // checksum, before any value is used.
@@ -464,6 +498,7 @@ impl OperatorFile {
             None
         };
         let steps = meta.steps + 1;
+        let meta_steps = meta.steps;
         let dofs = coupling.as_ref().map_or(2 * n, |c| 2 * c.interface.len());
         let nt2 = 2 * TractionSpace::new(&mesh).len();
         if let Some((g, h)) = &g_and_h
@@ -493,6 +528,11 @@ impl OperatorFile {
             g_and_h,
             coupling,
             identity,
+            steps_used: meta_steps,
+            _in_use: {
+                super::catalog::mark_used(path);
+                in_use
+            },
         })
     }
 
@@ -573,8 +613,16 @@ impl OperatorFile {
         if !close(m.dt, want.dt) {
             return mismatch("time.dt", m.dt.to_string(), want.dt.to_string());
         }
-        if m.steps != want.steps {
-            return mismatch("time.duration (steps)", m.steps.to_string(), want.steps.to_string());
+        if want.steps > m.steps {
+            return Err(Error::Case {
+                key: "time.duration".into(),
+                problem: format!(
+                    "the case needs N = {} steps; {} holds {} (build it for the longer duration)",
+                    want.steps,
+                    self.path.display(),
+                    m.steps
+                ),
+            });
         }
         for (field, file, case) in [
             ("material.young", m.material.young, want.young),
@@ -605,10 +653,27 @@ impl OperatorFile {
         }
     }
 
+    /// Limits the views to the first `n + 1` weights, for a case of `n` steps (at most the
+    /// file's N).
+    pub fn use_steps(&mut self, n: usize) -> Result<()> {
+        if n > self.meta.steps {
+            return Err(Error::Case {
+                key: "time.duration".into(),
+                problem: format!(
+                    "the case needs N = {n} steps; {} holds {}",
+                    self.path.display(),
+                    self.meta.steps
+                ),
+            });
+        }
+        self.steps_used = n;
+        Ok(())
+    }
+
     /// The stiffness sequence.
     pub fn stiffness_view(&self) -> StackView<'_> {
         let s = self.stiffness.shape();
-        StackView { rows: s[1], cols: s[2], data: self.stiffness.as_slice() }
+        StackView { rows: s[1], cols: s[2], data: self.stiffness.as_slice() }.first(self.steps_used + 1)
     }
 
     /// The G^(k), H^(k) stacks, when the file has them.
@@ -616,8 +681,8 @@ impl OperatorFile {
         self.g_and_h.as_ref().map(|(g, h)| {
             let (sg, sh) = (g.shape(), h.shape());
             (
-                StackView { rows: sg[1], cols: sg[2], data: g.as_slice() },
-                StackView { rows: sh[1], cols: sh[2], data: h.as_slice() },
+                StackView { rows: sg[1], cols: sg[2], data: g.as_slice() }.first(self.steps_used + 1),
+                StackView { rows: sh[1], cols: sh[2], data: h.as_slice() }.first(self.steps_used + 1),
             )
         })
     }
@@ -625,6 +690,6 @@ impl OperatorFile {
     /// The probe sequence.
     pub fn probes_view(&self) -> StackView<'_> {
         let s = self.probes.shape();
-        StackView { rows: s[1], cols: s[2], data: self.probes.as_slice() }
+        StackView { rows: s[1], cols: s[2], data: self.probes.as_slice() }.first(self.steps_used + 1)
     }
 }

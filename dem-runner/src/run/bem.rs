@@ -3,6 +3,7 @@
 //! section) and at internal points (eq. 35).
 
 use super::checks::Recorded;
+use super::types::OperatorFileUse;
 use super::types::{RunResult, RunStats};
 use crate::{Error, Result};
 use bem_assembler::march::{Prescribed, StackView, internal_history, march};
@@ -159,10 +160,12 @@ pub fn run_bem(case: &Case) -> Result<RunResult> {
 pub fn run_bem_from_file(case: &Case, path: &std::path::Path) -> Result<RunResult> {
     let t0 = Instant::now();
     let problem = BemProblem::from_case(case)?;
-    let file = OperatorFile::open(path)?;
+    let mut file = OperatorFile::open(path)?;
     file.check_matches(&problem)?;
-    let result = run_bem_with(case, &problem, (&file).into(), t0)?;
+    file.use_steps(case.time.steps())?;
+    let mut result = run_bem_with(case, &problem, (&file).into(), t0)?;
     file.unchanged()?;
+    result.stats.operator_file = Some(OperatorFileUse::of(&file));
     Ok(result)
 }
 

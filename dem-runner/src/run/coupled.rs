@@ -9,7 +9,7 @@
 //! are assembled in memory when no file is given.
 
 use super::checks::{Recorded, check_finite, checkpoint, frame};
-use super::types::{CoupledTimings, CouplingPath, RunOptions, RunResult, RunStats};
+use super::types::{CoupledTimings, CouplingPath, OperatorFileUse, RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
 use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, PaperCoupling};
@@ -67,8 +67,9 @@ fn operators(
     let dt = cp.bem.contour.dt;
     match &opts.operators {
         Some(path) => {
-            let file = OperatorFile::open(path)?;
+            let mut file = OperatorFile::open(path)?;
             file.check_matches_coupled(cp)?;
+            file.use_steps(cp.bem.contour.steps)?;
             let stored = file.coupling.as_ref().expect("checked: a coupled file");
             let worst = stored
                 .masses
@@ -234,8 +235,10 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
     let radius = sys.particles().radius.clone();
     // Operators read from a file that changed meanwhile cannot be trusted.
+    let mut stats = stats;
     if let Source::File(file) = &source {
         file.unchanged()?;
+        stats.operator_file = Some(OperatorFileUse::of(file));
     }
     Recorded { columns, times, rows, frames, radius }.finish(case, stats, notices)
 }

@@ -147,6 +147,34 @@ pub struct RunStats {
     /// Split of a coupled run's time.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub coupled: Option<CoupledTimings>,
+    /// The operator file the run read, and how many of its steps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub operator_file: Option<OperatorFileUse>,
+}
+
+/// Which operator file a run used, and how much of it.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct OperatorFileUse {
+    /// The file.
+    pub path: std::path::PathBuf,
+    /// Its fingerprint (the store id).
+    pub fingerprint: String,
+    /// Steps of the file the run used (the case's N).
+    pub steps_used: usize,
+    /// Steps the file holds.
+    pub steps_in_file: usize,
+}
+
+impl OperatorFileUse {
+    /// The use of `file` as its views are limited now.
+    pub fn of(file: &bem_assembler::store::operator_file::OperatorFile) -> Self {
+        Self {
+            path: file.path.clone(),
+            fingerprint: file.meta.fingerprint.clone(),
+            steps_used: file.steps_used,
+            steps_in_file: file.meta.steps,
+        }
+    }
 }
 
 impl RunStats {
@@ -176,6 +204,7 @@ impl RunStats {
             step_seconds,
             particle_steps_per_second: (n * steps) as f64 / dem_seconds.max(1e-12),
             coupled,
+            operator_file: None,
         }
     }
 
@@ -193,6 +222,7 @@ impl RunStats {
             step_seconds,
             particle_steps_per_second: 0.0,
             coupled: None,
+            operator_file: None,
         }
     }
 }
