@@ -164,7 +164,7 @@ impl WaveBound {
 
     /// The bound over the frequencies a CQ contour evaluates.
     pub fn of_contour(mat: &Elastic, contour: &Contour) -> Self {
-        Self::new(mat, (0..contour.samples_needed()).map(|l| contour.frequency(l)))
+        Self::new(mat, (0..contour.samples_needed()).flat_map(|l| contour.stage_frequencies(l).s))
     }
 
     /// Largest |k2| among the parameters whose P wave has not decayed over `near`

@@ -6,7 +6,7 @@
 //! The assembler and the runner both derive this from the case and its packing, so an operator
 //! file can be checked against a case node by node.
 
-use crate::cq::Multistep;
+use crate::cq::CqScheme;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
 use crate::mesh::{BoundaryMesh, P2};
@@ -138,7 +138,7 @@ impl CoupledProblem {
     }
 
     /// The CQ method name.
-    pub fn method(&self) -> Multistep {
+    pub fn method(&self) -> CqScheme {
         self.bem.contour.method
     }
 }

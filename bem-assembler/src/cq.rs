@@ -16,30 +16,73 @@ use num_complex::Complex64 as C64;
 use rustfft::FftPlanner;
 use std::f64::consts::PI;
 
-/// The linear multistep method behind the CQ.
+/// The time scheme behind the CQ: a linear multistep method (one stage) or a Radau IIA
+/// Runge-Kutta method (`stages` stages, stiffly accurate: the last stage is the step's end).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Multistep {
+pub enum CqScheme {
     /// Backward Euler, gamma(z) = 1 - z (first order).
     Bdf1,
     /// BDF2, gamma(z) = (1 - z) + (1 - z)^2 / 2 (second order, A-stable).
     Bdf2,
+    /// Radau IIA with 2 stages (order 3, stage order 2; L-stable).
+    Radau2,
+    /// Radau IIA with 3 stages (order 5, stage order 3; L-stable).
+    Radau3,
 }
 
-impl Multistep {
-    /// gamma(z).
+impl CqScheme {
+    /// gamma(z) of a multistep scheme (the Radau schemes have a matrix instead:
+    /// [`Contour::stage_frequencies`]).
     pub fn gamma(self, z: C64) -> C64 {
         let w = C64::new(1.0, 0.0) - z;
         match self {
             Self::Bdf1 => w,
             Self::Bdf2 => w + w * w * 0.5,
+            Self::Radau2 | Self::Radau3 => unreachable!("a Runge-Kutta scheme has no scalar gamma"),
         }
     }
 
-    /// Parses "bdf1" / "bdf2" (the names of the case key and of the operator file).
+    /// Stages per step: 1 for BDF.
+    pub fn stages(self) -> usize {
+        match self {
+            Self::Bdf1 | Self::Bdf2 => 1,
+            Self::Radau2 => 2,
+            Self::Radau3 => 3,
+        }
+    }
+
+    /// Butcher matrix A (row-major, stages x stages) and nodes c of a Radau IIA scheme.
+    pub fn butcher(self) -> (Vec<f64>, Vec<f64>) {
+        match self {
+            Self::Bdf1 | Self::Bdf2 => (vec![1.0], vec![1.0]),
+            Self::Radau2 => (vec![5.0 / 12.0, -1.0 / 12.0, 3.0 / 4.0, 1.0 / 4.0], vec![1.0 / 3.0, 1.0]),
+            Self::Radau3 => {
+                let r6 = 6f64.sqrt();
+                (
+                    vec![
+                        (88.0 - 7.0 * r6) / 360.0,
+                        (296.0 - 169.0 * r6) / 1800.0,
+                        (-2.0 + 3.0 * r6) / 225.0,
+                        (296.0 + 169.0 * r6) / 1800.0,
+                        (88.0 + 7.0 * r6) / 360.0,
+                        (-2.0 - 3.0 * r6) / 225.0,
+                        (16.0 - r6) / 36.0,
+                        (16.0 + r6) / 36.0,
+                        1.0 / 9.0,
+                    ],
+                    vec![(4.0 - r6) / 10.0, (4.0 + r6) / 10.0, 1.0],
+                )
+            }
+        }
+    }
+
+    /// Parses a scheme's name (the case key `bem.cq` and the operator file's `cq_method`).
     pub fn parse(name: &str) -> Option<Self> {
         match name {
             "bdf1" => Some(Self::Bdf1),
             "bdf2" => Some(Self::Bdf2),
+            "radau2" => Some(Self::Radau2),
+            "radau3" => Some(Self::Radau3),
             _ => None,
         }
     }
@@ -49,16 +92,42 @@ impl Multistep {
         match self {
             Self::Bdf1 => "bdf1",
             Self::Bdf2 => "bdf2",
+            Self::Radau2 => "radau2",
+            Self::Radau3 => "radau3",
         }
     }
 }
 
-impl From<bemdem_model::case::CqMethod> for Multistep {
+impl From<bemdem_model::case::CqMethod> for CqScheme {
     fn from(m: bemdem_model::case::CqMethod) -> Self {
         match m {
             bemdem_model::case::CqMethod::Bdf1 => Self::Bdf1,
             bemdem_model::case::CqMethod::Bdf2 => Self::Bdf2,
+            bemdem_model::case::CqMethod::Radau2 => Self::Radau2,
+            bemdem_model::case::CqMethod::Radau3 => Self::Radau3,
         }
+    }
+}
+
+/// The Laplace parameters of one contour point of a Runge-Kutta CQ and how they combine: with
+/// B(zeta) = A + zeta / (1 - zeta) 1 b^T = V diag(mu) V^-1, Delta(zeta) = B^-1 and
+/// K(Delta(zeta) / Δt) = V diag(K(s_k)) V^-1, s_k = 1 / (mu_k Δt) (Lubich and Ostermann 1993;
+/// Banjai, Messner and Schanz 2012). For a multistep scheme: one s, V = 1.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageFrequencies {
+    /// s_k, k = 0..stages.
+    pub s: Vec<C64>,
+    /// V, row-major stages x stages.
+    pub v: Vec<C64>,
+    /// V^-1, row-major.
+    pub v_inv: Vec<C64>,
+}
+
+impl StageFrequencies {
+    /// Entry (i, j) of K(Delta / Δt) from the values K(s_k) of one scalar entry.
+    pub fn combine(&self, i: usize, j: usize, k_of_s: &[C64]) -> C64 {
+        let st = self.s.len();
+        (0..st).map(|k| self.v[i * st + k] * k_of_s[k] * self.v_inv[k * st + j]).sum()
     }
 }
 
@@ -66,7 +135,7 @@ impl From<bemdem_model::case::CqMethod> for Multistep {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contour {
     /// Method.
-    pub method: Multistep,
+    pub method: CqScheme,
     /// Time step, s.
     pub dt: f64,
     /// Number of steps N: weights omega_0..=omega_N.
@@ -79,12 +148,12 @@ pub struct Contour {
 
 impl Contour {
     /// The contour with L = N + 1 points and R^L = sqrt(eps).
-    pub fn new(method: Multistep, dt: f64, steps: usize, eps: f64) -> Self {
+    pub fn new(method: CqScheme, dt: f64, steps: usize, eps: f64) -> Self {
         Self::with_points(method, dt, steps, eps, steps + 1)
     }
 
     /// The contour with L points (at least N + 1) and R^L = sqrt(eps).
-    pub fn with_points(method: Multistep, dt: f64, steps: usize, eps: f64, points: usize) -> Self {
+    pub fn with_points(method: CqScheme, dt: f64, steps: usize, eps: f64, points: usize) -> Self {
         let points = points.max(steps + 1);
         let radius = eps.sqrt().powf(1.0 / points as f64);
         Self { method, dt, steps, points, radius }
@@ -95,10 +164,50 @@ impl Contour {
         self.points / 2 + 1
     }
 
-    /// The Laplace parameter s_l = gamma(R zeta^l) / Δt.
+    /// The Laplace parameter s_l = gamma(R zeta^l) / Δt of a multistep scheme.
     pub fn frequency(&self, l: usize) -> C64 {
         let z = C64::from_polar(self.radius, 2.0 * PI * l as f64 / self.points as f64);
         self.method.gamma(z) / self.dt
+    }
+
+    /// The Laplace parameters of contour point l (one per stage) and their combination.
+    pub fn stage_frequencies(&self, l: usize) -> StageFrequencies {
+        let st = self.method.stages();
+        if st == 1 {
+            let one = vec![C64::new(1.0, 0.0)];
+            return StageFrequencies { s: vec![self.frequency(l)], v: one.clone(), v_inv: one };
+        }
+        let z = C64::from_polar(self.radius, 2.0 * PI * l as f64 / self.points as f64);
+        let (a, _) = self.method.butcher();
+        // b^T is the last row of A (stiffly accurate).
+        let r = z / (C64::new(1.0, 0.0) - z);
+        let b = faer::Mat::<faer::c64>::from_fn(st, st, |i, j| {
+            let v = C64::new(a[i * st + j], 0.0) + r * a[(st - 1) * st + j];
+            faer::c64::new(v.re, v.im)
+        });
+        let eig = b.eigen().expect("the eigendecomposition of a 3x3 matrix converges");
+        let (u, mu) = (eig.U(), eig.S());
+        let v: Vec<C64> = (0..st * st)
+            .map(|k| {
+                let x = u[(k / st, k % st)];
+                C64::new(x.re, x.im)
+            })
+            .collect();
+        use faer::linalg::solvers::DenseSolveCore;
+        let inv = faer::linalg::solvers::FullPivLu::new(u).inverse();
+        let v_inv: Vec<C64> = (0..st * st)
+            .map(|k| {
+                let x = inv[(k / st, k % st)];
+                C64::new(x.re, x.im)
+            })
+            .collect();
+        let s = (0..st)
+            .map(|k| {
+                let m = mu[k];
+                C64::new(1.0, 0.0) / (C64::new(m.re, m.im) * self.dt)
+            })
+            .collect();
+        StageFrequencies { s, v, v_inv }
     }
 
     /// Weights omega_0..=omega_N of one scalar entry from its samples K(s_l), l = 0..=L/2.
@@ -148,7 +257,7 @@ mod tests {
     #[test]
     fn integrator_weights_are_a_running_sum_and_a_ramp() {
         let dt = 0.01;
-        let c = Contour::new(Multistep::Bdf1, dt, 200, 1e-16);
+        let c = Contour::new(CqScheme::Bdf1, dt, 200, 1e-16);
         let w = weights_of(|s| s.inv(), &c);
         assert!(w.iter().all(|&x| (x / dt - 1.0).abs() < 1e-7), "1/s, BDF1: {:?}", &w[..4]);
         // Growing weights alias more (R^L omega_{n+L}): compare with the largest one.
@@ -158,7 +267,7 @@ mod tests {
             assert!((x - dt * dt * (n as f64 + 1.0)).abs() < 1e-7 * largest, "1/s^2 at {n}: {x}");
         }
         // BDF2: 2 dt / ((1 - z)(3 - z)) = dt sum z^n (1 - 3^-(n+1)).
-        let c2 = Contour::new(Multistep::Bdf2, dt, 200, 1e-16);
+        let c2 = Contour::new(CqScheme::Bdf2, dt, 200, 1e-16);
         let w = weights_of(|s| s.inv(), &c2);
         for (n, &x) in w.iter().enumerate() {
             let exact = dt * (1.0 - 3f64.powi(-(n as i32 + 1)));
@@ -168,7 +277,7 @@ mod tests {
 
     #[test]
     fn default_contour_error_is_about_sqrt_eps() {
-        let c = Contour::new(Multistep::Bdf2, 0.01, 300, 1e-10);
+        let c = Contour::new(CqScheme::Bdf2, 0.01, 300, 1e-10);
         let w = weights_of(|s| s.inv(), &c);
         let worst = w
             .iter()
@@ -179,7 +288,7 @@ mod tests {
     }
 
     /// Error at t = 1 of the CQ approximation of (e^-t * sin)(t) = (sin t - cos t + e^-t) / 2.
-    fn convolution_error(method: Multistep, steps: usize) -> f64 {
+    fn convolution_error(method: CqScheme, steps: usize) -> f64 {
         let dt = 1.0 / steps as f64;
         let c = Contour::new(method, dt, steps, 1e-16);
         let w = weights_of(|s| (s + 1.0).inv(), &c);
@@ -189,9 +298,52 @@ mod tests {
         (y[steps] - exact).abs()
     }
 
+    /// The same error for a Radau IIA scheme: stage blocks W_j (entry (i, j) of each block from
+    /// its own FFT), Y_n = sum_j W_j G_{n-j} with G at the stage times, y(t_{n+1}) the last stage.
+    fn rk_convolution_error(method: CqScheme, steps: usize) -> f64 {
+        let dt = 1.0 / steps as f64;
+        let st = method.stages();
+        let c = Contour::new(method, dt, steps, 1e-16);
+        let (_, nodes) = method.butcher();
+        let freqs: Vec<StageFrequencies> = (0..c.samples_needed()).map(|l| c.stage_frequencies(l)).collect();
+        let mut w = vec![vec![0.0; st * st]; steps + 1];
+        for i in 0..st {
+            for j in 0..st {
+                let samples: Vec<C64> = freqs
+                    .iter()
+                    .map(|f| f.combine(i, j, &f.s.iter().map(|&s| (s + 1.0).inv()).collect::<Vec<_>>()))
+                    .collect();
+                for (n, x) in
+                    c.weights(&samples, &mut FftPlanner::new(), &mut Vec::new()).into_iter().enumerate()
+                {
+                    w[n][i * st + j] = x;
+                }
+            }
+        }
+        let g = |n: usize, i: usize| ((n as f64 + nodes[i]) * dt).sin();
+        let last = st - 1;
+        let y: f64 =
+            (0..steps).map(|k| (0..st).map(|j| w[steps - 1 - k][last * st + j] * g(k, j)).sum::<f64>()).sum();
+        let exact = 0.5 * (1f64.sin() - 1f64.cos() + (-1f64).exp());
+        (y - exact).abs()
+    }
+
+    #[test]
+    fn radau_convolutions_converge_at_their_orders() {
+        // Radau3 reaches the contour's rounding floor (about 1e-9 here) by 10 steps: coarser.
+        for (method, order, steps) in
+            [(CqScheme::Radau2, 3.0, [10, 20, 40]), (CqScheme::Radau3, 4.0, [2, 4, 8])]
+        {
+            let e: Vec<f64> = steps.iter().map(|&n| rk_convolution_error(method, n)).collect();
+            let observed = (e[1] / e[2]).log2();
+            eprintln!("{method:?}: errors {e:?}, order {observed:.2}");
+            assert!(observed > order - 0.4, "{method:?}: errors {e:?}, order {observed:.2}");
+        }
+    }
+
     #[test]
     fn bdf2_convolution_converges_at_second_order_and_bdf1_at_first() {
-        for (method, order) in [(Multistep::Bdf2, 2.0), (Multistep::Bdf1, 1.0)] {
+        for (method, order) in [(CqScheme::Bdf2, 2.0), (CqScheme::Bdf1, 1.0)] {
             let e: Vec<f64> = [20, 40, 80, 160].iter().map(|&n| convolution_error(method, n)).collect();
             for k in 1..e.len() {
                 let observed = (e[k - 1] / e[k]).log2();

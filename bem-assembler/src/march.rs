@@ -151,7 +151,7 @@ pub fn internal_history(p: StackView<'_>, u: &[Vec<f64>]) -> Levels {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cq::{Contour, Multistep};
+    use crate::cq::{Contour, CqScheme};
     use num_complex::Complex64 as C64;
     use rustfft::FftPlanner;
 
@@ -164,7 +164,7 @@ mod tests {
         let t_end = 2.0;
         let err = |steps: usize| {
             let dt = t_end / steps as f64;
-            let contour = Contour::new(Multistep::Bdf2, dt, steps, 1e-14);
+            let contour = Contour::new(CqScheme::Bdf2, dt, steps, 1e-14);
             let samples: Vec<C64> =
                 (0..contour.samples_needed()).map(|l| k + c * contour.frequency(l)).collect();
             let wts = contour.weights(&samples, &mut FftPlanner::new(), &mut Vec::new());
@@ -195,7 +195,7 @@ mod tests {
 #[cfg(test)]
 mod paper_path_tests {
     use super::*;
-    use crate::cq::{Contour, Multistep};
+    use crate::cq::{Contour, CqScheme};
     use num_complex::Complex64 as C64;
     use rustfft::FftPlanner;
 
@@ -219,7 +219,7 @@ mod paper_path_tests {
     fn paper_path_equals_the_condensed_path_on_rational_operators() {
         // G(s), H(s) rational and coupled; N = diag(2, 3); S = N G^-1 H. One DOF held.
         let steps = 200;
-        let c = Contour::new(Multistep::Bdf2, 0.01, steps, 1e-14);
+        let c = Contour::new(CqScheme::Bdf2, 0.01, steps, 1e-14);
         let g = |s: C64| {
             [
                 [(s + 1.0).inv() + 1.0, C64::new(0.2, 0.0) / (s + 2.0)],

@@ -146,26 +146,57 @@ fn g_and_h_stacks(contour: &Contour, samples: &[Sample], want: Wanted) -> Option
 }
 
 /// `f` at every distinct CQ frequency, in parallel (each call sequential inside, so the result
-/// does not depend on the thread count); `progress` gets the number done.
-fn sample_all<T: Send>(
+/// does not depend on the thread count); `progress` gets the number of contour points done.
+/// A Runge-Kutta scheme evaluates `f` at each stage's s_k of a point and combines them into
+/// the stage blocks K(Delta(zeta) / Δt) ([`stage_blocks`]).
+fn sample_all(
     contour: &Contour,
     progress: &(dyn Fn(usize) + Sync),
-    f: impl Fn(C64) -> Result<T> + Sync,
-) -> Result<Vec<T>> {
+    f: impl Fn(C64) -> Result<Sample> + Sync,
+) -> Result<Vec<Sample>> {
     let done = std::sync::atomic::AtomicUsize::new(0);
     (0..contour.samples_needed())
         .into_par_iter()
         .map(|l| {
-            let r = f(contour.frequency(l));
+            let r = if contour.method.stages() == 1 {
+                f(contour.frequency(l))
+            } else {
+                let freqs = contour.stage_frequencies(l);
+                let at: Vec<Sample> = freqs.s.iter().map(|&s| f(s)).collect::<Result<_>>()?;
+                Ok(stage_blocks(&freqs, &at))
+            };
             progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
             r
         })
         .collect()
 }
 
+/// The stage blocks of one contour point: entry (i rows + a, j cols + b) of the result is
+/// sum_k V_ik K(s_k)_ab V^-1_kj, for S and P (G, H are not built for Runge-Kutta schemes).
+fn stage_blocks(freqs: &crate::cq::StageFrequencies, at: &[Sample]) -> Sample {
+    let st = freqs.s.len();
+    let block = |pick: &dyn Fn(&Sample) -> &Mat<c64>| {
+        let (rows, cols) = (pick(&at[0]).nrows(), pick(&at[0]).ncols());
+        Mat::<c64>::from_fn(st * rows, st * cols, |r, c| {
+            let (i, a, j, b) = (r / rows.max(1), r % rows.max(1), c / cols.max(1), c % cols.max(1));
+            let vals: Vec<C64> = at
+                .iter()
+                .map(|x| {
+                    let v = pick(x)[(a, b)];
+                    C64::new(v.re, v.im)
+                })
+                .collect();
+            let v = freqs.combine(i, j, &vals);
+            c64::new(v.re, v.im)
+        })
+    };
+    Sample { s: block(&|x| &x.s), p: block(&|x| &x.p), gh: None }
+}
+
 /// The weight stacks of the per-frequency samples; `cols` is the column count of S and P
 /// (all boundary DOFs, or the interface DOFs when condensed).
 fn finish(contour: &Contour, samples: &[Sample], cols: usize, want: Wanted, n_real: &Mat<f64>) -> Operators {
+    let cols = cols * contour.method.stages();
     let stiffness = to_stack(contour, &samples.iter().map(|x| &x.s).collect::<Vec<_>>());
     let probes = if samples[0].p.nrows() == 0 {
         Stack { rows: 0, cols, data: vec![] }
@@ -191,9 +222,16 @@ pub fn build(
     want: Wanted,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Operators> {
+    let want = runge_kutta_wants(contour, want);
     let (geo, n_real) = Geometry::new(mesh, mat, thickness, points, contour);
     let samples = sample_all(contour, progress, |s| sample(&geo, mat, s, want))?;
     Ok(finish(contour, &samples, 2 * mesh.node_count(), want, &n_real))
+}
+
+/// The paper path's G^(k), H^(k) are stepped by a multistep march only: a Runge-Kutta scheme
+/// builds S^(k) and P^(k) alone.
+fn runge_kutta_wants(contour: &Contour, want: Wanted) -> Wanted {
+    Wanted { g_and_h: want.g_and_h && contour.method.stages() == 1 }
 }
 
 /// Interface condensation (DESIGN §5, fast path): which boundary nodes are coupled to the DEM
@@ -221,6 +259,7 @@ pub fn build_condensed(
     want: Wanted,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<Operators> {
+    let want = runge_kutta_wants(contour, want);
     let (geo, n_real) = Geometry::new(mesh, mat, thickness, points, contour);
     let dofs = |nodes: &[usize]| nodes.iter().flat_map(|&k| [2 * k, 2 * k + 1]).collect::<Vec<usize>>();
     let idof = dofs(&cond.interface);

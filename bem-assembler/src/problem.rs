@@ -1,7 +1,7 @@
 //! The BEM side of a case: boundary mesh, material, CQ contour and internal probe points.
 //! Shared by `bem-assembler build` and the runner, so both derive the same geometry.
 
-use crate::cq::{Contour, Multistep};
+use crate::cq::{Contour, CqScheme};
 use crate::kernels::Elastic;
 use crate::mesh::{BoundaryMesh, P2};
 use crate::operators::{Operators, Wanted, build};
@@ -75,7 +75,7 @@ impl BemProblem {
 
 /// The CQ contour of a case: method, Δt, N, eps and L from `[bem]` and `[time]`.
 pub fn contour_of(case: &Case) -> Result<Contour> {
-    let method = Multistep::from(case.bem.cq);
+    let method = CqScheme::from(case.bem.cq);
     if !(case.bem.cq_eps > 0.0 && case.bem.cq_eps < 1e-2) {
         return Err(invalid("bem.cq_eps", format!("must be in (0, 0.01), got {}", case.bem.cq_eps)));
     }

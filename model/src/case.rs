@@ -356,7 +356,7 @@ impl Default for BemSection {
     }
 }
 
-/// The linear multistep method whose generating function the CQ uses (`bem.cq`).
+/// The time scheme behind the convolution quadrature (`bem.cq`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum CqMethod {
@@ -365,6 +365,10 @@ pub enum CqMethod {
     /// Second-order backward differences (default; the paper's choice).
     #[default]
     Bdf2,
+    /// Radau IIA, 2 stages (order 3; BEM-only cases for now).
+    Radau2,
+    /// Radau IIA, 3 stages (order 5; BEM-only cases for now).
+    Radau3,
 }
 fn default_cq_eps() -> f64 {
     1e-10
@@ -567,6 +571,12 @@ impl Case {
         }
         if self.time.steps() == 0 {
             return Err(Error::invalid("time.duration", "shorter than half a time step"));
+        }
+        if matches!(self.bem.cq, CqMethod::Radau2 | CqMethod::Radau3) && self.has_dem() {
+            return Err(Error::invalid(
+                "bem.cq",
+                "the Radau IIA schemes run BEM-only cases for now; a coupled case needs \"bdf1\" or \"bdf2\"",
+            ));
         }
         if !(1e-16..1e-2).contains(&self.bem.cq_eps) {
             return Err(Error::invalid(

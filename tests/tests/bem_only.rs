@@ -219,3 +219,69 @@ fn cq_weights_of_g_h_and_g_inv_h_obey_the_product_rule_to_the_contour_error() {
     assert!(loose < 1e-3, "{loose:e}");
     assert!(tight < loose / 300.0, "residual does not follow sqrt(eps): {loose:e} -> {tight:e}");
 }
+
+/// Runge-Kutta CQ (issue 13, BEM-only part): Radau IIA at four times BDF2's step.
+#[test]
+fn radau_iia_at_a_four_times_larger_step_beats_bdf2() {
+    // The rod over three periods at Δt = 1e-5 s (β = 0.83): BDF2 there is 2.39 / 10.5 %.
+    let run = |cq: &str, dt: &str| {
+        let r = run_bem(&case("rod-bem.toml", &[&format!("bem.cq={cq}"), &format!("time.dt={dt}")])).unwrap();
+        let e = error_of(&r, "tip.ux").clone();
+        eprintln!("rod {cq} at {dt} s: RMS {:.3} %, max {:.3} %", 100.0 * e.rms, 100.0 * e.max);
+        e
+    };
+    let (r2, r3, b2) = (run("radau2", "1e-5"), run("radau3", "1e-5"), run("bdf2", "1e-5"));
+    assert!(r2.rms <= 0.006 && r2.max <= 0.047, "radau2: {r2:?}");
+    assert!(r3.rms <= 0.005 && r3.max <= 0.03, "radau3: {r3:?}");
+    assert!(r2.rms < b2.rms / 4.0 && r2.max < b2.max / 2.0, "radau2 {r2:?} vs bdf2 {b2:?}");
+    // Time convergence, loosely (the spatial error floors it near 0.45 %).
+    let coarse = run("radau2", "4e-5");
+    let mid = run("radau2", "2e-5");
+    assert!(coarse.rms / mid.rms > 1.7, "{coarse:?} {mid:?}");
+}
+
+#[test]
+fn radau_iia_cavity_at_4_ms_and_its_operator_file() {
+    // Element 0.1 m (63 nodes), Δt = 4 ms, 0-0.6 s: 150 steps of 2-stage blocks.
+    let c = case("cavity-bem.toml", &["geometry.element_length=0.1", "bem.cq=radau2", "time.dt=4e-3"]);
+    let r = run_bem(&c).unwrap();
+    // On this mesh the spatial error dominates: radau2 at 4 ms matches BDF2 at 1 ms. (On the
+    // committed 0.05 m mesh: A 0.082 / 0.109 %, C 0.074 / 0.769 %; BDF2 at 1 ms 0.172 / 0.658,
+    // 0.108 / 0.925 %.)
+    let bdf = run_bem(&case("cavity-bem.toml", &["geometry.element_length=0.1"])).unwrap();
+    for col in ["A.ur", "C.ux"] {
+        let (e, b) = (error_of(&r, col), error_of(&bdf, col));
+        eprintln!(
+            "cavity {col}: radau2 4 ms RMS {:.3} %, max {:.3} %; bdf2 1 ms RMS {:.3} %, max {:.3} %",
+            100.0 * e.rms,
+            100.0 * e.max,
+            100.0 * b.rms,
+            100.0 * b.max
+        );
+        assert!(e.rms <= b.rms + 0.0005 && e.max <= b.max + 0.001, "{col}: {e:?} vs {b:?}");
+        assert!(e.max <= 0.01, "{col}: max {}", e.max);
+    }
+    // The operator file records the scheme and stage blocks; the mapped run is the same.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ops.h5");
+    let problem = BemProblem::from_case(&c).unwrap();
+    let ops = problem.operators(Wanted { g_and_h: true }, &|_| {}).unwrap();
+    assert!(ops.g_and_h.is_none(), "no G, H for a Runge-Kutta scheme");
+    assert_eq!(ops.stiffness.rows, 2 * 2 * problem.mesh.node_count());
+    write(&path, &problem, None, &ops, &c.to_toml()).unwrap();
+    let from_file = run_bem_from_file(&c, &path).unwrap();
+    assert_eq!(probes_csv(&from_file), probes_csv(&r));
+    // A case with another scheme is refused, naming bem.cq.
+    let bdf = case("cavity-bem.toml", &["geometry.element_length=0.1", "time.dt=4e-3"]);
+    let e = run_bem_from_file(&bdf, &path).unwrap_err().to_string();
+    assert!(e.contains("bem.cq") && e.contains("radau2") && e.contains("bdf2"), "{e}");
+    // Coupled cases stay on BDF for now, and say so.
+    let coupled = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-35cm.toml"),
+    )
+    .unwrap();
+    let e = Case::from_toml(&coupled, &["bem.cq=radau2".into()]).unwrap_err().to_string();
+    assert!(e.contains("bem.cq") && e.contains("BEM-only"), "{e}");
+    let e = Case::from_toml(&coupled, &["bem.cq=radau9".into()]).unwrap_err().to_string();
+    assert!(e.contains("bem.cq") || e.contains("radau9"), "{e}");
+}

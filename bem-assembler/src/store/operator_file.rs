@@ -20,7 +20,7 @@
 use super::SCHEMA_VERSION;
 use super::mapped::{MappedF64, create_aligned, write_contiguous_f64, write_u64};
 use crate::coupled_problem::{CoupledProblem, CouplingData};
-use crate::cq::Multistep;
+use crate::cq::CqScheme;
 use crate::linalg::DenseLu;
 use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2};
@@ -229,7 +229,7 @@ pub struct Metadata {
     /// N.
     pub steps: usize,
     /// CQ method.
-    pub cq_method: Multistep,
+    pub cq_method: CqScheme,
     /// The material.
     pub material: StoredMaterial,
     /// Thickness.
@@ -246,6 +246,7 @@ pub struct Metadata {
 
 /// The scalars an operator file and a case must share.
 struct Scalars {
+    method: CqScheme,
     dt: f64,
     steps: usize,
     young: f64,
@@ -258,6 +259,7 @@ impl Scalars {
     fn of(p: &BemProblem) -> Self {
         let (c, mat) = (&p.contour, &p.material);
         Self {
+            method: c.method,
             dt: c.dt,
             steps: c.steps,
             young: mat.young(),
@@ -384,7 +386,7 @@ fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadat
         )));
     }
     let method = read_attr_str(file, path, "cq_method")?;
-    let cq_method = Multistep::parse(&method)
+    let cq_method = CqScheme::parse(&method)
         .ok_or_else(|| bad(format!("cq_method is \"{method}\", expected \"bdf1\" or \"bdf2\"")))?;
     let kind = match read_attr_str(file, path, "kind")?.as_str() {
         "bem" => FileKind::Bem,
@@ -499,7 +501,9 @@ impl OperatorFile {
         };
         let steps = meta.steps + 1;
         let meta_steps = meta.steps;
-        let dofs = coupling.as_ref().map_or(2 * n, |c| 2 * c.interface.len());
+        // A Runge-Kutta CQ stores stage blocks: `stages` times the DOFs each way.
+        let st = meta.cq_method.stages();
+        let dofs = st * coupling.as_ref().map_or(2 * n, |c| 2 * c.interface.len());
         let nt2 = 2 * TractionSpace::new(&mesh).len();
         if let Some((g, h)) = &g_and_h
             && (g.shape() != [steps, nt2, nt2] || h.shape() != [steps, nt2, 2 * n])
@@ -507,7 +511,7 @@ impl OperatorFile {
             return Err(bad(format!("G / H shapes {:?} / {:?} do not match the mesh", g.shape(), h.shape())));
         }
         if stiffness.shape() != [steps, dofs, dofs]
-            || probes.shape() != [steps, 2 * points.len(), dofs]
+            || probes.shape() != [steps, st * 2 * points.len(), dofs]
             || traction_to_force.len() != 2 * n * nt2
         {
             return Err(bad(format!(
@@ -595,6 +599,7 @@ impl OperatorFile {
         }
         let m = &case.material;
         self.check_scalars(Scalars {
+            method: case.bem.cq.into(),
             dt: case.time.dt,
             steps: case.time.steps(),
             young: m.young,
@@ -610,6 +615,9 @@ impl OperatorFile {
             Err(Error::Mismatch { path: self.path.clone(), field: field.to_owned(), file, case })
         };
         let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs());
+        if m.cq_method != want.method {
+            return mismatch("bem.cq", m.cq_method.name().into(), want.method.name().into());
+        }
         if !close(m.dt, want.dt) {
             return mismatch("time.dt", m.dt.to_string(), want.dt.to_string());
         }

@@ -6,7 +6,7 @@ use super::checks::Recorded;
 use super::types::OperatorFileUse;
 use super::types::{RunResult, RunStats};
 use crate::{Error, Result};
-use bem_assembler::march::{Prescribed, StackView, internal_history, march};
+use bem_assembler::march::{Levels, Prescribed, StackView, internal_history, march};
 use bem_assembler::mesh::BoundaryMesh;
 use bem_assembler::operators::{Operators, Wanted};
 use bem_assembler::problem::BemProblem;
@@ -116,6 +116,71 @@ fn probes(case: &Case, mesh: &BoundaryMesh) -> Result<(Vec<String>, Vec<BemProbe
     Ok((cols, out))
 }
 
+/// A BEM-only march of a Runge-Kutta CQ (DESIGN §4; Lubich and Ostermann 1993): the unknowns
+/// of step n are the stage values U_n (stage-major, `stages` blocks of the DOFs) at
+/// t_n + c_i Δt, solved from sum_j W_j U_{n-j} = F_n with the stage blocks W_j of the stored
+/// sequence; the scheme is stiffly accurate (c_s = 1), so u(t_{n+1}) is U_n's last stage.
+/// Returns the boundary and internal-point displacements at the N + 1 step ends.
+#[allow(clippy::too_many_arguments)]
+fn march_stages(
+    scheme: bem_assembler::cq::CqScheme,
+    ops: OperatorViews<'_>,
+    kinds: &[Prescribed],
+    unit: &[f64],
+    steps: usize,
+    load: impl Fn(f64) -> f64,
+    dt: f64,
+    points: bool,
+) -> Result<(Levels, Levels)> {
+    let (st, m) = (scheme.stages(), kinds.len());
+    let (_, nodes) = scheme.butcher();
+    let stage_kinds: Vec<Prescribed> = (0..st).flat_map(|_| kinds.iter().copied()).collect();
+    let stages = march(ops.stiffness, &stage_kinds, steps - 1, |n, v| {
+        for (i, &c) in nodes.iter().enumerate() {
+            let g = load((n as f64 + c) * dt);
+            for d in 0..m {
+                v[i * m + d] = if kinds[d] == Prescribed::Force { unit[d] * g } else { 0.0 };
+            }
+        }
+    })?;
+    let last = |levels: &[Vec<f64>], size: usize| -> Levels {
+        std::iter::once(vec![0.0; size]).chain(levels.iter().map(|x| x[(st - 1) * size..].to_vec())).collect()
+    };
+    let u = last(&stages, m);
+    let ui = if points {
+        let size = ops.probes.rows / st;
+        last(&internal_history(ops.probes, &stages), size)
+    } else {
+        vec![vec![]; steps + 1]
+    };
+    Ok((u, ui))
+}
+
+/// The smallest β = c_p Δt / element length at which each Radau IIA scheme was seen stable on
+/// rod-bem.toml (radau2 fine at 0.41, a growing mode at 0.21; radau3 fine at 0.83, growing at
+/// 0.41): below, the collocation BEM's spurious high-frequency modes are not damped enough.
+fn radau_beta_floor(scheme: bem_assembler::cq::CqScheme) -> f64 {
+    match scheme {
+        bem_assembler::cq::CqScheme::Radau2 => 0.4,
+        bem_assembler::cq::CqScheme::Radau3 => 0.8,
+        _ => 0.0,
+    }
+}
+
+/// A notice when a Radau IIA run's β is below what was seen stable.
+fn low_beta_notice(problem: &BemProblem) -> Vec<String> {
+    let (scheme, beta) = (problem.contour.method, problem.beta());
+    let floor = radau_beta_floor(scheme);
+    if beta < floor {
+        vec![format!(
+            "β = c_p Δt / element length = {beta:.2} is below {floor} for {}: growing spurious modes were measured there (raise time.dt or coarsen the mesh, or use a smaller-stage scheme)",
+            scheme.name()
+        )]
+    } else {
+        vec![]
+    }
+}
+
 /// The operator sequences a BEM-only run reads, in memory or memory-mapped.
 #[derive(Debug, Clone, Copy)]
 pub struct OperatorViews<'a> {
@@ -183,13 +248,29 @@ pub fn run_bem_with(
     let unit = unit_forces(case, mesh, ops.traction_to_force)?;
     let history = case.load.history()?;
     let (mag, dt, steps) = (case.load.magnitude, case.time.dt, case.time.steps());
-    let u = march(ops.stiffness, &kinds, steps, |n, v| {
-        let g = mag * history.factor(n as f64 * dt);
-        for (i, x) in v.iter_mut().enumerate() {
-            *x = if kinds[i] == Prescribed::Force { unit[i] * g } else { 0.0 };
-        }
-    })?;
-    let ui = if problem.points.is_empty() { vec![vec![]; u.len()] } else { internal_history(ops.probes, &u) };
+    let scheme = problem.contour.method;
+    let (u, ui) = if scheme.stages() == 1 {
+        let u = march(ops.stiffness, &kinds, steps, |n, v| {
+            let g = mag * history.factor(n as f64 * dt);
+            for (i, x) in v.iter_mut().enumerate() {
+                *x = if kinds[i] == Prescribed::Force { unit[i] * g } else { 0.0 };
+            }
+        })?;
+        let ui =
+            if problem.points.is_empty() { vec![vec![]; u.len()] } else { internal_history(ops.probes, &u) };
+        (u, ui)
+    } else {
+        march_stages(
+            scheme,
+            ops,
+            &kinds,
+            &unit,
+            steps,
+            |t| mag * history.factor(t),
+            dt,
+            !problem.points.is_empty(),
+        )?
+    };
     let (columns, plist) = probes(case, mesh)?;
     let rows: Vec<Vec<f64>> = (0..=steps)
         .map(|n| {
@@ -220,5 +301,9 @@ pub fn run_bem_with(
     let times: Vec<f64> = (0..=steps).map(|n| n as f64 * dt).collect();
     let step_seconds = t1.elapsed().as_secs_f64();
     let stats = RunStats::bem_only(steps, dt, setup_seconds, step_seconds);
-    Recorded { columns, times, rows, frames: vec![], radius: vec![] }.finish(case, stats, vec![])
+    Recorded { columns, times, rows, frames: vec![], radius: vec![] }.finish(
+        case,
+        stats,
+        low_beta_notice(problem),
+    )
 }
