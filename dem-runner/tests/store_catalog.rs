@@ -150,3 +150,53 @@ async fn the_service_lists_use_and_refuses_to_delete_a_set_in_use() {
     let _ = tx.send(());
     server.await.unwrap().unwrap();
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn gc_never_removes_the_file_of_a_job_that_is_running() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut ids = five_files(dir.path());
+    // A sixth file, long enough for its job to be running while gc runs (2000 steps).
+    let long_set =
+        ["geometry.element_length=0.25", "time.duration=2.0", "material.density=1234"].map(String::from);
+    let long_case = Case::load(&case_file("cavity-bem.toml"), &long_set).unwrap();
+    let long_id = build_into(&long_case, dir.path());
+    ids.push(long_id.clone());
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let url = format!("http://{}", listener.local_addr().unwrap());
+    let config = bemdem_service::ServeConfig {
+        store: dir.path().to_path_buf(),
+        workers: 1,
+        queue: 4,
+        token: None,
+        store_schema_version: bem_assembler::store::SCHEMA_VERSION,
+        insecure: false,
+    };
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let executor = std::sync::Arc::new(dem_runner::job::CaseExecutor::default());
+    let server = tokio::spawn(bemdem_service::serve(config, executor, listener, async {
+        let _ = rx.await;
+    }));
+    let mut c = bemdem_service::Client::connect(&url, None).await.unwrap();
+    let text = std::fs::read_to_string(case_file("cavity-bem.toml")).unwrap();
+    let job = c.submit(text, long_id.clone(), long_set.to_vec()).await.unwrap();
+    // Wait until the job's run has the file open.
+    let long_path = dir.path().join(format!("{long_id}.h5"));
+    let t0 = std::time::Instant::now();
+    while !catalog::entry(&long_path).unwrap().unwrap().in_use {
+        assert!(t0.elapsed() < Duration::from_secs(30), "the job never opened its file");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    // gc to nothing: everything goes but the file the running job reads.
+    let removed = tokio::task::spawn_blocking({
+        let d = dir.path().to_path_buf();
+        move || catalog::gc(&d, 0).unwrap()
+    })
+    .await
+    .unwrap();
+    assert_eq!(removed.len(), 5);
+    assert!(long_path.exists());
+    let last = c.watch(&job, |_| {}).await.unwrap();
+    assert_eq!(last.state, bemdem_proto::v1::JobState::Done as i32, "{last:?}");
+    let _ = tx.send(());
+    server.await.unwrap().unwrap();
+}
