@@ -111,15 +111,20 @@ fn gc_removes_the_least_recently_used_and_never_a_file_in_use() {
     assert!(e.last_used >= now - Duration::from_secs(60), "last use not recorded");
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_service_lists_use_and_refuses_to_delete_a_set_in_use() {
-    let dir = tempfile::tempdir().unwrap();
-    let ids = five_files(dir.path());
+/// A job service on the store `dir`, on 127.0.0.1; (client, stop, server task).
+async fn serve_store(
+    dir: &Path,
+    workers: usize,
+) -> (
+    bemdem_service::Client,
+    tokio::sync::oneshot::Sender<()>,
+    tokio::task::JoinHandle<Result<(), bemdem_service::ServiceError>>,
+) {
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
     let url = format!("http://{}", listener.local_addr().unwrap());
     let config = bemdem_service::ServeConfig {
-        store: dir.path().to_path_buf(),
-        workers: 0,
+        store: dir.to_path_buf(),
+        workers,
         queue: 4,
         token: None,
         store_schema_version: bem_assembler::store::SCHEMA_VERSION,
@@ -130,7 +135,14 @@ async fn the_service_lists_use_and_refuses_to_delete_a_set_in_use() {
     let server = tokio::spawn(bemdem_service::serve(config, executor, listener, async {
         let _ = rx.await;
     }));
-    let mut c = bemdem_service::Client::connect(&url, None).await.unwrap();
+    (bemdem_service::Client::connect(&url, None).await.unwrap(), tx, server)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_service_lists_use_and_refuses_to_delete_a_set_in_use() {
+    let dir = tempfile::tempdir().unwrap();
+    let ids = five_files(dir.path());
+    let (mut c, tx, server) = serve_store(dir.path(), 0).await;
     let text = std::fs::read_to_string(case_file("cavity-bem.toml")).unwrap();
     let set = vec![
         "geometry.element_length=0.25".into(),
@@ -161,22 +173,7 @@ async fn gc_never_removes_the_file_of_a_job_that_is_running() {
     let long_case = Case::load(&case_file("cavity-bem.toml"), &long_set).unwrap();
     let long_id = build_into(&long_case, dir.path());
     ids.push(long_id.clone());
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let url = format!("http://{}", listener.local_addr().unwrap());
-    let config = bemdem_service::ServeConfig {
-        store: dir.path().to_path_buf(),
-        workers: 1,
-        queue: 4,
-        token: None,
-        store_schema_version: bem_assembler::store::SCHEMA_VERSION,
-        insecure: false,
-    };
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let executor = std::sync::Arc::new(dem_runner::job::CaseExecutor::default());
-    let server = tokio::spawn(bemdem_service::serve(config, executor, listener, async {
-        let _ = rx.await;
-    }));
-    let mut c = bemdem_service::Client::connect(&url, None).await.unwrap();
+    let (mut c, tx, server) = serve_store(dir.path(), 1).await;
     let text = std::fs::read_to_string(case_file("cavity-bem.toml")).unwrap();
     let job = c.submit(text, long_id.clone(), long_set.to_vec()).await.unwrap();
     // Wait until the job's run has the file open.

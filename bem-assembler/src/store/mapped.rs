@@ -31,32 +31,14 @@ fn write_checksum(ds: &hdf5::Dataset, path: &Path, name: &str, sum: u64) -> Resu
     })
 }
 
-/// Writes indices as a contiguous u64 dataset `name` under `parent`, with its checksum.
-pub fn write_u64(parent: &Location, path: &Path, name: &str, data: &[u64]) -> Result<()> {
-    let h5 = |what: &str| {
-        let what = format!("{what} dataset {name}");
-        move |source| Error::Hdf5 { path: path.to_path_buf(), what, source }
-    };
-    let ds = parent
-        .as_group()
-        .map_err(h5("opening parent of"))?
-        .new_dataset::<u64>()
-        .shape([data.len()])
-        .create(name)
-        .map_err(h5("creating"))?;
-    ds.write_raw(data).map_err(h5("writing"))?;
-    write_checksum(&ds, path, name, checksum(data))
-}
-
-/// Writes `data` (row-major, of `shape`) as a contiguous, unfiltered f64 dataset `name` under
-/// `parent`, with its checksum. The file must have been created with [`DATA_ALIGNMENT`] so
-/// that it maps aligned.
-pub fn write_contiguous_f64(
+/// Writes `data` (row-major, of `shape`) as a contiguous dataset `name` under `parent`, with
+/// the checksum of its bytes.
+fn write_checked<T: hdf5::H5Type + Copy>(
     parent: &Location,
     path: &Path,
     name: &str,
     shape: &[usize],
-    data: &[f64],
+    data: &[T],
 ) -> Result<()> {
     let expected: usize = shape.iter().product();
     if expected != data.len() {
@@ -73,12 +55,30 @@ pub fn write_contiguous_f64(
     let ds = parent
         .as_group()
         .map_err(h5("opening parent of"))?
-        .new_dataset::<f64>()
+        .new_dataset::<T>()
         .shape(shape)
         .create(name)
         .map_err(h5("creating"))?;
     ds.write_raw(data).map_err(h5("writing"))?;
     write_checksum(&ds, path, name, checksum(data))
+}
+
+/// Writes indices as a contiguous u64 dataset `name` under `parent`, with its checksum.
+pub fn write_u64(parent: &Location, path: &Path, name: &str, data: &[u64]) -> Result<()> {
+    write_checked(parent, path, name, &[data.len()], data)
+}
+
+/// Writes `data` (row-major, of `shape`) as a contiguous, unfiltered f64 dataset `name` under
+/// `parent`, with its checksum. The file must have been created with [`DATA_ALIGNMENT`] so
+/// that it maps aligned.
+pub fn write_contiguous_f64(
+    parent: &Location,
+    path: &Path,
+    name: &str,
+    shape: &[usize],
+    data: &[f64],
+) -> Result<()> {
+    write_checked(parent, path, name, shape, data)
 }
 
 /// An f64 dataset viewed in place through a read-only memory map of its file.
