@@ -28,7 +28,8 @@ pub fn fingerprint(text: &str) -> String {
     })
 }
 
-/// probes.csv: header `t,COL,...`, one row per step, shortest round-trip decimal floats.
+/// probes.csv: header `t,COL,...`, one row per step, shortest round-trip decimal floats
+/// ([`csv_number`]).
 pub fn probes_csv(result: &RunResult) -> String {
     let mut s = String::from("t");
     for c in &result.columns {
@@ -37,13 +38,23 @@ pub fn probes_csv(result: &RunResult) -> String {
     }
     s.push('\n');
     for (t, row) in result.times.iter().zip(&result.rows) {
-        let _ = write!(s, "{t}");
+        let _ = write!(s, "{}", csv_number(*t));
         for v in row {
-            let _ = write!(s, ",{v}");
+            let _ = write!(s, ",{}", csv_number(*v));
         }
         s.push('\n');
     }
     s
+}
+
+/// The shortest decimal that reads back to the same f64, with an exponent where a plain one
+/// would be long (`8.560507858135225e-10`, not `0.0000000008560507858135225`).
+pub fn csv_number(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e15).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 /// Writes every output of a run as the folder `dir`, replacing a previous output there whole
@@ -141,6 +152,9 @@ fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Result<()> {
 }
 
 fn write_frames(dir: &Path, r: &RunResult) -> Result<()> {
+    if r.frames.is_empty() {
+        return Ok(()); // output.frames = 0
+    }
     let fdir = dir.join("frames");
     std::fs::create_dir_all(&fdir).map_err(io(&fdir, "creating"))?;
     let mut pvd = String::from(

@@ -150,3 +150,23 @@ fn the_python_plot_script_draws_probes_and_frames_from_results_h5() {
     let stderr = String::from_utf8_lossy(&bad.stderr);
     assert!(!bad.status.success() && stderr.contains("nope") && stderr.contains("tip.ux"), "{stderr}");
 }
+
+#[test]
+fn zero_frames_writes_no_frames_and_small_numbers_have_an_exponent() {
+    let out = tempfile::tempdir().unwrap();
+    let status = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+        .args(["run", rod_case().to_str().unwrap(), "--out", out.path().to_str().unwrap()])
+        .args(["--set", "time.duration=2e-5", "--set", "output.frames=0"])
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    assert!(!out.path().join("frames").exists() && !out.path().join("frames.pvd").exists());
+    let h5 = hdf5::File::open(out.path().join("results.h5")).unwrap();
+    assert_eq!(h5.group("frames").unwrap().member_names().unwrap().len(), 0);
+    let csv = std::fs::read_to_string(out.path().join("probes.csv")).unwrap();
+    // Small displacements come with an exponent, and read back exactly.
+    let row: Vec<&str> = csv.lines().nth(5).unwrap().split(',').collect();
+    assert!(row[1].contains('e') && row[1].len() < 26, "{row:?}");
+    let v: f64 = row[1].parse().unwrap();
+    assert_eq!(dem_runner::output::csv_number(v), row[1]);
+}

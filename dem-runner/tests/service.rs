@@ -129,6 +129,30 @@ async fn a_job_gives_the_probes_of_dem_runner_run_bitwise() {
         names.contains(&"bemdem.v1.Bemdem".to_owned()) && names.contains(&"grpc.health.v1.Health".to_owned()),
         "{names:?}"
     );
+    // And v1alpha, which Python's stock reflection client uses.
+    {
+        use tonic_reflection::pb::v1alpha::ServerReflectionRequest;
+        use tonic_reflection::pb::v1alpha::server_reflection_client::ServerReflectionClient;
+        use tonic_reflection::pb::v1alpha::server_reflection_request::MessageRequest;
+        use tonic_reflection::pb::v1alpha::server_reflection_response::MessageResponse;
+        let channel =
+            tonic::transport::Channel::from_shared(server.url.clone()).unwrap().connect().await.unwrap();
+        let req = ServerReflectionRequest {
+            host: String::new(),
+            message_request: Some(MessageRequest::ListServices(String::new())),
+        };
+        let mut refl = ServerReflectionClient::new(channel);
+        let mut stream =
+            refl.server_reflection_info(tokio_stream::iter(vec![req])).await.unwrap().into_inner();
+        let resp = stream.message().await.unwrap().unwrap();
+        let Some(MessageResponse::ListServicesResponse(list)) = resp.message_response else {
+            panic!("{resp:?}")
+        };
+        assert!(list.service.iter().any(|s| s.name == "bemdem.v1.Bemdem"));
+    }
+    // A bare host:port is a server address too.
+    let bare = server.url.trim_start_matches("http://").to_owned();
+    assert_eq!(Client::connect(&bare, None).await.unwrap().operators().await.unwrap().len(), 1);
     server.stop().await;
 }
 

@@ -99,9 +99,11 @@ pub fn job_line(j: &pb::JobStatus) -> String {
 }
 
 impl Client {
-    /// Connects to `url` (e.g. http://127.0.0.1:50051).
+    /// Connects to `url` (e.g. http://127.0.0.1:50051, or 127.0.0.1:50051).
     pub async fn connect(url: &str, token: Option<String>) -> Result<Self> {
-        let inner = BemdemClient::connect(url.to_owned())
+        // A bare host:port means plain HTTP/2, as the server listens by default.
+        let full = if url.contains("://") { url.to_owned() } else { format!("http://{url}") };
+        let inner = BemdemClient::connect(full)
             .await
             .map_err(|source| ClientError::Connect { url: url.to_owned(), source })?;
         Ok(Self { inner: inner.max_decoding_message_size(64 << 20), token })

@@ -81,6 +81,31 @@ pub fn errors_against(
         .collect()
 }
 
+/// When a run records frames: `output.frames` of them evenly over the run, plus the first and
+/// the last; none at all when `output.frames = 0`.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FrameSchedule {
+    every: usize,
+    steps: usize,
+}
+
+impl FrameSchedule {
+    /// The schedule of `frames` frames over `steps` steps.
+    pub(crate) fn new(frames: usize, steps: usize) -> Self {
+        Self { every: if frames == 0 { 0 } else { steps.div_ceil(frames).max(1) }, steps }
+    }
+
+    /// Whether the state before the first step is recorded.
+    pub(crate) fn at_start(&self) -> bool {
+        self.every > 0
+    }
+
+    /// Whether the state after step `n` (0-based) is recorded.
+    pub(crate) fn after_step(&self, n: usize) -> bool {
+        self.every > 0 && ((n + 1).is_multiple_of(self.every) || n + 1 == self.steps)
+    }
+}
+
 /// A snapshot of the particles now.
 pub(crate) fn frame(sys: &DemSystem) -> Frame {
     let p = sys.particles();

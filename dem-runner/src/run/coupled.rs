@@ -8,7 +8,7 @@
 //! The operators come from an operator file (memory-mapped, checked against the case) or
 //! are assembled in memory when no file is given.
 
-use super::checks::{Recorded, check_finite, checkpoint, frame};
+use super::checks::{FrameSchedule, Recorded, check_finite, checkpoint, frame};
 use super::types::{CoupledTimings, CouplingPath, OperatorFileUse, RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -187,8 +187,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         (CouplingPath::Paper, None) => unreachable!("checked when the operators were loaded"),
     };
     let steps = case.time.steps();
-    let frame_every =
-        if case.output.frames == 0 { usize::MAX } else { steps.div_ceil(case.output.frames).max(1) };
+    let schedule = FrameSchedule::new(case.output.frames, steps);
     let setup_seconds = t0.elapsed().as_secs_f64();
     let iface = &cp.particles;
     let kd = dem_inertia_diagonal(&cp.masses, dt);
@@ -202,7 +201,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         }
         rows.push(row);
     };
-    let (mut times, mut rows, mut frames) = (vec![0.0], vec![], vec![frame(&sys)]);
+    let (mut times, mut rows) = (vec![0.0], vec![]);
+    let mut frames = if schedule.at_start() { vec![frame(&sys)] } else { vec![] };
     sample(&sys, &mut rows);
     let mut u_prev = vec![0.0; kd.len()];
     for n in 0..steps {
@@ -221,7 +221,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         u_prev = un;
         times.push(sys.time());
         sample(&sys, &mut rows);
-        if (n + 1) % frame_every == 0 || n + 1 == steps {
+        if schedule.after_step(n) {
             frames.push(frame(&sys));
         }
     }

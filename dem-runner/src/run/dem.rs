@@ -1,7 +1,7 @@
 //! The DEM-only run loop: step the particles, record probes and frames, compare with the
 //! analytic solution where the case has one.
 
-use super::checks::{Recorded, check_finite, checkpoint, frame};
+use super::checks::{FrameSchedule, Recorded, check_finite, checkpoint, frame};
 use super::types::{RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -23,8 +23,7 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
     let probes = particle_probes(case, sys.particles(), &[])?;
     let columns: Vec<String> = probes.iter().flat_map(Probe::columns).collect();
     let steps = case.time.steps();
-    let frame_every =
-        if case.output.frames == 0 { usize::MAX } else { steps.div_ceil(case.output.frames).max(1) };
+    let schedule = FrameSchedule::new(case.output.frames, steps);
     let setup_seconds = t0.elapsed().as_secs_f64();
     let (mut times, mut rows, mut frames) =
         (Vec::with_capacity(steps + 1), Vec::with_capacity(steps + 1), Vec::new());
@@ -37,14 +36,16 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
         rows.push(row);
     };
     record(&sys, &mut times, &mut rows);
-    frames.push(frame(&sys));
+    if schedule.at_start() {
+        frames.push(frame(&sys));
+    }
     let t1 = Instant::now();
     for n in 0..steps {
         checkpoint(opts, n, steps)?;
         check_finite(&sys, n, ratio, false)?;
         sys.step();
         record(&sys, &mut times, &mut rows);
-        if (n + 1) % frame_every == 0 || n + 1 == steps {
+        if schedule.after_step(n) {
             frames.push(frame(&sys));
         }
     }
