@@ -60,7 +60,12 @@ fn io(path: &Path, what: &str) -> impl FnOnce(std::io::Error) -> Error {
 
 /// The operator file of `case` in `cache`, assembled first when it is not there; `say` gets
 /// what is being done, for the user.
-pub fn cached_operators(case: &Case, cache: &Path, say: &dyn Fn(&str)) -> Result<PathBuf> {
+pub fn cached_operators(
+    case: &Case,
+    cache: &Path,
+    say: &dyn Fn(&str),
+    assembly: &(dyn Fn(usize, usize) + Sync),
+) -> Result<PathBuf> {
     let (problem, coupled, id) = problem_of(case)?;
     let path = cache.join(format!("{id}.h5"));
     if path.exists() {
@@ -91,20 +96,24 @@ pub fn cached_operators(case: &Case, cache: &Path, say: &dyn Fn(&str)) -> Result
         path.display()
     ));
     let t0 = Instant::now();
-    let built = assemble_problem(problem, coupled, id, Wanted { g_and_h: false }, &|_| {})?;
+    let total = problem.contour.samples_needed();
+    let built =
+        assemble_problem(problem, coupled, id, Wanted { g_and_h: false }, &|done| assembly(done, total))?;
     built.write(&path, case)?;
     say(&format!("operators: assembled in {:.1} s", t0.elapsed().as_secs_f64()));
     Ok(path)
 }
 
 /// Runs `example` into `out`, with operators cached in `cache`, reporting to `monitor`;
-/// `say` gets what is being done, for the user.
+/// `say` gets what is being done, for the user, `assembly` the contour points assembled of
+/// all when the operators are built.
 pub fn run_demo(
     example: Example,
     out: &Path,
     cache: &Path,
     monitor: Option<Monitor>,
     say: &dyn Fn(&str),
+    assembly: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<RunResult> {
     // Everything (case, outputs, plots) goes into one set, in place only when complete.
     let set = crate::output_set::OutputSet::begin(out)?;
@@ -112,7 +121,7 @@ pub fn run_demo(
     let case_path = set.dir().join(name);
     crate::output::write_atomic(&case_path, text.as_bytes())?;
     let case = Case::load(&case_path, &[]).map_err(|e| Error::case("(demo case)", e.to_string()))?;
-    let ops = cached_operators(&case, cache, say)?;
+    let ops = cached_operators(&case, cache, say, assembly)?;
     let result = run_dem(&case, &RunOptions { operators: Some(ops), monitor, ..Default::default() })?;
     write_outputs_into(set.dir(), &case, &result)?;
     write_plots(set.dir(), &case, &result, example)?;

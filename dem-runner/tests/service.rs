@@ -401,7 +401,7 @@ async fn the_client_commands_submit_wait_list_and_show() {
     assert!(ok, "{stderr}");
     let job = stdout.lines().last().unwrap().to_owned();
     assert!(
-        out.join("probes.csv").exists() && out.join("frames.pvd").exists() && stderr.contains("done"),
+        out.join("probes.csv").exists() && out.join("summary.json").exists() && stderr.contains("done"),
         "{stderr}"
     );
     let (ok, stdout, _) =

@@ -7,7 +7,6 @@ use bem_assembler::store::operator_file::OperatorFile;
 use bemdem_model::case::Case;
 use bemdem_model::limits::{Estimate, Limits, Use};
 use clap::{Parser, Subcommand};
-use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -95,6 +94,9 @@ struct BuildArgs {
     /// estimate is above. Default: the memory available now.
     #[arg(long, value_name = "SIZE", value_parser = bemdem_model::limits::parse_bytes)]
     max_memory: Option<f64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// Arguments of `bem-assembler info`.
@@ -124,7 +126,8 @@ fn main() -> std::process::ExitCode {
 
 /// Assembles the case's operators into a file or the store.
 fn build(args: BuildArgs) -> Result<()> {
-    let BuildArgs { case, output, store, force, set, no_g_h, max_memory } = args;
+    let BuildArgs { case, output, store, force, set, no_g_h, max_memory, threads } = args;
+    bem_assembler::cli::set_threads(threads)?;
     let parsed = Case::load(&case, &set)?;
     let limits = Limits {
         max_memory: max_memory.unwrap_or(Limits::for_this_machine().max_memory),
@@ -193,15 +196,12 @@ fn build(args: BuildArgs) -> Result<()> {
             "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)"
         );
     }
-    let bar = if std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::new(c.samples_needed() as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let total = c.samples_needed();
+    let bar = bem_assembler::cli::Progress::new("frequency");
     let t0 = Instant::now();
-    let progress = |done: usize| bar.set_position(done as u64);
+    let progress = |done: usize| bar.report(done, total);
     let built = assemble_problem(problem, coupled, id.clone(), Wanted { g_and_h: !no_g_h }, &progress)?;
-    bar.finish_and_clear();
+    bar.finish();
     let secs = t0.elapsed().as_secs_f64();
     built.write(&output, &parsed)?;
     let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);

@@ -27,11 +27,15 @@ pub(crate) struct Args {
     /// Override a case key (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub(crate) set: Vec<String>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub(crate) threads: Option<usize>,
 }
 
 /// Runs the search and prints the best value last.
 pub(crate) fn run(args: Args) -> Result<()> {
-    let Args { case, operators, param, range, probe, tolerance, set } = args;
+    let Args { case, operators, param, range, probe, tolerance, set, threads } = args;
+    bem_assembler::cli::set_threads(threads)?;
     // Each evaluation is assembled in memory without a file: say what it costs.
     if operators.is_none() {
         eprintln!("notice: no --operators: the BEM operators are assembled for every evaluation");

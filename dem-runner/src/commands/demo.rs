@@ -15,15 +15,25 @@ pub(crate) struct Args {
     /// Operator cache directory.
     #[arg(long, default_value = "out/operator-cache")]
     pub(crate) cache: PathBuf,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub(crate) threads: Option<usize>,
 }
 
 /// Runs the example and says where its outputs are.
 pub(crate) fn run(args: Args) -> Result<()> {
-    let Args { example, out, cache } = args;
+    let Args { example, out, cache, threads } = args;
+    bem_assembler::cli::set_threads(threads)?;
     let name = format!("{example:?}").to_lowercase();
     let out = out.unwrap_or_else(|| PathBuf::from(format!("out/demo-{name}")));
-    let r = with_progress(|monitor| run_demo(example, &out, &cache, monitor, &|m| eprintln!("{m}")))
-        .with_context(|| format!("demo {name}"))?;
+    let assembly = bem_assembler::cli::Progress::new("frequency");
+    let r = with_progress(|monitor| {
+        run_demo(example, &out, &cache, monitor, &|m| eprintln!("{m}"), &|done, total| {
+            assembly.report(done, total)
+        })
+    })
+    .with_context(|| format!("demo {name}"))?;
+    assembly.finish();
     for note in &r.notices {
         eprintln!("notice: {note}");
     }

@@ -30,13 +30,12 @@ fn print_errors(errors: &[ProbeError]) {
     }
 }
 
-/// A progress bar on the terminal, fed by the run's monitor.
-struct Bar(indicatif::ProgressBar);
+/// The run's progress on stderr (a bar on a terminal, a line every few seconds elsewhere).
+struct StepProgress(bem_assembler::cli::Progress);
 
-impl RunMonitor for Bar {
+impl RunMonitor for StepProgress {
     fn progress(&self, step: usize, steps: usize) {
-        self.0.set_length(steps as u64);
-        self.0.set_position(step as u64);
+        self.0.report(step, steps);
     }
 
     fn cancelled(&self) -> bool {
@@ -44,27 +43,10 @@ impl RunMonitor for Bar {
     }
 }
 
-/// A progress bar when stderr is a terminal.
-fn progress_bar() -> Option<std::sync::Arc<Bar>> {
-    use std::io::IsTerminal;
-    if !std::io::stderr().is_terminal() {
-        return None;
-    }
-    let bar = indicatif::ProgressBar::new(0);
-    if let Ok(style) =
-        indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] step {pos}/{len} ({eta} left)")
-    {
-        bar.set_style(style);
-    }
-    Some(std::sync::Arc::new(Bar(bar)))
-}
-
-/// Runs `f` with a progress bar's monitor (if stderr is a terminal), clearing the bar after.
+/// Runs `f` with a progress monitor, clearing its bar after.
 pub(crate) fn with_progress<T>(f: impl FnOnce(Option<Monitor>) -> T) -> T {
-    let bar = progress_bar();
-    let out = f(bar.clone().map(|b| Monitor(b as std::sync::Arc<dyn RunMonitor>)));
-    if let Some(b) = bar {
-        b.0.finish_and_clear();
-    }
+    let p = std::sync::Arc::new(StepProgress(bem_assembler::cli::Progress::new("step")));
+    let out = f(Some(Monitor(p.clone() as std::sync::Arc<dyn RunMonitor>)));
+    p.0.finish();
     out
 }

@@ -30,11 +30,15 @@ pub(crate) struct Args {
     /// estimate is above. Default: the memory available now.
     #[arg(long, value_name = "SIZE", value_parser = bemdem_model::limits::parse_bytes)]
     pub(crate) max_memory: Option<f64>,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    pub(crate) threads: Option<usize>,
 }
 
 /// Runs the case and writes its outputs.
 pub(crate) fn run(args: Args) -> Result<()> {
-    let Args { case, out, operators, set, allow_unstable, coupling, max_memory } = args;
+    let Args { case, out, operators, set, allow_unstable, coupling, max_memory, threads } = args;
+    bem_assembler::cli::set_threads(threads)?;
     let limits = super::limits(max_memory);
     let parsed = Case::load(&case, &set)?;
     if let Some(note) = parsed.time.rounding_note() {
