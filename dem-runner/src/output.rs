@@ -102,28 +102,47 @@ fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Result<()> {
             .create("version")
             .and_then(|a| a.write_scalar(&v))
             .map_err(h5("writing attribute version"))?;
-        file.new_dataset_builder().with_data(&r.times).create("time").map_err(h5("writing /time"))?;
+        let text = |t: &str| -> hdf5::types::VarLenUnicode { t.parse().unwrap_or_default() };
+        // Every dataset says its unit and what it holds (h5py: ds.attrs["unit"]).
+        let describe = |ds: &hdf5::Dataset, unit: &str, description: &str| -> hdf5::Result<()> {
+            for (name, value) in [("unit", unit), ("description", description)] {
+                ds.new_attr::<hdf5::types::VarLenUnicode>().create(name)?.write_scalar(&text(value))?;
+            }
+            Ok(())
+        };
+        let time =
+            file.new_dataset_builder().with_data(&r.times).create("time").map_err(h5("writing /time"))?;
+        describe(&time, "s", "time of each probe row").map_err(h5("describing /time"))?;
         let probes = file.create_group("probes").map_err(h5("creating /probes"))?;
         for (k, col) in r.columns.iter().enumerate() {
             let series: Vec<f64> = r.rows.iter().map(|row| row[k]).collect();
-            probes
+            let ds = probes
                 .new_dataset_builder()
                 .with_data(&series)
                 .create(col.as_str())
                 .map_err(h5("writing a probe series"))?;
+            describe(&ds, "m", &probe_description(col)).map_err(h5("describing a probe series"))?;
         }
         if let Some(exact) = &r.analytic {
             let g = file.create_group("analytic").map_err(h5("creating /analytic"))?;
             for (k, col) in r.columns.iter().enumerate() {
                 let series: Vec<f64> = exact.iter().map(|row| row[k]).collect();
-                g.new_dataset_builder()
+                let ds = g
+                    .new_dataset_builder()
                     .with_data(&series)
                     .create(col.as_str())
                     .map_err(h5("writing an analytic series"))?;
+                let what = format!("analytic solution of {}", probe_description(col));
+                describe(&ds, "m", &what).map_err(h5("describing an analytic series"))?;
             }
         }
         let frames = file.create_group("frames").map_err(h5("creating /frames"))?;
-        file.new_dataset_builder().with_data(&r.radius).create("radius").map_err(h5("writing /radius"))?;
+        let radius = file
+            .new_dataset_builder()
+            .with_data(&r.radius)
+            .create("radius")
+            .map_err(h5("writing /radius"))?;
+        describe(&radius, "m", "particle radii, in particle order").map_err(h5("describing /radius"))?;
         for (k, f) in r.frames.iter().enumerate() {
             let g = frames.create_group(&format!("{k:05}")).map_err(h5("creating a frame"))?;
             g.new_attr::<f64>()
@@ -131,24 +150,41 @@ fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Result<()> {
                 .and_then(|a| a.write_scalar(&f.time))
                 .map_err(h5("writing frame time"))?;
             let flat = |v: &[bemdem_dem::V2]| v.iter().flat_map(|p| [p.x, p.y]).collect::<Vec<f64>>();
-            for (name, data) in [
-                ("position", flat(&f.position)),
-                ("displacement", flat(&f.displacement)),
-                ("velocity", flat(&f.velocity)),
+            for (name, data, unit, what) in [
+                ("position", flat(&f.position), "m", "particle centres (x, y)"),
+                ("displacement", flat(&f.displacement), "m", "particle displacements from the start (x, y)"),
+                ("velocity", flat(&f.velocity), "m/s", "particle velocities (x, y), at the half step"),
             ] {
-                g.new_dataset::<f64>()
+                let ds = g
+                    .new_dataset::<f64>()
                     .shape([data.len() / 2, 2])
                     .create(name)
-                    .and_then(|d| d.write_raw(&data))
                     .map_err(h5("writing frame data"))?;
+                ds.write_raw(&data).map_err(h5("writing frame data"))?;
+                describe(&ds, unit, what).map_err(h5("describing frame data"))?;
             }
-            g.new_dataset_builder()
+            let ds = g
+                .new_dataset_builder()
                 .with_data(&f.damage)
                 .create("damage")
                 .map_err(h5("writing frame damage"))?;
+            describe(&ds, "1", "fraction of each particle's initial bonds that are broken")
+                .map_err(h5("describing frame damage"))?;
         }
     }
     std::fs::rename(&tmp, path).map_err(io(path, "renaming into place"))
+}
+
+/// What a probe column holds, from its suffix.
+fn probe_description(column: &str) -> String {
+    let (name, part) = column.rsplit_once('.').unwrap_or((column, ""));
+    let what = match part {
+        "ur" => "mean radial displacement",
+        "ux" => "x displacement",
+        "uy" => "y displacement",
+        _ => "displacement",
+    };
+    format!("probe {name}: {what}")
 }
 
 fn write_frames(dir: &Path, r: &RunResult) -> Result<()> {

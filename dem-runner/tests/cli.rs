@@ -33,6 +33,24 @@ fn run_writes_every_output_file() {
     let h5 = hdf5::File::open(out.path().join("results.h5")).unwrap();
     let tip: Vec<f64> = h5.dataset("probes/tip.ux").unwrap().read_raw().unwrap();
     assert_eq!(tip.len(), 201);
+    // Every dataset carries its unit and a description.
+    let unit = |ds: &str| -> String {
+        h5.dataset(ds)
+            .unwrap()
+            .attr("unit")
+            .unwrap()
+            .read_scalar::<hdf5::types::VarLenUnicode>()
+            .unwrap()
+            .to_string()
+    };
+    assert_eq!(unit("probes/tip.ux"), "m");
+    assert_eq!(unit("time"), "s");
+    assert_eq!(unit("frames/00000/velocity"), "m/s");
+    let what = h5.dataset("probes/tip.ux").unwrap().attr("description").unwrap();
+    assert_eq!(
+        what.read_scalar::<hdf5::types::VarLenUnicode>().unwrap().as_str(),
+        "probe tip: x displacement"
+    );
     let pvd = std::fs::read_to_string(out.path().join("frames.pvd")).unwrap();
     let frames = pvd.matches("<DataSet").count();
     assert!(frames >= 2);

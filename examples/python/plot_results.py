@@ -18,7 +18,8 @@ scale for all requested frames). The layout of results.h5 (DESIGN §7):
     /frames/KKKKK/velocity    (p, 2)   m/s
     /frames/KKKKK/displacement(p, 2)   m
     /frames/KKKKK/damage      (p,)     broken fraction of the initial bonds
-    attributes case_toml (the resolved case), version
+    attributes case_toml (the resolved case), version; every dataset has the
+    attributes unit and description
 """
 import argparse
 import pathlib
