@@ -179,14 +179,13 @@ fn stage_blocks(freqs: &crate::cq::StageFrequencies, at: &[Sample]) -> Sample {
         let (rows, cols) = (pick(&at[0]).nrows(), pick(&at[0]).ncols());
         Mat::<c64>::from_fn(st * rows, st * cols, |r, c| {
             let (i, a, j, b) = (r / rows.max(1), r % rows.max(1), c / cols.max(1), c % cols.max(1));
-            let vals: Vec<C64> = at
-                .iter()
-                .map(|x| {
-                    let v = pick(x)[(a, b)];
-                    C64::new(v.re, v.im)
-                })
-                .collect();
-            let v = freqs.combine(i, j, &vals);
+            // At most 3 stages: the values of entry (a, b) at each s_k, on the stack.
+            let mut vals = [C64::new(0.0, 0.0); 3];
+            for (k, x) in at.iter().enumerate() {
+                let v = pick(x)[(a, b)];
+                vals[k] = C64::new(v.re, v.im);
+            }
+            let v = freqs.combine(i, j, &vals[..st]);
             c64::new(v.re, v.im)
         })
     };

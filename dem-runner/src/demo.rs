@@ -69,23 +69,13 @@ pub fn cached_operators(
     let (problem, coupled, id) = problem_of(case)?;
     let path = cache.join(format!("{id}.h5"));
     if path.exists() {
-        // Reused only when whole: a damaged or outdated file (another schema) is rebuilt.
-        match bem_assembler::store::operator_file::OperatorFile::open(&path) {
-            Ok(f) if f.meta.steps >= problem.contour.steps => {
+        // Reused only when whole and long enough: otherwise rebuilt.
+        match bem_assembler::store::build::reusable(&path, problem.contour.steps) {
+            Ok(_) => {
                 say(&format!("operators: {} (cached, verified)", path.display()));
                 return Ok(path);
             }
-            Ok(f) => say(&format!(
-                "operators: rebuilding {} (it holds {} steps, the case needs {})",
-                path.display(),
-                f.meta.steps,
-                problem.contour.steps
-            )),
-            Err(e) => say(&format!(
-                "operators: rebuilding {}: {}",
-                path.display(),
-                bem_assembler::cli::error_chain(&e)
-            )),
+            Err(why) => say(&format!("operators: rebuilding {}: {why}", path.display())),
         }
     }
     std::fs::create_dir_all(cache).map_err(io(cache, "creating the operator cache"))?;

@@ -96,8 +96,16 @@ impl Executor for CaseExecutor {
     /// Cheap: attributes and shapes, no verification (a listing of 100 files stays fast);
     /// runs verify when they open a file.
     fn describe(&self, path: &Path) -> Result<OperatorSummary, String> {
-        let entry = bem_assembler::store::catalog::entry(path).map_err(|e| error_chain(&e))?;
-        let s = read_summary(path).map_err(|e| error_chain(&e))?;
+        let entry = bem_assembler::store::catalog::entry(path)
+            .map_err(|e| error_chain(&e))?
+            .ok_or_else(|| format!("{}: no such file", path.display()))?;
+        // Read again only to say why it is not an operator file.
+        let s = match &entry.summary {
+            Some(s) => s,
+            None => {
+                return Err(read_summary(path).map(|_| String::new()).unwrap_or_else(|e| error_chain(&e)));
+            }
+        };
         let m = &s.meta;
         Ok(OperatorSummary {
             id: String::new(),
@@ -113,9 +121,9 @@ impl Executor for CaseExecutor {
             geometry: s.geometry.clone(),
             case_name: s.case_name.clone(),
             size_bytes: 0,
-            created_unix_ms: unix_ms(entry.as_ref().map(|e| e.created)),
-            last_used_unix_ms: unix_ms(entry.as_ref().map(|e| e.last_used)),
-            in_use: entry.is_some_and(|e| e.in_use),
+            created_unix_ms: unix_ms(entry.created),
+            last_used_unix_ms: unix_ms(entry.last_used),
+            in_use: entry.in_use,
         })
     }
 
@@ -124,7 +132,7 @@ impl Executor for CaseExecutor {
     }
 }
 
-/// Milliseconds since the Unix epoch (0 when unknown).
-fn unix_ms(t: Option<std::time::SystemTime>) -> i64 {
-    t.and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or(0, |d| d.as_millis() as i64)
+/// Milliseconds since the Unix epoch (0 before it).
+fn unix_ms(t: std::time::SystemTime) -> i64 {
+    t.duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as i64)
 }

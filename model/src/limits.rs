@@ -80,6 +80,11 @@ impl Limits {
         }
     }
 
+    /// These limits with `max_memory` instead, when given (`--max-memory`).
+    pub fn with_max_memory(self, max_memory: Option<f64>) -> Self {
+        Self { max_memory: max_memory.unwrap_or(self.max_memory), ..self }
+    }
+
     /// Checks `e` for what `use_` will do with it: the first size above its limit is an error
     /// naming the key that sets it, the estimate and the limit.
     pub fn check(&self, e: &Estimate, use_: Use) -> Result<()> {

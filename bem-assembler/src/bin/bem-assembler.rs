@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use bem_assembler::operators::Wanted;
-use bem_assembler::store::build::{assemble_problem, problem_of};
+use bem_assembler::store::build::{assemble_problem, problem_of, reusable};
 use bem_assembler::store::operator_file::OperatorFile;
 use bemdem_model::case::Case;
 use bemdem_model::limits::{Estimate, Limits, Use};
@@ -129,10 +129,7 @@ fn build(args: BuildArgs) -> Result<()> {
     let BuildArgs { case, output, store, force, set, no_g_h, max_memory, threads } = args;
     bem_assembler::cli::set_threads(threads)?;
     let parsed = Case::load(&case, &set)?;
-    let limits = Limits {
-        max_memory: max_memory.unwrap_or(Limits::for_this_machine().max_memory),
-        ..Limits::default()
-    };
+    let limits = Limits::for_this_machine().with_max_memory(max_memory);
     let estimate = Estimate::of(&parsed);
     limits
         .check(&estimate, Use::Build { g_and_h: !no_g_h })
@@ -156,26 +153,17 @@ fn build(args: BuildArgs) -> Result<()> {
     }
     if store.is_some() && output.exists() && !force {
         // Reused only when whole: a damaged or outdated file is rebuilt.
-        match OperatorFile::open(&output) {
-            Ok(f) if f.meta.steps >= problem.contour.steps => {
+        match reusable(&output, problem.contour.steps) {
+            Ok(held) => {
                 eprintln!(
-                    "{} is already in the store with N = {} steps (the case needs {}), verified; reused (--force rebuilds it)",
+                    "{} is already in the store with N = {held} steps (the case needs {}), verified; reused (--force rebuilds it)",
                     output.display(),
-                    f.meta.steps,
                     problem.contour.steps
                 );
                 println!("{id}");
                 return Ok(());
             }
-            Ok(f) => eprintln!(
-                "notice: {} holds N = {} steps, the case needs {}: rebuilding it for the longer duration",
-                output.display(),
-                f.meta.steps,
-                problem.contour.steps
-            ),
-            Err(e) => {
-                eprintln!("notice: rebuilding {}: {}", output.display(), bem_assembler::cli::error_chain(&e))
-            }
+            Err(why) => eprintln!("notice: rebuilding {}: {why}", output.display()),
         }
     }
     let c = &problem.contour;
@@ -294,18 +282,28 @@ fn store(c: StoreCommand) -> Result<()> {
                 "id               case                      dt        N      method size_MiB  created_unix last_used_unix geometry"
             );
             for e in &entries {
+                let (case, dt, steps, method, geometry) = match &e.summary {
+                    Some(s) => (
+                        s.case_name.as_str(),
+                        s.meta.dt,
+                        s.meta.steps,
+                        s.meta.cq_method.name(),
+                        s.geometry.as_str(),
+                    ),
+                    None => ("", 0.0, 0, "", "unreadable"),
+                };
                 println!(
                     "{} {:<25} {:<9e} {:<6} {:<6} {:>8.1}  {} {}{} {}",
                     e.id,
-                    e.case_name,
-                    e.dt,
-                    e.steps,
-                    e.method,
+                    case,
+                    dt,
+                    steps,
+                    method,
                     mib(e.size),
                     when(e.created),
                     when(e.last_used),
                     if e.in_use { " (in use)" } else { "" },
-                    e.geometry
+                    geometry
                 );
             }
             eprintln!("{} files, {:.1} MiB", entries.len(), mib(entries.iter().map(|e| e.size).sum()));

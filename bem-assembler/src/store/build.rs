@@ -47,6 +47,17 @@ pub fn problem_of(case: &Case) -> Result<(BemProblem, Option<CoupledProblem>, St
     }
 }
 
+/// Whether the operator file at `path` can serve a case of `steps` steps as it is: Ok(the
+/// file's N) when it verifies and holds at least `steps`; Err(why it must be rebuilt) when it
+/// is shorter, damaged or of another schema. Used before reusing a store or cache file.
+pub fn reusable(path: &Path, steps: usize) -> std::result::Result<usize, String> {
+    match super::operator_file::OperatorFile::open(path) {
+        Ok(f) if f.meta.steps >= steps => Ok(f.meta.steps),
+        Ok(f) => Err(format!("it holds N = {} steps, the case needs {steps}", f.meta.steps)),
+        Err(e) => Err(crate::cli::error_chain(&e)),
+    }
+}
+
 /// Assembles the operators of `case`; `progress` gets the number of frequencies done.
 pub fn assemble(case: &Case, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Assembled> {
     let (problem, coupled, id) = problem_of(case)?;

@@ -7,7 +7,7 @@
 //! that holds a shared `flock` on it. Removal takes the lock exclusively first, so a file in use
 //! is never removed, and a run cannot open a file while it is being removed.
 
-use super::operator_file::{FORMAT, read_summary};
+use super::operator_file::{FORMAT, Summary, read_summary};
 use crate::{Error, Result};
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
@@ -23,16 +23,8 @@ pub struct Entry {
     pub id: String,
     /// The file.
     pub path: PathBuf,
-    /// Model name of the case it was built from.
-    pub case_name: String,
-    /// "bem" or "coupled", with the node counts.
-    pub geometry: String,
-    /// Δt, s.
-    pub dt: f64,
-    /// Steps N.
-    pub steps: usize,
-    /// CQ method.
-    pub method: String,
+    /// Its metadata; None when the file cannot be read as an operator file.
+    pub summary: Option<Summary>,
     /// Size, bytes.
     pub size: u64,
     /// When it was written.
@@ -103,7 +95,7 @@ fn ids(dir: &Path) -> Result<Vec<String>> {
     Ok(ids)
 }
 
-/// Every operator file of the store `dir` (unreadable ones are listed as "unreadable").
+/// Every operator file of the store `dir` (unreadable ones without a summary).
 pub fn list(dir: &Path) -> Result<Vec<Entry>> {
     let mut out = vec![];
     for id in ids(dir)? {
@@ -124,30 +116,8 @@ pub fn entry(path: &Path) -> Result<Option<Entry>> {
         .and_then(|m| m.modified())
         .map_or(created, |t| t.max(created));
     let in_use = lock_unused(path)?.is_none();
-    let base = Entry {
-        id,
-        path: path.to_path_buf(),
-        case_name: String::new(),
-        geometry: "unreadable".into(),
-        dt: 0.0,
-        steps: 0,
-        method: String::new(),
-        size: meta.len(),
-        created,
-        last_used,
-        in_use,
-    };
-    Ok(Some(match read_summary(path) {
-        Ok(s) => Entry {
-            dt: s.meta.dt,
-            steps: s.meta.steps,
-            method: s.meta.cq_method.name().into(),
-            case_name: s.case_name,
-            geometry: s.geometry,
-            ..base
-        },
-        Err(_) => base,
-    }))
+    let summary = read_summary(path).ok();
+    Ok(Some(Entry { id, path: path.to_path_buf(), summary, size: meta.len(), created, last_used, in_use }))
 }
 
 /// Removes operator file `id` of the store `dir`, unless a process has it open.

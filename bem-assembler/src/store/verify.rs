@@ -121,7 +121,6 @@ pub fn verify_file(path: &Path) -> Result<Verified> {
         ));
     }
     let mut report = Verified { datasets: 0, bytes: 0 };
-    let mut truncated = false;
     let map = std::fs::File::open(path)
         .and_then(|f| {
             // SAFETY: read-only map, dropped at the end of this function; see MappedF64::open.
@@ -168,9 +167,8 @@ pub fn verify_file(path: &Path) -> Result<Verified> {
         }
         report.datasets += 1;
         report.bytes += bytes as u64;
-        truncated |= guard.hit();
     }
-    if truncated || guard.hit() {
+    if guard.hit() {
         return Err(damaged(path, "/", "the file shrank while it was being verified".into()));
     }
     Ok(report)

@@ -12,10 +12,7 @@ use dem_runner::run::{Monitor, ProbeError, RunMonitor};
 
 /// The run limits of this machine, with `--max-memory` when given.
 fn limits(max_memory: Option<f64>) -> Option<bemdem_model::limits::Limits> {
-    max_memory.map(|m| bemdem_model::limits::Limits {
-        max_memory: m,
-        ..bemdem_model::limits::Limits::for_this_machine()
-    })
+    max_memory.map(|m| bemdem_model::limits::Limits::for_this_machine().with_max_memory(Some(m)))
 }
 
 /// The errors against the analytic solution, one line per probe column.

@@ -23,11 +23,13 @@ use std::time::Instant;
 /// Runs any case: DEM-only or coupled when it has `[packing]`, BEM-only otherwise (on
 /// `opts.operators` when given, else on operators assembled in memory).
 pub fn run_case(case: &Case, opts: &RunOptions) -> Result<RunResult> {
+    if case.has_dem() {
+        return run_dem(case, opts); // which checks the limits
+    }
     check_limits(case, opts)?;
-    match (case.has_dem(), &opts.operators) {
-        (true, _) => run_dem(case, opts),
-        (false, Some(ops)) => bem::run_bem_from_file(case, ops),
-        (false, None) => bem::run_bem(case),
+    match &opts.operators {
+        Some(ops) => bem::run_bem_from_file(case, ops),
+        None => bem::run_bem(case),
     }
 }
 
