@@ -65,19 +65,25 @@ pub fn write_outputs(dir: &Path, case: &Case, result: &RunResult) -> Result<()> 
     set.commit()
 }
 
-/// Writes every output of a run into the existing folder `dir`.
-pub fn write_outputs_into(dir: &Path, case: &Case, result: &RunResult) -> Result<()> {
+/// What summary.json holds: the case, the version, the fingerprint of the resolved case, the
+/// run's figures and its errors against the analytic solution.
+pub fn summary(case: &Case, result: &RunResult) -> serde_json::Value {
     let resolved = case.to_toml();
-    write_atomic(&dir.join("probes.csv"), probes_csv(result).as_bytes())?;
-    let summary = serde_json::json!({
+    serde_json::json!({
         "case": case.model.name,
         "version": env!("CARGO_PKG_VERSION"),
         "fingerprint": fingerprint(&resolved),
         "run": result.stats,
         "errors_vs_analytic": result.errors,
         "resolved_case": resolved,
-    });
-    let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
+    })
+}
+
+/// Writes every output of a run into the existing folder `dir`.
+pub fn write_outputs_into(dir: &Path, case: &Case, result: &RunResult) -> Result<()> {
+    let resolved = case.to_toml();
+    write_atomic(&dir.join("probes.csv"), probes_csv(result).as_bytes())?;
+    let text = serde_json::to_string_pretty(&summary(case, result)).unwrap_or_default();
     write_atomic(&dir.join("summary.json"), text.as_bytes())?;
     write_results_h5(&dir.join("results.h5"), &resolved, result)?;
     write_frames(dir, result)
@@ -149,6 +155,10 @@ fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Result<()> {
                 .create("time")
                 .and_then(|a| a.write_scalar(&f.time))
                 .map_err(h5("writing frame time"))?;
+            g.new_attr::<u64>()
+                .create("step")
+                .and_then(|a| a.write_scalar(&(f.step as u64)))
+                .map_err(h5("writing frame step"))?;
             let flat = |v: &[bemdem_dem::V2]| v.iter().flat_map(|p| [p.x, p.y]).collect::<Vec<f64>>();
             for (name, data, unit, what) in [
                 ("position", flat(&f.position), "m", "particle centres (x, y)"),

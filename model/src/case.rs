@@ -865,7 +865,9 @@ fn within(key: &str, x: f64, (lo, hi): (f64, f64), unit: &str) -> Result<()> {
     if x >= lo && x <= hi {
         Ok(())
     } else {
-        Err(Error::invalid(key, format!("must be in [{lo:e}, {hi:e}] {unit}, got {}", short(x))))
+        // A unitless value has no space before the comma.
+        let unit = if unit.is_empty() { String::new() } else { format!(" {unit}") };
+        Err(Error::invalid(key, format!("must be in [{lo:e}, {hi:e}]{unit}, got {}", short(x))))
     }
 }
 

@@ -2,10 +2,10 @@
 
 use anyhow::{Context, Result, bail};
 use bem_assembler::operators::Wanted;
-use bem_assembler::store::build::{assemble_problem, problem_of, reusable};
+use bem_assembler::store::build::{Destination, build_operators};
 use bem_assembler::store::operator_file::OperatorFile;
 use bemdem_model::case::Case;
-use bemdem_model::limits::{Estimate, Limits, Use};
+use bemdem_model::limits::Limits;
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -129,76 +129,40 @@ fn build(args: BuildArgs) -> Result<()> {
     let BuildArgs { case, output, store, force, set, no_g_h, max_memory, threads } = args;
     bem_assembler::cli::set_threads(threads)?;
     let parsed = Case::load(&case, &set)?;
-    let limits = Limits::for_this_machine().with_max_memory(max_memory);
-    let estimate = Estimate::of(&parsed);
-    limits
-        .check(&estimate, Use::Build { g_and_h: !no_g_h })
-        .with_context(|| format!("{} is too large to assemble here", case.display()))?;
     if let Some(note) = parsed.time.rounding_note() {
         eprintln!("notice: {note}");
     }
-    let (problem, coupled, id) =
-        problem_of(&parsed).with_context(|| format!("reading {}", case.display()))?;
-    let output = match (output, &store) {
-        (Some(o), _) => o,
-        (None, Some(dir)) => {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-            bem_assembler::store::catalog::mark_store(dir)?;
-            dir.join(format!("{id}.h5"))
-        }
+    let dest = match (&output, &store) {
+        (Some(o), _) => Destination::File(o),
+        (None, Some(dir)) => Destination::Store(dir),
         (None, None) => bail!("give -o FILE or --store DIR"),
     };
-    if output.is_dir() {
-        bail!("{} is a directory; -o takes the operator file's name (or use --store DIR)", output.display());
-    }
-    if store.is_some() && output.exists() && !force {
-        // Reused only when whole: a damaged or outdated file is rebuilt.
-        match reusable(&output, problem.contour.steps) {
-            Ok(held) => {
-                eprintln!(
-                    "{} is already in the store with N = {held} steps (the case needs {}), verified; reused (--force rebuilds it)",
-                    output.display(),
-                    problem.contour.steps
-                );
-                println!("{id}");
-                return Ok(());
-            }
-            Err(why) => eprintln!("notice: rebuilding {}: {why}", output.display()),
-        }
-    }
-    let c = &problem.contour;
-    eprintln!(
-        "{} nodes, {} elements, N = {} steps of {:e} s, {} frequencies; beta = c_p Δt / element length = {:.3}",
-        problem.mesh.node_count(),
-        problem.mesh.elements.len(),
-        c.steps,
-        c.dt,
-        c.samples_needed(),
-        problem.beta()
-    );
-    if let Some(cp) = &coupled {
-        eprintln!("coupled: {} interface nodes, {} fixed", cp.particles.len(), cp.condensation.fixed.len());
-    }
-    if problem.beta() < 0.1 {
+    let limits = Limits::for_this_machine().with_max_memory(max_memory);
+    let bar = bem_assembler::cli::Progress::new("frequency");
+    let built = build_operators(
+        &parsed,
+        dest,
+        force,
+        Wanted { g_and_h: !no_g_h },
+        &limits,
+        &|line| eprintln!("{line}"),
+        &|done, total| bar.report(done, total),
+    )
+    .with_context(|| format!("building the operators of {}", case.display()))?;
+    bar.finish();
+    if built.reused.is_none() {
+        let size = std::fs::metadata(&built.path).map(|m| m.len()).unwrap_or(0);
         eprintln!(
-            "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)"
+            "assembled in {:.2} s; wrote {} ({:.1} MiB)",
+            built.seconds,
+            built.path.display(),
+            size as f64 / 1048576.0
         );
     }
-    let total = c.samples_needed();
-    let bar = bem_assembler::cli::Progress::new("frequency");
-    let t0 = Instant::now();
-    let progress = |done: usize| bar.report(done, total);
-    let built = assemble_problem(problem, coupled, id.clone(), Wanted { g_and_h: !no_g_h }, &progress)?;
-    bar.finish();
-    let secs = t0.elapsed().as_secs_f64();
-    built.write(&output, &parsed)?;
-    let size = std::fs::metadata(&output).map(|m| m.len()).unwrap_or(0);
-    eprintln!("assembled in {secs:.2} s; wrote {} ({:.1} MiB)", output.display(), size as f64 / 1048576.0);
-    println!("{}", if store.is_some() { id } else { output.display().to_string() });
+    println!("{}", if store.is_some() { built.id } else { built.path.display().to_string() });
     Ok(())
 }
 
-/// Prints what an operator file holds.
 fn info(args: InfoArgs) -> Result<()> {
     let InfoArgs { operators } = args;
     let f = OperatorFile::open(&operators)?;

@@ -89,3 +89,110 @@ impl Assembled {
         write(path, &self.problem, self.coupling.as_ref(), &self.ops, &case.to_toml())
     }
 }
+
+/// Where [`build_operators`] puts the operator file.
+#[derive(Debug, Clone, Copy)]
+pub enum Destination<'a> {
+    /// This file, rebuilt every time.
+    File(&'a Path),
+    /// A store directory: the file is `DIR/ID.h5`, reused when it is already there, whole
+    /// and long enough (unless forced).
+    Store(&'a Path),
+}
+
+/// What [`build_operators`] did.
+#[derive(Debug, Clone)]
+pub struct Built {
+    /// The store id (fingerprint).
+    pub id: String,
+    /// The operator file.
+    pub path: std::path::PathBuf,
+    /// `Some(N held)` when a store file was reused instead of assembled.
+    pub reused: Option<usize>,
+    /// Seconds of assembly (0 when reused).
+    pub seconds: f64,
+}
+
+/// The one build path of `bem-assembler build` and the Python package: checks the case
+/// against `limits`, reuses a store file when it can (`force` rebuilds), else assembles and
+/// writes through a temporary name. `say` gets what is being done, one line each;
+/// `progress(done, total)` the contour points assembled.
+pub fn build_operators(
+    case: &Case,
+    dest: Destination<'_>,
+    force: bool,
+    want: Wanted,
+    limits: &bemdem_model::limits::Limits,
+    say: &dyn Fn(&str),
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<Built> {
+    use bemdem_model::limits::{Estimate, Use};
+    limits.check(&Estimate::of(case), Use::Build { g_and_h: want.g_and_h })?;
+    let (problem, coupled, id) = problem_of(case)?;
+    let io = |path: &Path, what: &str, source| crate::Error::Io {
+        path: path.to_path_buf(),
+        what: what.into(),
+        source,
+    };
+    let path = match dest {
+        Destination::File(p) => {
+            if p.is_dir() {
+                return Err(crate::Error::Case {
+                    key: "-o".into(),
+                    problem: format!(
+                        "{} is a directory; give the operator file's name (or a store directory)",
+                        p.display()
+                    ),
+                });
+            }
+            p.to_path_buf()
+        }
+        Destination::Store(dir) => {
+            std::fs::create_dir_all(dir).map_err(|e| io(dir, "creating the store", e))?;
+            super::catalog::mark_store(dir)?;
+            dir.join(format!("{id}.h5"))
+        }
+    };
+    if matches!(dest, Destination::Store(_)) && path.exists() && !force {
+        // Reused only when whole: a damaged or outdated file is rebuilt.
+        match reusable(&path, problem.contour.steps) {
+            Ok(held) => {
+                say(&format!(
+                    "{} is already in the store with N = {held} steps (the case needs {}), verified; reused (force rebuilds it)",
+                    path.display(),
+                    problem.contour.steps
+                ));
+                return Ok(Built { id, path, reused: Some(held), seconds: 0.0 });
+            }
+            Err(why) => say(&format!("notice: rebuilding {}: {why}", path.display())),
+        }
+    }
+    let c = &problem.contour;
+    say(&format!(
+        "{} nodes, {} elements, N = {} steps of {:e} s, {} frequencies; beta = c_p Δt / element length = {:.3}",
+        problem.mesh.node_count(),
+        problem.mesh.elements.len(),
+        c.steps,
+        c.dt,
+        c.samples_needed(),
+        problem.beta()
+    ));
+    if let Some(cp) = &coupled {
+        say(&format!(
+            "coupled: {} interface nodes, {} fixed",
+            cp.particles.len(),
+            cp.condensation.fixed.len()
+        ));
+    }
+    if problem.beta() < 0.1 {
+        say(
+            "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)",
+        );
+    }
+    let total = c.samples_needed();
+    let t0 = std::time::Instant::now();
+    let built = assemble_problem(problem, coupled, id.clone(), want, &|done| progress(done, total))?;
+    let seconds = t0.elapsed().as_secs_f64();
+    built.write(&path, case)?;
+    Ok(Built { id, path, reused: None, seconds })
+}
