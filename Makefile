@@ -6,7 +6,7 @@
 CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: test demo deps bench pyenv
+.PHONY: test demo deps bench pyenv python-test grainlearning
 
 deps:
 	@if ! command -v pkg-config >/dev/null 2>&1 || ! pkg-config --exists hdf5; then \
@@ -21,21 +21,38 @@ deps:
 	  fi; \
 	fi
 
-# Best effort: a private Python environment with grpcio (the gRPC client example) and h5py,
-# matplotlib (the plotting example), for the tests of examples/python; they say they skipped
-# when there is none.
-PY_PACKAGES := grpcio grpcio-tools h5py matplotlib numpy
+# Best effort: a private Python environment (target/pyenv) with maturin and pytest (the bemdem
+# Python package and its tests, python/), grpcio (the gRPC client example) and h5py, matplotlib
+# (the plotting example). Without python3 or pip here the Python tests say they skipped.
+PY_PACKAGES := maturin patchelf pytest grpcio grpcio-tools h5py matplotlib numpy
+PYENV := target/pyenv
 pyenv:
-	@[ -x target/pyenv/bin/python ] && target/pyenv/bin/python -c "import grpc, grpc_tools, h5py, matplotlib" 2>/dev/null || { \
-	  { python3 -m venv target/pyenv >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && \
-	    $(SUDO) apt-get install -y -qq python3-venv >/dev/null 2>&1 && python3 -m venv target/pyenv >/dev/null 2>&1; }; } && \
-	  timeout 300 target/pyenv/bin/pip install --quiet $(PY_PACKAGES) >/dev/null 2>&1 && \
-	  echo "Python examples: $(PY_PACKAGES) installed in target/pyenv"; } || \
-	  echo "Python examples: not all of $(PY_PACKAGES) (python3 -m venv or pip unavailable); their tests will skip"
+	@[ -x $(PYENV)/bin/python ] && $(PYENV)/bin/python -c "import grpc, grpc_tools, h5py, matplotlib, pytest" 2>/dev/null && [ -x $(PYENV)/bin/maturin ] || { \
+	  { python3 -m venv $(PYENV) >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && \
+	    $(SUDO) apt-get install -y -qq python3 python3-venv >/dev/null 2>&1 && python3 -m venv $(PYENV) >/dev/null 2>&1; }; } && \
+	  timeout 600 $(PYENV)/bin/pip install --quiet $(PY_PACKAGES) >/dev/null 2>&1 && \
+	  echo "Python: $(PY_PACKAGES) installed in $(PYENV)"; } || \
+	  echo "Python: not all of $(PY_PACKAGES) (python3 -m venv or pip unavailable); the Python tests will skip"
+
+# GrainLearning (optional: the calibration example and its test run when it is installed).
+grainlearning: pyenv
+	@$(PYENV)/bin/python -c "import grainlearning" 2>/dev/null || \
+	  { timeout 600 $(PYENV)/bin/pip install --quiet grainlearning >/dev/null 2>&1 && echo "Python: grainlearning installed"; } || \
+	  echo "Python: grainlearning could not be installed; its example's test will skip"
+
+# The bemdem Python package: built into target/pyenv by maturin from the same Rust code as the
+# binaries (release profile, same target directory), then its tests (python/tests) and the
+# Python examples' tests. Needs the binaries of `cargo test --release` (the tests compare).
+python-test:
+	@if [ ! -x $(PYENV)/bin/maturin ]; then echo "skipped: the Python package's tests (no $(PYENV) with maturin; see make pyenv)"; else \
+	  VIRTUAL_ENV=$(CURDIR)/$(PYENV) PATH=$(CURDIR)/$(PYENV)/bin:$$PATH $(PYENV)/bin/maturin develop --release --quiet -m python/Cargo.toml && \
+	  $(PYENV)/bin/python -m pytest -q -rs python/tests && $(PYENV)/bin/python -m pytest -q -rs examples/python/tests; fi
 
 test: deps
 	-@$(MAKE) --no-print-directory pyenv
-	$(CARGO) test --workspace --release
+	-@$(MAKE) --no-print-directory grainlearning
+	$(CARGO) test --workspace --release --exclude bemdem-python
+	@$(MAKE) --no-print-directory python-test
 
 demo: deps
 	$(CARGO) run --release -p dem-runner -- demo cavity --out out/demo-cavity

@@ -32,6 +32,14 @@ def load_stubs():
     if rc != 0:
         sys.exit(f"protoc failed on {proto}")
     sys.path.insert(0, out)
+    try:
+        # The bemdem Python package (python/) is installed: the stubs' package bemdem.v1 is
+        # found beside it, in the generated directory.
+        import bemdem
+
+        bemdem.__path__.append(str(pathlib.Path(out) / "bemdem"))
+    except ImportError:
+        pass  # bemdem.v1 is then a namespace package in the generated directory
     return importlib.import_module("bemdem.v1.bemdem_pb2"), importlib.import_module("bemdem.v1.bemdem_pb2_grpc")
 
 
