@@ -6,7 +6,7 @@
 CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: test demo deps bench pyenv python-test grainlearning
+.PHONY: test demo deps bench pyenv python-test pyextras
 
 deps:
 	@if ! command -v pkg-config >/dev/null 2>&1 || ! pkg-config --exists hdf5; then \
@@ -34,11 +34,13 @@ pyenv:
 	  echo "Python: $(PY_PACKAGES) installed in $(PYENV)"; } || \
 	  echo "Python: not all of $(PY_PACKAGES) (python3 -m venv or pip unavailable); the Python tests will skip"
 
-# GrainLearning (optional: the calibration example and its test run when it is installed).
-grainlearning: pyenv
-	@$(PYENV)/bin/python -c "import grainlearning" 2>/dev/null || \
-	  { timeout 600 $(PYENV)/bin/pip install --quiet grainlearning >/dev/null 2>&1 && echo "Python: grainlearning installed"; } || \
-	  echo "Python: grainlearning could not be installed; its example's test will skip"
+# Optional Python packages: GrainLearning (the calibration example) and vtk (ParaView's readers,
+# for the frame tests); the tests that need them run when they install and say so when not.
+PY_EXTRAS := grainlearning vtk
+pyextras: pyenv
+	@for p in $(PY_EXTRAS); do $(PYENV)/bin/python -c "import $$p" 2>/dev/null || \
+	  { timeout 600 $(PYENV)/bin/pip install --quiet $$p >/dev/null 2>&1 && echo "Python: $$p installed"; } || \
+	  echo "Python: $$p could not be installed; the tests that need it will skip"; done
 
 # The bemdem Python package: built into target/pyenv by maturin from the same Rust code as the
 # binaries (release profile, same target directory), then its tests (python/tests) and the
@@ -50,7 +52,7 @@ python-test:
 
 test: deps
 	-@$(MAKE) --no-print-directory pyenv
-	-@$(MAKE) --no-print-directory grainlearning
+	-@$(MAKE) --no-print-directory pyextras
 	$(CARGO) test --workspace --release --exclude bemdem-python
 	@$(MAKE) --no-print-directory python-test
 

@@ -5,7 +5,9 @@
 //! of a run plus plots/*.png are written.
 
 use crate::output::write_outputs_into;
-use crate::plot::{ColourScale, PALETTE, Quantity, Series, line_plot, particle_picture};
+use crate::plot::{
+    BondState, ColourScale, PALETTE, Quantity, Series, crack_picture, line_plot, particle_picture,
+};
 use crate::run::{Monitor, RunOptions, RunResult, run_dem};
 use crate::{Error, Result};
 use bem_assembler::operators::Wanted;
@@ -119,8 +121,22 @@ pub fn run_demo(
     Ok(result)
 }
 
+/// The lines of a frame's crack picture: its contacts and the bonds broken so far.
+pub fn crack_lines(
+    f: &crate::run::Frame,
+    breaks: &[bemdem_dem::BondBreak],
+) -> Vec<(usize, usize, BondState)> {
+    let contacts = f.contacts.iter().map(|c| {
+        (c.i as usize, c.j as usize, if c.bonded { BondState::Bonded } else { BondState::Frictional })
+    });
+    let broken =
+        breaks[..f.broken.min(breaks.len())].iter().map(|b| (b.i as usize, b.j as usize, BondState::Broken));
+    contacts.chain(broken).collect()
+}
+
 /// plots/probes.png (every probe column, with the analytic solution dashed where there is
-/// one) and, for the fracture example, velocity and damage pictures of the frames.
+/// one) and, for the fracture example, velocity, damage and crack-network pictures of the
+/// frames.
 pub fn write_plots(out: &Path, case: &Case, r: &RunResult, example: Example) -> Result<()> {
     let dir = out.join("plots");
     std::fs::create_dir_all(&dir).map_err(io(&dir, "creating the plot directory"))?;
@@ -169,6 +185,9 @@ pub fn write_plots(out: &Path, case: &Case, r: &RunResult, example: Example) -> 
             let title = format!("damage at {ms} ms (dark = broken)");
             particle_picture(&title, &centre, &r.radius, &intact, &intact_scale)?
                 .save(&dir.join(format!("damage-{:05}.png", f.step)))?;
+            let title = format!("crack network at {ms} ms");
+            crack_picture(&title, &centre, &r.radius, &crack_lines(f, &r.breaks))?
+                .save(&dir.join(format!("cracks-{:05}.png", f.step)))?;
         }
     }
     Ok(())

@@ -23,6 +23,8 @@ enum Command {
     /// Benchmark the DEM on a bonded square lattice: prints particle-steps per second and the
     /// peak resident memory of this process (run one size per process for a clean peak).
     BenchDem(bench::Args),
+    /// Size and write time of one ParaView frame (particles and bonds), binary against ASCII.
+    BenchFrames(bench::FrameArgs),
     /// Find the value of one parameter (e.g. contact.f_e) in LO..HI that minimises the RMS
     /// error of a probe against the case's analytic solution (golden-section search); the
     /// value is printed last.
@@ -48,6 +50,7 @@ fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => run::run(args),
         Command::BenchDem(args) => bench::run(args),
+        Command::BenchFrames(args) => bench::frames(args),
         Command::Calibrate(args) => calibrate::run(args),
         #[cfg(feature = "server")]
         Command::Serve(args) => remote::serve(args),

@@ -45,7 +45,12 @@ fn run_writes_every_output_file() {
     };
     assert_eq!(unit("probes/tip.ux"), "m");
     assert_eq!(unit("time"), "s");
-    assert_eq!(unit("frames/00000/velocity"), "m/s");
+    assert_eq!(unit("frames/velocity"), "m/s");
+    assert_eq!(unit("frames/stress"), "Pa");
+    // Frames are stacked: (frames, particles, 2).
+    let shape = h5.dataset("frames/position").unwrap().shape();
+    let frames_in_h5 = h5.dataset("frames/time").unwrap().size();
+    assert_eq!(shape, vec![frames_in_h5, 891, 2]);
     let what = h5.dataset("probes/tip.ux").unwrap().attr("description").unwrap();
     assert_eq!(
         what.read_scalar::<hdf5::types::VarLenUnicode>().unwrap().as_str(),
@@ -180,7 +185,7 @@ fn zero_frames_writes_no_frames_and_small_numbers_have_an_exponent() {
     assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
     assert!(!out.path().join("frames").exists() && !out.path().join("frames.pvd").exists());
     let h5 = hdf5::File::open(out.path().join("results.h5")).unwrap();
-    assert_eq!(h5.group("frames").unwrap().member_names().unwrap().len(), 0);
+    assert_eq!(h5.dataset("frames/position").unwrap().shape(), vec![0, 891, 2]);
     let csv = std::fs::read_to_string(out.path().join("probes.csv")).unwrap();
     // Small displacements come with an exponent, and read back exactly.
     let row: Vec<&str> = csv.lines().nth(5).unwrap().split(',').collect();

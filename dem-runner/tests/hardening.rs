@@ -114,8 +114,11 @@ fn check_whole(out: &Path) -> Option<usize> {
         let name = f.split('"').next().unwrap();
         assert!(out.join(name).is_file(), "{name} listed but missing");
     }
+    let bonds = std::fs::read_to_string(out.join("bonds.pvd")).unwrap();
     let frames = std::fs::read_dir(out.join("frames")).unwrap().count();
-    assert_eq!(frames, pvd.matches("<DataSet").count(), "stale frames beside the new ones");
+    assert_eq!(bonds.matches("<DataSet").count(), pvd.matches("<DataSet").count());
+    // A particle file and a bond file per frame, and nothing else.
+    assert_eq!(frames, 2 * pvd.matches("<DataSet").count(), "stale frames beside the new ones");
     Some(steps)
 }
 

@@ -71,6 +71,77 @@ pub struct PairKinematics {
     pub radius: (f64, f64),
 }
 
+/// How a bond broke.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BreakMode {
+    /// The normal force reached the tensile strength phi_n (eq. 15).
+    Tension,
+    /// The shear force reached the Mohr-Coulomb line phi_s - f_n tan(theta_s) (eq. 16).
+    Shear,
+}
+
+impl BreakMode {
+    /// "tension" or "shear".
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Tension => "tension",
+            Self::Shear => "shear",
+        }
+    }
+}
+
+/// A bond that broke in this evaluation: the trial forces that exceeded its strength and the
+/// contact point relative to particle i's centre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Break {
+    /// Tension or shear.
+    pub mode: BreakMode,
+    /// Trial normal force, N (tension positive).
+    pub f_n: f64,
+    /// Trial shear force, N.
+    pub f_s: f64,
+    /// Contact point minus the centre of i, m.
+    pub arm_i: V2,
+}
+
+/// The geometry of the pair and the trial forces of one step (eqs. 17-22), before the limits.
+struct Trial {
+    d: f64,
+    n: V2,
+    s: V2,
+    li: f64,
+    lj: f64,
+    f_n: f64,
+    f_s: f64,
+}
+
+#[inline(always)]
+fn trial(props: &ContactProps, state: &ContactState, k: &PairKinematics, dt: f64) -> Trial {
+    let d = k.branch.norm();
+    let n = k.branch / d;
+    let s = V2::new(-n.y, n.x);
+    let (ri, rj) = k.radius;
+    let (li, lj) = (d * ri / (ri + rj), d * rj / (ri + rj));
+    let d_n = k.rel_velocity.dot(&n) * dt; // eq. (21): approach positive
+    let d_s = (k.rel_velocity.dot(&s) + k.omega.0 * li + k.omega.1 * lj) * dt; // eq. (22)
+    let f_n = state.f_n - props.kn * d_n; // eqs. (17), (19); tension positive
+    let f_s = state.f_s - props.ks * d_s; // eqs. (18), (20)
+    Trial { d, n, s, li, lj, f_n, f_s }
+}
+
+/// How trial forces break a bond: in tension at phi_n (eq. 15), else in shear on the
+/// Mohr-Coulomb line (eq. 16); `None` while it holds.
+#[inline(always)]
+fn breaking(law: &ContactLaw, f_n: f64, f_s: f64) -> Option<BreakMode> {
+    if f_n >= law.phi_n {
+        Some(BreakMode::Tension)
+    } else if f_s.abs() >= law.phi_s - f_n * law.tan_friction {
+        Some(BreakMode::Shear)
+    } else {
+        None
+    }
+}
+
 /// One step of the contact law for a disk pair: updates `state` incrementally (eqs. 17-22),
 /// applies the bond limits (eqs. 15-16) and, once broken, the frictional limit; returns the
 /// forces and moments on the pair. Pure: no particle arrays, no allocation.
@@ -84,20 +155,12 @@ pub fn contact_disc_disc(
     if !state.alive {
         return ContactOut::default();
     }
-    let d = k.branch.norm();
-    let n = k.branch / d;
-    let s = V2::new(-n.y, n.x);
-    let (ri, rj) = k.radius;
-    let (li, lj) = (d * ri / (ri + rj), d * rj / (ri + rj));
-    let d_n = k.rel_velocity.dot(&n) * dt; // eq. (21): approach positive
-    let d_s = (k.rel_velocity.dot(&s) + k.omega.0 * li + k.omega.1 * lj) * dt; // eq. (22)
-    let mut f_n = state.f_n - props.kn * d_n; // eqs. (17), (19); tension positive
-    let mut f_s = state.f_s - props.ks * d_s; // eqs. (18), (20)
-    if state.bonded && (f_n >= law.phi_n || f_s.abs() >= law.phi_s - f_n * law.tan_friction) {
+    let Trial { d, n, s, li, lj, mut f_n, mut f_s } = trial(props, state, k, dt);
+    if state.bonded && breaking(law, f_n, f_s).is_some() {
         state.bonded = false;
     }
     if !state.bonded {
-        if d >= ri + rj {
+        if d >= k.radius.0 + k.radius.1 {
             *state = ContactState { alive: false, ..ContactState::default() };
             return ContactOut::default();
         }
@@ -110,6 +173,24 @@ pub fn contact_disc_disc(
     state.f_n = f_n;
     state.f_s = f_s;
     ContactOut { force_i: n * f_n + s * f_s, moment_i: li * f_s, moment_j: lj * f_s }
+}
+
+/// How the bond of a contact broke in a step of [`contact_disc_disc`], from its state `before`
+/// that step and the same kinematics: the mode, the trial forces and the contact point. `None`
+/// when the step does not break it. Kept out of the step itself, which stays lean: a caller
+/// asks only when `bonded` went from true to false.
+pub fn break_of(
+    law: &ContactLaw,
+    props: &ContactProps,
+    before: &ContactState,
+    k: &PairKinematics,
+    dt: f64,
+) -> Option<Break> {
+    if !(before.alive && before.bonded) {
+        return None;
+    }
+    let t = trial(props, before, k, dt);
+    breaking(law, t.f_n, t.f_s).map(|mode| Break { mode, f_n: t.f_n, f_s: t.f_s, arm_i: t.n * t.li })
 }
 
 /// Normal stiffness of eq. (23) with prefactor c (2: YADE, 4: the paper as printed), from the
@@ -196,8 +277,24 @@ mod tests {
             assert!(s.bonded, "broke early at step {step}");
             assert!((out.force_i.x - 10.0 * step as f64).abs() < 1e-9);
         }
-        let out = pull(&mut s, 1e-3, 1.0);
+        let k = PairKinematics {
+            branch: V2::new(1.0, 0.0),
+            rel_velocity: V2::new(-1e-3, 0.0),
+            omega: (0.0, 0.0),
+            radius: (0.5, 0.5),
+        };
+        let before = s;
+        let out = contact_disc_disc(&LAW, &PROPS, &mut s, &k, 1.0);
         assert!(!s.bonded);
+        let broke = break_of(&LAW, &PROPS, &before, &k, 1.0);
+        // Reported once, as a tension break at the trial force, at the contact point.
+        let b = broke.expect("the break is reported");
+        assert_eq!(b.mode, BreakMode::Tension);
+        assert!((b.f_n - 100.0).abs() < 1e-9 && b.f_s == 0.0, "{b:?}");
+        assert_eq!(b.arm_i, V2::new(0.5, 0.0));
+        let before = s;
+        contact_disc_disc(&LAW, &PROPS, &mut s, &k, 1.0);
+        assert!(break_of(&LAW, &PROPS, &before, &k, 1.0).is_none());
         // The bond is gone: no tension is carried any more.
         assert_eq!(out.force_i.x, 0.0);
     }
@@ -214,10 +311,16 @@ mod tests {
                 radius: (0.5, 0.5),
             };
             let mut last = 0.0;
+            let mut broke = None;
             while s.bonded {
                 last = s.f_s;
+                let before = s;
                 contact_disc_disc(&LAW, &PROPS, &mut s, &k, 1.0);
+                broke = break_of(&LAW, &PROPS, &before, &k, 1.0);
             }
+            let b = broke.expect("the break is reported");
+            assert_eq!(b.mode, BreakMode::Shear, "f_n {f_n}");
+            assert!(b.f_s.abs() >= limit - 1e-9, "{b:?}");
             // The last bonded shear force is within one increment (0.5 N) below the line.
             assert!(last.abs() < limit && last.abs() > limit - 0.5 - 1e-9, "f_n {f_n}: {last} vs {limit}");
         }

@@ -13,10 +13,11 @@ pub mod particles;
 pub mod setup;
 pub mod system;
 
+pub use contact::BreakMode;
 pub use contact::{ContactLaw, ContactProps, ContactState, Contacts};
 pub use error::{Error, Result};
 pub use particles::{Kinematics, Particles};
-pub use system::DemSystem;
+pub use system::{BondBreak, DemSystem};
 
 /// A 2-vector (m, m/s, N).
 pub type V2 = nalgebra::Vector2<f64>;

@@ -24,6 +24,8 @@ pub struct Particles {
     pub v: Vec<V2>,
     /// Angular velocity at the half step.
     pub omega: Vec<f64>,
+    /// Rotation angle θ^(n) from the start, rad (counter-clockwise).
+    pub theta: Vec<f64>,
     /// Radius r_p.
     pub radius: Vec<f64>,
     /// Mass m_p = rho_bar alpha_p V_p.
@@ -61,6 +63,7 @@ impl Particles {
         self.x.push(centre);
         self.v.push(V2::zeros());
         self.omega.push(0.0);
+        self.theta.push(0.0);
         self.radius.push(radius);
         self.mass.push(mass);
         self.inertia.push(0.5 * mass * radius * radius);

@@ -8,7 +8,8 @@
 
 use crate::V2;
 use crate::contact::{
-    ContactLaw, ContactOut, ContactProps, ContactState, Contacts, PairKinematics, contact_disc_disc,
+    Break, BreakMode, ContactLaw, ContactOut, ContactProps, ContactState, Contacts, PairKinematics, break_of,
+    contact_disc_disc,
 };
 use crate::detect::VerletList;
 use crate::particles::{Kinematics, Particles};
@@ -116,6 +117,43 @@ pub struct DemSystem {
     /// Some particle moved more than skin/2 since the Verlet build (found in the last step or
     /// by a coupled move).
     stale: bool,
+    /// Every bond broken so far, in the order they broke (by step, then (i, j)).
+    breaks: Vec<BondBreak>,
+}
+
+/// The rare path of the contact loop: how a bond broke, kept out of the loop's code.
+#[cold]
+#[inline(never)]
+fn record_break(
+    broken: &std::sync::Mutex<Vec<(u32, u32, Break)>>,
+    law: &ContactLaw,
+    props: &ContactProps,
+    before: &ContactState,
+    k: &PairKinematics,
+    dt: f64,
+) {
+    if let Some(b) = break_of(law, props, before, k, dt) {
+        broken.lock().unwrap_or_else(|e| e.into_inner()).push((props.i, props.j, b));
+    }
+}
+
+/// A bond that broke: when, where, how, and the force that broke it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BondBreak {
+    /// The step n whose contact evaluation (at t_n) broke it.
+    pub step: usize,
+    /// First particle.
+    pub i: u32,
+    /// Second particle.
+    pub j: u32,
+    /// Tension or shear.
+    pub mode: BreakMode,
+    /// Trial normal force that exceeded the strength, N (tension positive).
+    pub f_n: f64,
+    /// Trial shear force, N.
+    pub f_s: f64,
+    /// The contact point at t_n, m.
+    pub point: V2,
 }
 
 impl DemSystem {
@@ -145,6 +183,7 @@ impl DemSystem {
             adjacency,
             rebuild: true,
             stale: false,
+            breaks: vec![],
         };
         sys.refresh_neighbours();
         sys
@@ -184,6 +223,13 @@ impl DemSystem {
     /// Bonds at t = 0.
     pub fn initial_bond_count(&self) -> usize {
         self.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2
+    }
+
+    /// Every bond broken so far, in the order they broke (by step, then (i, j)); its length is
+    /// [`initial_bond_count`](Self::initial_bond_count) minus
+    /// [`intact_bond_count`](Self::intact_bond_count).
+    pub fn breaks(&self) -> &[BondBreak] {
+        &self.breaks
     }
 
     /// Bonds still intact.
@@ -267,11 +313,39 @@ impl DemSystem {
         }
     }
 
-    /// Evaluates every contact at step n (positions x^(n), velocities at n - 1/2).
+    /// Evaluates every contact at step n (positions x^(n), velocities at n - 1/2); records the
+    /// bonds that break. Bonds that cannot break (infinite cohesions) skip the watch for
+    /// breaks, which costs about 7 % of the DEM's time (measured with the watch on for the
+    /// bonded lattice of 1e5 disks, one thread).
     fn evaluate_contacts(&mut self) {
+        let breakable = self.law.phi_n.is_finite() || self.law.phi_s.is_finite();
+        let broken = if breakable { self.evaluate_pairs::<true>() } else { self.evaluate_pairs::<false>() };
+        let c = &self.contacts;
+        if !broken.is_empty() {
+            let p = &self.particles;
+            let step = self.step;
+            self.breaks.extend(broken.into_iter().map(|(i, j, b)| BondBreak {
+                step,
+                i,
+                j,
+                mode: b.mode,
+                f_n: b.f_n,
+                f_s: b.f_s,
+                point: p.x[i as usize] + b.arm_i,
+            }));
+        }
+        if c.state.par_iter().with_min_len(MIN_CHUNK).any(|s| !s.alive) {
+            self.rebuild = true;
+        }
+    }
+
+    /// The contact law over every contact; with `WATCH`, the bonds that broke, sorted by (i, j).
+    fn evaluate_pairs<const WATCH: bool>(&mut self) -> Vec<(u32, u32, Break)> {
         let (law, dt) = (self.law, self.dt);
         let p = &self.particles;
         let c = &mut self.contacts;
+        // Breaks are rare: a lock per break costs nothing in the loop.
+        let broken = std::sync::Mutex::new(Vec::<(u32, u32, Break)>::new());
         c.state
             .par_iter_mut()
             .zip(c.out.par_iter_mut())
@@ -285,11 +359,20 @@ impl DemSystem {
                     omega: (p.omega[i], p.omega[j]),
                     radius: (p.radius[i], p.radius[j]),
                 };
-                *out = contact_disc_disc(&law, props, state, &k, dt);
+                if WATCH {
+                    let before = *state;
+                    *out = contact_disc_disc(&law, props, state, &k, dt);
+                    if before.bonded && !state.bonded {
+                        record_break(&broken, &law, props, &before, &k, dt);
+                    }
+                } else {
+                    *out = contact_disc_disc(&law, props, state, &k, dt);
+                }
             });
-        if c.state.par_iter().with_min_len(MIN_CHUNK).any(|s| !s.alive) {
-            self.rebuild = true;
-        }
+        let mut broken = broken.into_inner().unwrap_or_else(|e| e.into_inner());
+        // The parallel order varies; (i, j) does not.
+        broken.sort_by_key(|&(i, j, _)| (i, j));
+        broken
     }
 
     /// One step n -> n+1 for every non-coupled particle. After it, `particles.force` holds
@@ -309,12 +392,12 @@ impl DemSystem {
         self.stale =
             p.x.par_iter_mut()
                 .zip(p.v.par_iter_mut())
-                .zip(p.omega.par_iter_mut())
+                .zip(p.omega.par_iter_mut().zip(p.theta.par_iter_mut()))
                 .zip(p.force.par_iter_mut())
                 .zip(p.moment.par_iter_mut())
                 .enumerate()
                 .with_min_len(MIN_CHUNK)
-                .map(|(q, ((((x, v), omega), force), moment))| {
+                .map(|(q, ((((x, v), (omega, theta)), force), moment))| {
                     let mut f = unit[q] * g;
                     let mut m = 0.0;
                     for &e in &adj.entries[adj.start[q] as usize..adj.start[q + 1] as usize] {
@@ -339,6 +422,7 @@ impl DemSystem {
                     }
                     if !rot_fixed[q] && kin[q] != Kinematics::Coupled {
                         *omega += m * dt / inertia[q]; // eqs. (10)-(11)
+                        *theta += *omega * dt;
                     }
                     anchor.get(q).is_some_and(|&a| verlet.moved_too_far(*x, a))
                 })

@@ -14,10 +14,13 @@ scale for all requested frames). The layout of results.h5 (DESIGN §7):
     /probes/NAME              (n,)     m      e.g. A.ur, tip.ux
     /analytic/NAME            (n,)     m      only where the case has an analytic solution
     /radius                   (p,)     m
-    /frames/KKKKK/position    (p, 2)   m      attribute time [s]
-    /frames/KKKKK/velocity    (p, 2)   m/s
-    /frames/KKKKK/displacement(p, 2)   m
-    /frames/KKKKK/damage      (p,)     broken fraction of the initial bonds
+    /frames/time, step        (f,)     s, 1
+    /frames/position          (f, p, 2) m     also displacement, velocity [m/s], force [N]
+    /frames/rotation          (f, p)   rad    also angular_velocity [rad/s]
+    /frames/damage            (f, p)   broken fraction of the initial bonds
+    /frames/stress            (f, p, 4) Pa    Love-Weber: sxx, sxy, syx, syy
+    /broken_bonds/...         (b,)     time, step, i, j, mode, x, y, normal_force, shear_force
+    /probe_stress/NAME        (f, 4)   Pa     mean stress of a particle probe's particles
     attributes case_toml (the resolved case), version; every dataset has the
     attributes unit and description
 """
@@ -64,14 +67,14 @@ def probe_figure(f, names, path, dpi):
     plt.close(fig)
 
 
-def field_of(frame, field):
+def field_of(frames, k, field):
     import numpy as np
 
     if field == "speed":
-        return np.linalg.norm(frame["velocity"][()], axis=1), "speed [m/s]", "viridis"
+        return np.linalg.norm(frames["velocity"][k], axis=1), "speed [m/s]", "viridis"
     if field == "displacement":
-        return np.linalg.norm(frame["displacement"][()], axis=1), "|u| [m]", "viridis"
-    return frame["damage"][()], "damage (broken bond fraction)", "magma_r"
+        return np.linalg.norm(frames["displacement"][k], axis=1), "|u| [m]", "viridis"
+    return frames["damage"][k], "damage (broken bond fraction)", "magma_r"
 
 
 def frame_figures(f, keys, field, out, fmt, dpi):
@@ -81,15 +84,15 @@ def frame_figures(f, keys, field, out, fmt, dpi):
     from matplotlib.patches import Circle
 
     radius = f["radius"][()]
-    values = [field_of(f["frames"][k], field)[0] for k in keys]
+    frames = f["frames"]
+    values = [field_of(frames, k, field)[0] for k in keys]
     # One colour scale for all frames, so that they compare.
     vmax = max(float(np.nanmax(v)) for v in values) if field != "damage" else 1.0
     vmax = vmax if vmax > 0 else 1.0
     written = []
     for k, v in zip(keys, values):
-        frame = f["frames"][k]
-        x = frame["position"][()]
-        _, label, cmap = field_of(frame, field)
+        x = frames["position"][k]
+        _, label, cmap = field_of(frames, k, field)
         fig, ax = plt.subplots(figsize=(5.2, 4.6), constrained_layout=True)
         disks = PatchCollection([Circle(c, r) for c, r in zip(x, radius)], cmap=cmap, linewidths=0)
         disks.set_array(v)
@@ -99,7 +102,7 @@ def frame_figures(f, keys, field, out, fmt, dpi):
         ax.autoscale_view()
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
-        ax.set_title(f"t = {frame.attrs['time'] * 1e3:.0f} ms")
+        ax.set_title(f"t = {frames['time'][k] * 1e3:.0f} ms")
         fig.colorbar(disks, ax=ax, label=label)
         path = out / f"frame-{int(k):05d}-{field}.{fmt}"
         fig.savefig(path, dpi=dpi)
@@ -141,7 +144,7 @@ def main(argv=None):
             path = out / f"probes.{args.format}"
             probe_figure(f, names, path, args.dpi)
             written.append(path)
-        keys = sorted(f["frames"].keys())
+        keys = list(range(len(f["frames"]["time"]))) if "time" in f["frames"] else []
         if args.frames == "all":
             chosen = keys
         elif args.frames:

@@ -484,11 +484,25 @@ pub struct OutputSection {
     /// Number of ParaView frames written over the run (0: none). Default 20.
     #[serde(default = "default_frames")]
     pub frames: usize,
+    /// How the ParaView frames store their arrays. Default binary.
+    #[serde(default)]
+    pub vtk: VtkEncoding,
+}
+
+/// `output.vtk`: the data encoding of the VTK XML frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum VtkEncoding {
+    /// Raw little-endian arrays appended after the XML (ParaView's own default): small and fast.
+    #[default]
+    Binary,
+    /// Numbers as text inside the XML: readable, about three times larger and slower.
+    Ascii,
 }
 
 impl Default for OutputSection {
     fn default() -> Self {
-        Self { frames: default_frames() }
+        Self { frames: default_frames(), vtk: VtkEncoding::default() }
     }
 }
 

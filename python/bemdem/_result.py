@@ -23,7 +23,7 @@ class Frames:
     """The particle snapshots of a run, stacked: F frames of P particles."""
 
     step: np.ndarray
-    """(F,) step number of each frame (-1 where an older results.h5 did not record it)."""
+    """(F,) step number of each frame."""
     time: np.ndarray
     """(F,) time of each frame, s."""
     position: np.ndarray
@@ -32,6 +32,14 @@ class Frames:
     """(F, P, 2) displacements from the start, m."""
     velocity: np.ndarray
     """(F, P, 2) velocities at the half step, m/s."""
+    force: np.ndarray
+    """(F, P, 2) resultant force on each particle (contacts and loads), N."""
+    rotation: np.ndarray
+    """(F, P) rotation from the start, rad."""
+    angular_velocity: np.ndarray
+    """(F, P) angular velocity at the half step, rad/s."""
+    stress: np.ndarray
+    """(F, P, 4) Love-Weber stress (σxx, σxy, σyx, σyy), Pa, tension positive."""
     damage: np.ndarray
     """(F, P) fraction of each particle's initial bonds that are broken."""
     radius: np.ndarray
@@ -59,6 +67,11 @@ class Result:
     frames: Frames
     summary: dict
     """summary.json: case, version, fingerprint, run (figures), errors_vs_analytic, resolved_case."""
+    broken_bonds: Dict[str, np.ndarray] = field(default_factory=dict)
+    """Every bond broken over the run, in the order they broke: time, step, i, j, mode (1 tension,
+    2 shear), x, y (contact point), normal_force, shear_force (the trial forces that broke it)."""
+    probe_stress: Dict[str, np.ndarray] = field(default_factory=dict)
+    """(F, 4) mean Love-Weber stress of each particle probe's particles, per frame."""
     notices: List[str] = field(default_factory=list)
     """What the run had to tell (e.g. a refactorised K)."""
 
@@ -79,6 +92,10 @@ class Result:
             position=f["position"],
             displacement=f["displacement"],
             velocity=f["velocity"],
+            force=f["force"],
+            rotation=f["rotation"],
+            angular_velocity=f["angular_velocity"],
+            stress=f["stress"],
             damage=f["damage"],
             radius=f["radius"],
         )
@@ -90,6 +107,8 @@ class Result:
             errors={k: ProbeError(float(v["rms"]), float(v["max"]), float(v["scale"])) for k, v in errors.items()},
             frames=frames,
             summary=summary,
+            broken_bonds={k: np.asarray(v) for k, v in raw["broken_bonds"].items()},
+            probe_stress=dict(raw["probe_stress"]),
             notices=list(raw["notices"]),
         )
 

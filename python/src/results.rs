@@ -50,45 +50,67 @@ pub(crate) fn read_results<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Boun
     }
     let radius =
         file.dataset("radius").and_then(|x| x.read_raw::<f64>()).map_err(h5(p, "reading /radius"))?;
-    let frames_group = file.group("frames").map_err(h5(p, "opening /frames"))?;
-    let mut names = frames_group.member_names().map_err(h5(p, "listing /frames"))?;
-    names.sort();
-    let (mut step, mut times) = (vec![], vec![]);
-    let mut stacked: [Vec<f64>; 4] = Default::default();
-    for name in &names {
-        let g = frames_group.group(name).map_err(h5(p, "opening a frame"))?;
-        times.push(
-            g.attr("time").and_then(|a| a.read_scalar::<f64>()).map_err(h5(p, "reading a frame's time"))?,
-        );
-        // Files of bemdem before 0.1.0's step attribute have none.
-        step.push(g.attr("step").and_then(|a| a.read_scalar::<u64>()).map(|s| s as i64).unwrap_or(-1));
-        for (k, what) in ["position", "displacement", "velocity", "damage"].iter().enumerate() {
-            let v = g.dataset(what).and_then(|x| x.read_raw::<f64>()).map_err(h5(p, "reading frame data"))?;
-            stacked[k].extend(v);
-        }
-    }
-    let (f, np) = (names.len(), radius.len());
+    let (f, np) =
+        (file.dataset("frames/time").map(|d| d.size()).map_err(h5(p, "reading /frames/time"))?, radius.len());
     let frames = PyDict::new(py);
+    let step = file
+        .dataset("frames/step")
+        .and_then(|d| d.read_raw::<u64>())
+        .map_err(h5(p, "reading /frames/step"))?;
     frames.set_item("step", step)?;
-    frames.set_item("time", array1(py, times))?;
-    let [position, displacement, velocity, damage] = stacked;
-    for (name, v) in [("position", position), ("displacement", displacement), ("velocity", velocity)] {
-        if v.len() != f * np * 2 {
+    let read = |name: &str| -> PyResult<Vec<f64>> {
+        file.dataset(&format!("frames/{name}"))
+            .and_then(|d| d.read_raw::<f64>())
+            .map_err(h5(p, "reading /frames"))
+    };
+    frames.set_item("time", array1(py, read("time")?))?;
+    for (name, per) in [
+        ("position", 2),
+        ("displacement", 2),
+        ("velocity", 2),
+        ("force", 2),
+        ("stress", 4),
+        ("rotation", 1),
+        ("angular_velocity", 1),
+        ("damage", 1),
+    ] {
+        let v = read(name)?;
+        if v.len() != f * np * per {
             return Err(RunError::new_err(format!(
-                "{}: frames/*/{name} do not all hold {np} particles",
+                "{}: /frames/{name} does not hold {f} frames of {np} particles",
                 p.display()
             )));
         }
-        frames.set_item(name, array_nd(py, v, &[f, np, 2])?)?;
+        let shape: &[usize] = if per == 1 { &[f, np] } else { &[f, np, per] };
+        frames.set_item(name, array_nd(py, v, shape)?)?;
     }
-    frames.set_item(
-        "damage",
-        array_nd(py, damage, &[f, np]).map_err(|_| {
-            RunError::new_err(format!("{}: frames/*/damage do not all hold {np} particles", p.display()))
-        })?,
-    )?;
     frames.set_item("radius", array1(py, radius))?;
     d.set_item("frames", frames)?;
+    let breaks = PyDict::new(py);
+    if let Ok(g) = file.group("broken_bonds") {
+        for name in g.member_names().map_err(h5(p, "listing /broken_bonds"))? {
+            let ds = g.dataset(&name).map_err(h5(p, "reading /broken_bonds"))?;
+            if ds.dtype().map(|t| t.is::<u64>()).unwrap_or(false) {
+                breaks.set_item(&name, ds.read_raw::<u64>().map_err(h5(p, "reading /broken_bonds"))?)?;
+            } else {
+                breaks.set_item(
+                    &name,
+                    array1(py, ds.read_raw::<f64>().map_err(h5(p, "reading /broken_bonds"))?),
+                )?;
+            }
+        }
+    }
+    d.set_item("broken_bonds", breaks)?;
+    let probe_stress = PyDict::new(py);
+    if let Ok(g) = file.group("probe_stress") {
+        for name in g.member_names().map_err(h5(p, "listing /probe_stress"))? {
+            let v =
+                g.dataset(&name).and_then(|d| d.read_raw::<f64>()).map_err(h5(p, "reading /probe_stress"))?;
+            let n = v.len() / 4;
+            probe_stress.set_item(&name, array_nd(py, v, &[n, 4])?)?;
+        }
+    }
+    d.set_item("probe_stress", probe_stress)?;
     let case_toml = file
         .attr("case_toml")
         .and_then(|a| a.read_scalar::<hdf5::types::VarLenUnicode>())

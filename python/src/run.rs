@@ -4,7 +4,8 @@
 use crate::case::PyCase;
 use crate::detached::{monitor, run_detached};
 use crate::errors::{RunError, from_runner};
-use dem_runner::run::{CouplingPath, RunOptions, RunResult, run_case};
+use bemdem_dem::V2;
+use dem_runner::run::{CouplingPath, Frame, RunOptions, RunResult, run_case};
 use numpy::{PyArray1, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -106,20 +107,48 @@ fn result_dict<'py>(py: Python<'py>, r: &RunResult, summary_json: &str) -> PyRes
     d.set_item("errors", errors)?;
     let (f, p) = (r.frames.len(), r.radius.len());
     let frames = PyDict::new(py);
-    frames.set_item("step", r.frames.iter().map(|x| x.step).collect::<Vec<_>>())?;
+    frames.set_item("step", r.frames.iter().map(|x| x.step as u64).collect::<Vec<_>>())?;
     frames.set_item("time", array1(py, r.frames.iter().map(|x| x.time).collect()))?;
-    let stack = |get: fn(&dem_runner::run::Frame) -> &Vec<bemdem_dem::V2>| -> Vec<f64> {
+    let stack = |get: fn(&Frame) -> &Vec<V2>| -> Vec<f64> {
         r.frames.iter().flat_map(|x| get(x).iter().flat_map(|v| [v.x, v.y])).collect()
     };
     frames.set_item("position", array_nd(py, stack(|x| &x.position), &[f, p, 2])?)?;
     frames.set_item("displacement", array_nd(py, stack(|x| &x.displacement), &[f, p, 2])?)?;
     frames.set_item("velocity", array_nd(py, stack(|x| &x.velocity), &[f, p, 2])?)?;
-    frames.set_item(
-        "damage",
-        array_nd(py, r.frames.iter().flat_map(|x| x.damage.iter().copied()).collect(), &[f, p])?,
-    )?;
+    frames.set_item("force", array_nd(py, stack(|x| &x.force), &[f, p, 2])?)?;
+    let stress = r.frames.iter().flat_map(|x| x.stress.iter().flatten().copied()).collect();
+    frames.set_item("stress", array_nd(py, stress, &[f, p, 4])?)?;
+    let scalars = |get: fn(&Frame) -> &Vec<f64>| -> Vec<f64> {
+        r.frames.iter().flat_map(|x| get(x).iter().copied()).collect()
+    };
+    frames.set_item("rotation", array_nd(py, scalars(|x| &x.rotation), &[f, p])?)?;
+    frames.set_item("angular_velocity", array_nd(py, scalars(|x| &x.angular_velocity), &[f, p])?)?;
+    frames.set_item("damage", array_nd(py, scalars(|x| &x.damage), &[f, p])?)?;
     frames.set_item("radius", array1(py, r.radius.clone()))?;
     d.set_item("frames", frames)?;
+    let b = &r.breaks;
+    let breaks = PyDict::new(py);
+    breaks.set_item("time", array1(py, b.iter().map(|x| x.step as f64 * r.stats.dt).collect()))?;
+    breaks.set_item("step", b.iter().map(|x| x.step as u64).collect::<Vec<_>>())?;
+    breaks.set_item("i", b.iter().map(|x| u64::from(x.i)).collect::<Vec<_>>())?;
+    breaks.set_item("j", b.iter().map(|x| u64::from(x.j)).collect::<Vec<_>>())?;
+    breaks.set_item(
+        "mode",
+        b.iter().map(|x| dem_runner::output::mode_code(x.mode) as u64).collect::<Vec<_>>(),
+    )?;
+    breaks.set_item("x", array1(py, b.iter().map(|x| x.point.x).collect()))?;
+    breaks.set_item("y", array1(py, b.iter().map(|x| x.point.y).collect()))?;
+    breaks.set_item("normal_force", array1(py, b.iter().map(|x| x.f_n).collect()))?;
+    breaks.set_item("shear_force", array1(py, b.iter().map(|x| x.f_s).collect()))?;
+    d.set_item("broken_bonds", breaks)?;
+    let probe_stress = PyDict::new(py);
+    if f > 0 {
+        for (k, name) in r.stress_probes.iter().enumerate() {
+            let v = r.frames.iter().flat_map(|x| x.probe_stress[k]).collect();
+            probe_stress.set_item(name, array_nd(py, v, &[f, 4])?)?;
+        }
+    }
+    d.set_item("probe_stress", probe_stress)?;
     d.set_item("summary_json", summary_json)?;
     d.set_item("notices", r.notices.clone())?;
     Ok(d)

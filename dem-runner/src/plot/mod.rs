@@ -9,7 +9,7 @@ mod particles;
 pub mod ticks;
 
 pub use line::{Series, line_plot};
-pub use particles::{ColourScale, colour_map, particle_picture};
+pub use particles::{BondState, ColourScale, colour_map, crack_picture, particle_picture};
 pub use ticks::{Axis, Quantity};
 
 use crate::{Error, Result};

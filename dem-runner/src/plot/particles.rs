@@ -75,15 +75,11 @@ impl<'a> ColourScale<'a> {
     }
 }
 
-/// Particles (centres, radii, one value each) as disks coloured on `scale`, with axes in
-/// metres and a colour bar.
-pub fn particle_picture(
-    title: &str,
-    centre: &[[f64; 2]],
-    radius: &[f64],
-    value: &[f64],
-    scale: &ColourScale<'_>,
-) -> Result<Picture> {
+/// The chart of a particle picture: equal-aspect axes in metres.
+type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<Ticked, Ticked>>;
+
+/// The bounding box of the disks.
+fn extent(centre: &[[f64; 2]], radius: &[f64]) -> ([f64; 2], [f64; 2]) {
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for (c, &r) in centre.iter().zip(radius) {
         for k in 0..2 {
@@ -91,13 +87,21 @@ pub fn particle_picture(
             hi[k] = hi[k].max(c[k] + r);
         }
     }
-    if !(lo[0] < hi[0] && lo[1] < hi[1]) {
-        (lo, hi) = ([0.0; 2], [1.0; 2]);
-    }
+    if lo[0] < hi[0] && lo[1] < hi[1] { (lo, hi) } else { ([0.0; 2], [1.0; 2]) }
+}
+
+/// A picture of the box `[lo, hi]` on equal-aspect axes in metres: `body` draws on the chart,
+/// `panel` in the strip below it (colour bar or legend).
+fn picture_of_region(
+    title: &str,
+    (lo, hi): ([f64; 2], [f64; 2]),
+    body: impl FnOnce(&mut Chart<'_, '_>) -> std::result::Result<(), Box<dyn std::error::Error>>,
+    panel: impl FnOnce(&Area<'_>) -> std::result::Result<(), Box<dyn std::error::Error>>,
+) -> Result<Picture> {
     Picture::draw(SIZE.0, SIZE.1, title, |root| {
-        let body = root.titled(title, font(24))?;
-        let (w, h) = body.dim_in_pixel();
-        let (top, bar) = body.split_vertically(h - BAR_PANEL);
+        let area = root.titled(title, font(24))?;
+        let (w, h) = area.dim_in_pixel();
+        let (top, bottom) = area.split_vertically(h - BAR_PANEL);
         let (x, y) = equal_aspect(lo, hi, (w - 2 * MARGIN - Y_LABELS, h - BAR_PANEL - 2 * MARGIN - X_LABELS));
         let (xa, ya) = (Axis::new(x.0, x.1, 6.0), Axis::new(y.0, y.1, 6.0));
         let mut chart = ChartBuilder::on(&top)
@@ -115,16 +119,117 @@ pub fn particle_picture(
             .label_style(font(16))
             .axis_desc_style(font(18))
             .draw()?;
-        let disks = centre.iter().zip(radius).zip(value).map(|((c, &r), &v)| {
-            let ring = (0..DISK_VERTICES).map(|i| {
-                let a = std::f64::consts::TAU * i as f64 / DISK_VERTICES as f64;
-                (c[0] + r * a.cos(), c[1] + r * a.sin())
-            });
-            Polygon::new(ring.collect::<Vec<_>>(), rgb(scale.colour(v)).filled())
-        });
-        chart.draw_series(disks)?;
-        draw_colour_bar(&bar, scale)
+        body(&mut chart)?;
+        panel(&bottom)
     })
+}
+
+/// A disk as a polygon.
+fn disk(c: [f64; 2], r: f64) -> Vec<(f64, f64)> {
+    (0..DISK_VERTICES)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / DISK_VERTICES as f64;
+            (c[0] + r * a.cos(), c[1] + r * a.sin())
+        })
+        .collect()
+}
+
+/// Particles (centres, radii, one value each) as disks coloured on `scale`, with axes in
+/// metres and a colour bar.
+pub fn particle_picture(
+    title: &str,
+    centre: &[[f64; 2]],
+    radius: &[f64],
+    value: &[f64],
+    scale: &ColourScale<'_>,
+) -> Result<Picture> {
+    picture_of_region(
+        title,
+        extent(centre, radius),
+        |chart| {
+            let disks = centre
+                .iter()
+                .zip(radius)
+                .zip(value)
+                .map(|((c, &r), &v)| Polygon::new(disk(*c, r), rgb(scale.colour(v)).filled()));
+            chart.draw_series(disks)?;
+            Ok(())
+        },
+        |bar| draw_colour_bar(bar, scale),
+    )
+}
+
+/// What a line of a crack picture is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BondState {
+    /// An intact bond.
+    Bonded,
+    /// A frictional contact (not a bond).
+    Frictional,
+    /// A broken bond.
+    Broken,
+}
+
+impl BondState {
+    fn colour(self) -> Rgb {
+        match self {
+            Self::Bonded => [175, 175, 175],
+            Self::Frictional => [31, 119, 180],
+            Self::Broken => [214, 39, 40],
+        }
+    }
+
+    fn label(self) -> &'static str {
+        match self {
+            Self::Bonded => "intact bond",
+            Self::Frictional => "frictional contact",
+            Self::Broken => "broken bond",
+        }
+    }
+}
+
+/// The crack network: the particles as pale disks, and a line between the centres of each
+/// bond or contact coloured by its state (intact grey, frictional blue, broken red on top),
+/// with a legend that counts each.
+pub fn crack_picture(
+    title: &str,
+    centre: &[[f64; 2]],
+    radius: &[f64],
+    lines: &[(usize, usize, BondState)],
+) -> Result<Picture> {
+    let states = [BondState::Bonded, BondState::Frictional, BondState::Broken];
+    let counts = states.map(|s| lines.iter().filter(|l| l.2 == s).count());
+    picture_of_region(
+        title,
+        extent(centre, radius),
+        |chart| {
+            chart.draw_series(
+                centre
+                    .iter()
+                    .zip(radius)
+                    .map(|(c, &r)| Polygon::new(disk(*c, r), rgb([236, 236, 236]).filled())),
+            )?;
+            for state in states {
+                let width = if state == BondState::Broken { 3 } else { 1 };
+                let style = rgb(state.colour()).stroke_width(width);
+                chart.draw_series(lines.iter().filter(|l| l.2 == state).map(|&(i, j, _)| {
+                    PathElement::new(vec![(centre[i][0], centre[i][1]), (centre[j][0], centre[j][1])], style)
+                }))?;
+            }
+            Ok(())
+        },
+        |panel| {
+            let (w, _) = panel.dim_in_pixel();
+            let step = (w as i32 - 2 * MARGIN as i32) / 3;
+            for (k, (state, n)) in states.iter().zip(counts).enumerate() {
+                let x = MARGIN as i32 + k as i32 * step;
+                let style = rgb(state.colour()).stroke_width(4);
+                panel.draw(&PathElement::new(vec![(x + 8, 48), (x + 48, 48)], style))?;
+                panel.draw(&Text::new(format!("{} ({n})", state.label()), (x + 58, 38), font(18)))?;
+            }
+            Ok(())
+        },
+    )
 }
 
 /// Ranges around `[lo, hi]` whose aspect matches the plot's pixels, so a disk stays round.
@@ -175,6 +280,24 @@ fn draw_colour_bar(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_crack_picture_draws_broken_bonds_red_over_intact_grey() {
+        let centre = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        let radius = [0.5; 3];
+        let lines = [(0, 1, BondState::Bonded), (0, 2, BondState::Broken)];
+        let pic = crack_picture("t", &centre, &radius, &lines).unwrap();
+        let count = |c: Rgb| {
+            (0..pic.height)
+                .flat_map(|y| (0..pic.width).map(move |x| (x, y)))
+                .filter(|&(x, y)| pic.pixel(x, y) == c)
+                .count()
+        };
+        // The broken bond is drawn three pixels wide, the intact one one pixel; both show.
+        let (red, grey) = (count(BondState::Broken.colour()), count(BondState::Bonded.colour()));
+        assert!(red > 2 * grey / 3 && grey > 50, "red {red}, grey {grey}");
+        assert!(count(BondState::Frictional.colour()) > 0, "the legend shows every state");
+    }
 
     #[test]
     fn the_colour_map_runs_from_dark_blue_to_yellow() {

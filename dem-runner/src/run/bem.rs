@@ -301,9 +301,6 @@ pub fn run_bem_with(
     let times: Vec<f64> = (0..=steps).map(|n| n as f64 * dt).collect();
     let step_seconds = t1.elapsed().as_secs_f64();
     let stats = RunStats::bem_only(steps, dt, setup_seconds, step_seconds);
-    Recorded { columns, times, rows, frames: vec![], radius: vec![] }.finish(
-        case,
-        stats,
-        low_beta_notice(problem),
-    )
+    Recorded { columns, times, rows, frames: vec![], radius: vec![], breaks: vec![], stress_probes: vec![] }
+        .finish(case, stats, low_beta_notice(problem))
 }

@@ -1,8 +1,9 @@
 //! Checks a run loop makes as it steps: progress and cancellation, divergence, and the
 //! records it keeps (frames, errors against the analytic solution).
 
-use super::types::{Frame, ProbeError, RunOptions, RunResult, RunStats};
+use super::types::{ContactLine, Frame, ProbeError, RunOptions, RunResult, RunStats, love_weber_stress};
 use crate::analytic::normalised_errors;
+use crate::probe::Probe;
 use crate::{Error, Result};
 use bemdem_dem::DemSystem;
 use bemdem_model::case::Case;
@@ -106,30 +107,80 @@ impl FrameSchedule {
     }
 }
 
-/// A snapshot of the particles now.
-pub(crate) fn frame(sys: &DemSystem) -> Frame {
-    let p = sys.particles();
-    let contacts = sys.contacts();
-    let mut intact = vec![0u32; p.len()];
-    for (c, s) in contacts.props.iter().zip(&contacts.state) {
-        if s.alive && s.bonded {
-            intact[c.i as usize] += 1;
-            intact[c.j as usize] += 1;
-        }
+/// Takes the frames of a particle run: the particles, their contacts, their Love-Weber
+/// stresses and the mean stress over each particle probe.
+pub(crate) struct FrameTaker {
+    pub(crate) thickness: f64,
+    /// Names and particles of the particle probes.
+    pub(crate) probes: Vec<(String, Vec<usize>)>,
+}
+
+impl FrameTaker {
+    /// For a case (its thickness) with these particle probes.
+    pub(crate) fn new<'a>(case: &Case, probes: impl IntoIterator<Item = &'a Probe>) -> Self {
+        let probes = probes.into_iter().map(|p| (p.name.clone(), p.particles().to_vec())).collect();
+        Self { thickness: case.model.thickness, probes }
     }
-    let damage = p
-        .initial_bonds
-        .iter()
-        .zip(&intact)
-        .map(|(&b0, &b)| if b0 == 0 { 0.0 } else { f64::from(b0.saturating_sub(b)) / f64::from(b0) })
-        .collect();
-    Frame {
-        step: sys.steps_taken(),
-        time: sys.time(),
-        position: p.x.clone(),
-        displacement: (0..p.len()).map(|q| p.displacement(q)).collect(),
-        velocity: p.v.clone(),
-        damage,
+
+    /// The names of the probes whose mean stress each frame records.
+    pub(crate) fn probe_names(&self) -> Vec<String> {
+        self.probes.iter().map(|(n, _)| n.clone()).collect()
+    }
+
+    /// A snapshot of the particles now.
+    pub(crate) fn take(&self, sys: &DemSystem) -> Frame {
+        let p = sys.particles();
+        let contacts = sys.contacts();
+        let mut intact = vec![0u32; p.len()];
+        let mut lines = Vec::with_capacity(contacts.len());
+        for (c, s) in contacts.props.iter().zip(&contacts.state) {
+            if !s.alive {
+                continue;
+            }
+            if s.bonded {
+                intact[c.i as usize] += 1;
+                intact[c.j as usize] += 1;
+            }
+            lines.push(ContactLine { i: c.i, j: c.j, bonded: s.bonded, f_n: s.f_n, f_s: s.f_s });
+        }
+        let damage = p
+            .initial_bonds
+            .iter()
+            .zip(&intact)
+            .map(|(&b0, &b)| if b0 == 0 { 0.0 } else { f64::from(b0.saturating_sub(b)) / f64::from(b0) })
+            .collect();
+        let stress = love_weber_stress(sys, self.thickness);
+        // Volume-weighted: the mean stress in the solid of the probe's particles.
+        let volume = |q: usize| p.alpha[q] * p.radius[q] * p.radius[q];
+        let probe_stress = self
+            .probes
+            .iter()
+            .map(|(_, ids)| {
+                let total: f64 = ids.iter().map(|&q| volume(q)).sum();
+                let mut mean = [0.0; 4];
+                for &q in ids {
+                    for (m, s) in mean.iter_mut().zip(&stress[q]) {
+                        *m += s * volume(q) / total;
+                    }
+                }
+                mean
+            })
+            .collect();
+        Frame {
+            step: sys.steps_taken(),
+            time: sys.time(),
+            position: p.x.clone(),
+            displacement: (0..p.len()).map(|q| p.displacement(q)).collect(),
+            velocity: p.v.clone(),
+            rotation: p.theta.clone(),
+            angular_velocity: p.omega.clone(),
+            force: p.force.clone(),
+            stress,
+            damage,
+            contacts: lines,
+            broken: sys.breaks().len(),
+            probe_stress,
+        }
     }
 }
 
@@ -145,6 +196,10 @@ pub(crate) struct Recorded {
     pub frames: Vec<Frame>,
     /// Particle radii (empty for BEM-only runs).
     pub radius: Vec<f64>,
+    /// Bonds broken over the run.
+    pub breaks: Vec<bemdem_dem::BondBreak>,
+    /// Probes whose mean stress the frames hold.
+    pub stress_probes: Vec<String>,
 }
 
 impl Recorded {
@@ -158,7 +213,19 @@ impl Recorded {
             }
         }
         let (analytic, errors) = analytic_errors(case, &self.columns, &self.rows, &self.times);
-        let Self { columns, times, rows, frames, radius } = self;
-        Ok(RunResult { columns, times, rows, analytic, errors, frames, radius, stats, notices })
+        let Self { columns, times, rows, frames, radius, breaks, stress_probes } = self;
+        Ok(RunResult {
+            columns,
+            times,
+            rows,
+            analytic,
+            errors,
+            frames,
+            radius,
+            breaks,
+            stress_probes,
+            stats,
+            notices,
+        })
     }
 }

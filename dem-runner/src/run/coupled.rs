@@ -8,7 +8,7 @@
 //! The operators come from an operator file (memory-mapped, checked against the case) or
 //! are assembled in memory when no file is given.
 
-use super::checks::{FrameSchedule, Recorded, check_finite, checkpoint, frame};
+use super::checks::{FrameSchedule, FrameTaker, Recorded, check_finite, checkpoint};
 use super::types::{CoupledTimings, CouplingPath, OperatorFileUse, RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -202,7 +202,14 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         rows.push(row);
     };
     let (mut times, mut rows) = (vec![0.0], vec![]);
-    let mut frames = if schedule.at_start() { vec![frame(&sys)] } else { vec![] };
+    let frame = FrameTaker::new(
+        case,
+        probes.iter().filter_map(|p| match p {
+            CoupledProbe::Particles(p) => Some(p),
+            CoupledProbe::Bem { .. } => None,
+        }),
+    );
+    let mut frames = if schedule.at_start() { vec![frame.take(&sys)] } else { vec![] };
     sample(&sys, &mut rows);
     let mut u_prev = vec![0.0; kd.len()];
     for n in 0..steps {
@@ -222,7 +229,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         times.push(sys.time());
         sample(&sys, &mut rows);
         if schedule.after_step(n) {
-            frames.push(frame(&sys));
+            frames.push(frame.take(&sys));
         }
     }
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).
@@ -240,5 +247,6 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         file.unchanged()?;
         stats.operator_file = Some(OperatorFileUse::of(file));
     }
-    Recorded { columns, times, rows, frames, radius }.finish(case, stats, notices)
+    let (breaks, stress_probes) = (sys.breaks().to_vec(), frame.probe_names());
+    Recorded { columns, times, rows, frames, radius, breaks, stress_probes }.finish(case, stats, notices)
 }

@@ -1,7 +1,7 @@
 //! The DEM-only run loop: step the particles, record probes and frames, compare with the
 //! analytic solution where the case has one.
 
-use super::checks::{FrameSchedule, Recorded, check_finite, checkpoint, frame};
+use super::checks::{FrameSchedule, FrameTaker, Recorded, check_finite, checkpoint};
 use super::types::{RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -24,6 +24,7 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
     let columns: Vec<String> = probes.iter().flat_map(Probe::columns).collect();
     let steps = case.time.steps();
     let schedule = FrameSchedule::new(case.output.frames, steps);
+    let frame = FrameTaker::new(case, &probes);
     let setup_seconds = t0.elapsed().as_secs_f64();
     let (mut times, mut rows, mut frames) =
         (Vec::with_capacity(steps + 1), Vec::with_capacity(steps + 1), Vec::new());
@@ -37,7 +38,7 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
     };
     record(&sys, &mut times, &mut rows);
     if schedule.at_start() {
-        frames.push(frame(&sys));
+        frames.push(frame.take(&sys));
     }
     let t1 = Instant::now();
     for n in 0..steps {
@@ -46,11 +47,12 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
         sys.step();
         record(&sys, &mut times, &mut rows);
         if schedule.after_step(n) {
-            frames.push(frame(&sys));
+            frames.push(frame.take(&sys));
         }
     }
     let step_seconds = t1.elapsed().as_secs_f64();
     let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, step_seconds, None);
     let radius = sys.particles().radius.clone();
-    Recorded { columns, times, rows, frames, radius }.finish(case, stats, vec![])
+    let (breaks, stress_probes) = (sys.breaks().to_vec(), frame.probe_names());
+    Recorded { columns, times, rows, frames, radius, breaks, stress_probes }.finish(case, stats, vec![])
 }

@@ -10,7 +10,8 @@ pub mod types;
 
 pub use checks::errors_against;
 pub use types::{
-    CoupledTimings, CouplingPath, Frame, Monitor, ProbeError, RunMonitor, RunOptions, RunResult, RunStats,
+    ContactLine, CoupledTimings, CouplingPath, Frame, Monitor, ProbeError, RunMonitor, RunOptions, RunResult,
+    RunStats,
 };
 
 use crate::{Error, Result};
@@ -19,6 +20,11 @@ use bemdem_model::geometry::INTERFACE;
 use bemdem_model::limits::{Estimate, Limits, Use};
 use bemdem_model::packing::{Packing, generate, generate_until};
 use std::time::Instant;
+
+/// A frame of `sys` now (its particles, contacts and stresses), for a model of `thickness`.
+pub fn snapshot(sys: &bemdem_dem::DemSystem, thickness: f64) -> Frame {
+    checks::FrameTaker { thickness, probes: vec![] }.take(sys)
+}
 
 /// Runs any case: DEM-only or coupled when it has `[packing]`, BEM-only otherwise (on
 /// `opts.operators` when given, else on operators assembled in memory).

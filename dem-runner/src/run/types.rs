@@ -68,7 +68,8 @@ pub struct RunOptions {
     pub limits: Option<bemdem_model::limits::Limits>,
 }
 
-/// A snapshot of the particles for ParaView.
+/// A snapshot of the particles, their contacts and their stresses (ParaView frames,
+/// results.h5).
 #[derive(Debug, Clone)]
 pub struct Frame {
     /// Step number.
@@ -81,8 +82,75 @@ pub struct Frame {
     pub displacement: Vec<V2>,
     /// Velocities (half step).
     pub velocity: Vec<V2>,
+    /// Rotation angles from the start, rad.
+    pub rotation: Vec<f64>,
+    /// Angular velocities (half step), rad/s.
+    pub angular_velocity: Vec<f64>,
+    /// Resultant force on each particle (contacts and loads) of the last evaluation, N.
+    pub force: Vec<V2>,
+    /// Love-Weber stress of each particle, `[σxx, σxy, σyx, σyy]`, Pa, tension positive
+    /// ([`love_weber_stress`]).
+    pub stress: Vec<[f64; 4]>,
     /// Broken / initial bonds per particle (0 where it had none).
     pub damage: Vec<f64>,
+    /// The contacts alive now: bonds and frictional contacts.
+    pub contacts: Vec<ContactLine>,
+    /// Bonds broken up to this frame: the first `broken` of [`RunResult::breaks`].
+    pub broken: usize,
+    /// Mean stress of the particles of each particle probe ([`RunResult::stress_probes`]).
+    pub probe_stress: Vec<[f64; 4]>,
+}
+
+/// A contact in a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactLine {
+    /// First particle.
+    pub i: u32,
+    /// Second particle.
+    pub j: u32,
+    /// An intact bond (else a frictional contact).
+    pub bonded: bool,
+    /// Normal force, N (tension positive).
+    pub f_n: f64,
+    /// Shear force, N.
+    pub f_s: f64,
+}
+
+/// The Love-Weber stress of every particle p, σ_p = (1 / V_p) Σ_c a_c ⊗ f_c over its contacts
+/// c, with a_c the arm from the centre to the contact point, f_c the contact's force on p and
+/// V_p = α_p π r_p² t (the particle's share of the domain times the thickness t), as
+/// `[σxx, σxy, σyx, σyy]` in Pa, tension positive. Loads applied to boundary particles are not
+/// contacts and do not count.
+pub fn love_weber_stress(sys: &DemSystem, thickness: f64) -> Vec<[f64; 4]> {
+    let p = sys.particles();
+    let c = sys.contacts();
+    let mut sigma = vec![[0.0; 4]; p.len()];
+    let mut add = |q: usize, arm: V2, f: V2| {
+        let s = &mut sigma[q];
+        s[0] += arm.x * f.x;
+        s[1] += arm.x * f.y;
+        s[2] += arm.y * f.x;
+        s[3] += arm.y * f.y;
+    };
+    for ((props, state), out) in c.props.iter().zip(&c.state).zip(&c.out) {
+        if !state.alive {
+            continue;
+        }
+        let (i, j) = (props.i as usize, props.j as usize);
+        let branch = p.x[j] - p.x[i];
+        let d = branch.norm();
+        let (ri, rj) = (p.radius[i], p.radius[j]);
+        let n = branch / d;
+        add(i, n * (d * ri / (ri + rj)), out.force_i);
+        add(j, -n * (d * rj / (ri + rj)), -out.force_i);
+    }
+    for (q, s) in sigma.iter_mut().enumerate() {
+        let v = p.alpha[q] * std::f64::consts::PI * p.radius[q] * p.radius[q] * thickness;
+        for x in s.iter_mut() {
+            *x /= v;
+        }
+    }
+    sigma
 }
 
 /// Error of one probe column against the analytic solution.
@@ -115,6 +183,10 @@ pub struct RunResult {
     pub frames: Vec<Frame>,
     /// Radii of the particles (constant).
     pub radius: Vec<f64>,
+    /// Every bond broken over the run, in the order they broke.
+    pub breaks: Vec<bemdem_dem::BondBreak>,
+    /// The particle probes whose mean stress the frames record ([`Frame::probe_stress`]).
+    pub stress_probes: Vec<String>,
     /// Facts for summary.json.
     pub stats: RunStats,
     /// What the caller should tell the user (e.g. a refactorised K), one line each.
