@@ -130,6 +130,11 @@ impl Executor for CaseExecutor {
     fn remove(&self, path: &Path) -> Result<(), String> {
         bem_assembler::store::catalog::remove_file(path).map_err(|e| error_chain(&e))
     }
+
+    fn series(&self, out: &Path) -> Result<bemdem_service::RunSeries, String> {
+        let (times, probes) = crate::output::read_series(&out.join("results.h5"))?;
+        Ok(bemdem_service::RunSeries { times, probes })
+    }
 }
 
 /// Milliseconds since the Unix epoch (0 before it).

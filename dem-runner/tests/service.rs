@@ -98,6 +98,12 @@ async fn a_job_gives_the_probes_of_dem_runner_run_bitwise() {
     let a = std::fs::read(out.path().join("probes.csv")).unwrap();
     let b = std::fs::read(local.path().join("probes.csv")).unwrap();
     assert!(a == b, "probes.csv differs");
+    // The summary's series are the run's own values, bit for bit (read from results.h5).
+    assert_eq!(summary.times, r.times);
+    for (k, p) in summary.probes.iter().enumerate() {
+        let own: Vec<f64> = r.rows.iter().map(|row| row[k]).collect();
+        assert!(p.values.iter().zip(&own).all(|(a, b)| a.to_bits() == b.to_bits()), "{}", p.name);
+    }
     assert!(out.path().join("results.h5").exists() && out.path().join("summary.json").exists());
     // Health is served.
     let channel =

@@ -102,4 +102,17 @@ pub trait Executor: Send + Sync + 'static {
 
     /// Removes the operator file at `path`; refused (with the reason) while a run has it open.
     fn remove(&self, path: &Path) -> Result<(), String>;
+
+    /// The probe series of a finished run whose outputs are in `out`, read from the run's own
+    /// data (not parsed back from its CSV).
+    fn series(&self, out: &Path) -> Result<RunSeries, String>;
+}
+
+/// The probe histories of a run, as GetResult sends them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSeries {
+    /// Times t_n, s.
+    pub times: Vec<f64>,
+    /// `(column, values)` in the run's column order.
+    pub probes: Vec<(String, Vec<f64>)>,
 }

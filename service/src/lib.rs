@@ -16,6 +16,6 @@ pub mod store;
 
 pub use client::{Client, ClientError};
 pub use error::ServiceError;
-pub use executor::{CheckError, Executor, JobProgress, JobSpec, OperatorSummary, RunFailure};
+pub use executor::{CheckError, Executor, JobProgress, JobSpec, OperatorSummary, RunFailure, RunSeries};
 pub use record::{JobRecord, JobState};
 pub use server::{ServeConfig, serve, serve_until_signalled, shutdown_signal};

@@ -169,24 +169,6 @@ fn send_file(
     }
 }
 
-/// The probe series of a probes.csv.
-fn read_probes(path: &Path) -> Result<(Vec<f64>, Vec<pb::ProbeSeries>), ServiceError> {
-    let text = std::fs::read_to_string(path).map_err(|e| ServiceError::internal(path.display(), e))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
-    let mut times = vec![];
-    let mut probes: Vec<pb::ProbeSeries> =
-        header.iter().skip(1).map(|n| pb::ProbeSeries { name: (*n).to_owned(), values: vec![] }).collect();
-    for line in lines {
-        let mut it = line.split(',').map(|v| v.parse::<f64>().unwrap_or(f64::NAN));
-        times.push(it.next().unwrap_or(f64::NAN));
-        for (p, v) in probes.iter_mut().zip(it) {
-            p.values.push(v);
-        }
-    }
-    Ok((times, probes))
-}
-
 #[tonic::async_trait]
 impl Bemdem for BemdemService {
     async fn get_server_info(
@@ -264,13 +246,17 @@ impl Bemdem for BemdemService {
         }
         let out = self.jobs.job_dir(&record.id).join("out");
         let (tx, rx) = tokio::sync::mpsc::channel(4);
+        let executor = self.executor.clone();
         tokio::task::spawn_blocking(move || {
             let send = |m: Result<pb::ResultPart, Status>| tx.blocking_send(m).is_ok();
-            let summary = read_probes(&out.join("probes.csv")).and_then(|(times, probes)| {
-                let summary_json = std::fs::read_to_string(out.join("summary.json"))
-                    .map_err(|e| ServiceError::internal("summary.json", e))?;
-                Ok(pb::RunSummary { times, probes, summary_json })
-            });
+            let summary =
+                executor.series(&out).map_err(|e| ServiceError::internal("results", e)).and_then(|s| {
+                    let summary_json = std::fs::read_to_string(out.join("summary.json"))
+                        .map_err(|e| ServiceError::internal("summary.json", e))?;
+                    let probes =
+                        s.probes.into_iter().map(|(name, values)| pb::ProbeSeries { name, values }).collect();
+                    Ok(pb::RunSummary { times: s.times, probes, summary_json })
+                });
             match summary {
                 Ok(s) => {
                     if !send(Ok(pb::ResultPart { part: Some(pb::result_part::Part::Summary(s)) })) {

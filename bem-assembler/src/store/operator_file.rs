@@ -95,6 +95,13 @@ fn attr_f64(loc: &hdf5::Location, path: &Path, name: &str, v: f64) -> Result<()>
         .map_err(h5err(path, &format!("writing attribute {name}")))
 }
 
+fn attr_u64(loc: &hdf5::Location, path: &Path, name: &str, v: u64) -> Result<()> {
+    loc.new_attr::<u64>()
+        .create(name)
+        .and_then(|a| a.write_scalar(&v))
+        .map_err(h5err(path, &format!("writing attribute {name}")))
+}
+
 fn attr_str(loc: &hdf5::Location, path: &Path, name: &str, v: &str) -> Result<()> {
     let s: VarLenUnicode = v.parse().map_err(|_| Error::Dataset {
         path: path.to_path_buf(),
@@ -139,17 +146,23 @@ fn write_inner(
     let c = &problem.contour;
     let m = &problem.material;
     attr_str(&file, path, "format", FORMAT)?;
-    attr_f64(&file, path, "schema_version", f64::from(SCHEMA_VERSION))?;
+    // Counts and flags are integers (h5py reads them as int); readers convert either type,
+    // so files written before they were still read.
+    for (name, v) in [
+        ("schema_version", u64::from(SCHEMA_VERSION)),
+        ("steps", c.steps as u64),
+        ("cq_points", c.points as u64),
+        ("exterior", u64::from(problem.mesh.exterior)),
+    ] {
+        attr_u64(&file, path, name, v)?;
+    }
     for (name, v) in [
         ("dt", c.dt),
-        ("steps", c.steps as f64),
         ("cq_radius", c.radius),
-        ("cq_points", c.points as f64),
         ("young", m.young()),
         ("poisson", m.poisson()),
         ("density", m.rho),
         ("thickness", problem.thickness),
-        ("exterior", if problem.mesh.exterior { 1.0 } else { 0.0 }),
     ] {
         attr_f64(&file, path, name, v)?;
     }

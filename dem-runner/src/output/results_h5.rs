@@ -45,6 +45,38 @@ fn put_u64(g: &hdf5::Group, d: Described<'_>, data: &[u64]) -> hdf5::Result<()> 
     describe(&ds, &d)
 }
 
+/// The times and probe series of a results.h5, in the run's column order.
+pub fn read_series(path: &Path) -> std::result::Result<(Vec<f64>, Vec<(String, Vec<f64>)>), String> {
+    let err = |what: &str| {
+        let what = what.to_owned();
+        move |e: hdf5::Error| format!("{}: {what}: {e}", path.display())
+    };
+    let file = hdf5::File::open(path).map_err(err("opening"))?;
+    let times = file.dataset("time").and_then(|d| d.read_raw::<f64>()).map_err(err("reading /time"))?;
+    let probes = file.group("probes").map_err(err("opening /probes"))?;
+    let columns: Vec<String> = match probes.attr("columns").and_then(|a| a.read_scalar::<VarLenUnicode>()) {
+        Ok(c) if !c.as_str().is_empty() => c.as_str().split(',').map(str::to_owned).collect(),
+        Ok(_) => vec![],
+        // Files from before the attribute: name order.
+        Err(_) => {
+            let mut names = probes.member_names().map_err(err("listing /probes"))?;
+            names.sort();
+            names
+        }
+    };
+    let series = columns
+        .into_iter()
+        .map(|c| {
+            let v = probes
+                .dataset(&c)
+                .and_then(|d| d.read_raw::<f64>())
+                .map_err(err(&format!("reading /probes/{c}")))?;
+            Ok((c, v))
+        })
+        .collect::<std::result::Result<Vec<_>, String>>()?;
+    Ok((times, series))
+}
+
 /// Writes results.h5 at `path` through a temporary name.
 pub(crate) fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Result<()> {
     let tmp = temp_name(path);
@@ -70,6 +102,12 @@ pub(crate) fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Re
         .map_err(h5("writing /time"))?;
         let column = |rows: &[Vec<f64>], k: usize| rows.iter().map(|row| row[k]).collect::<Vec<f64>>();
         let probes = file.create_group("probes").map_err(h5("creating /probes"))?;
+        // HDF5 lists members by name; the column order of probes.csv is kept here.
+        probes
+            .new_attr::<VarLenUnicode>()
+            .create("columns")
+            .and_then(|a| a.write_scalar(&text(&r.columns.join(","))))
+            .map_err(h5("writing attribute /probes/columns"))?;
         for (k, col) in r.columns.iter().enumerate() {
             let what = probe_description(col);
             put_f64(
