@@ -45,8 +45,11 @@ fn put_u64(g: &hdf5::Group, d: Described<'_>, data: &[u64]) -> hdf5::Result<()> 
     describe(&ds, &d)
 }
 
+/// Times and `(column, values)` of a run.
+pub type Series = (Vec<f64>, Vec<(String, Vec<f64>)>);
+
 /// The times and probe series of a results.h5, in the run's column order.
-pub fn read_series(path: &Path) -> std::result::Result<(Vec<f64>, Vec<(String, Vec<f64>)>), String> {
+pub fn read_series(path: &Path) -> std::result::Result<Series, String> {
     let err = |what: &str| {
         let what = what.to_owned();
         move |e: hdf5::Error| format!("{}: {what}: {e}", path.display())
