@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 #[cfg(feature = "server")]
 use commands::remote;
-use commands::{bench, calibrate, demo, run};
+use commands::{bench, calibrate, demo, packing, run};
 
 #[derive(Parser)]
 #[command(version, about = "Run 2D BEM-DEM cases against cached CQ-BEM operators")]
@@ -20,6 +20,8 @@ struct Cli {
 enum Command {
     /// Run a case and write probes.csv, summary.json, results.h5 and ParaView frames to DIR.
     Run(run::Args),
+    /// Write a case's packing as CSV (x,y,r,lining), for packing.kind = "file".
+    Packing(packing::Args),
     /// Benchmark the DEM on a bonded square lattice: prints particle-steps per second and the
     /// peak resident memory of this process (run one size per process for a clean peak).
     BenchDem(bench::Args),
@@ -49,6 +51,7 @@ enum Command {
 fn dispatch(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Run(args) => run::run(args),
+        Command::Packing(args) => packing::run(args),
         Command::BenchDem(args) => bench::run(args),
         Command::BenchFrames(args) => bench::frames(args),
         Command::Calibrate(args) => calibrate::run(args),

@@ -159,6 +159,10 @@ pub struct PackingSection {
     /// default) or "front" (advancing front from the lining).
     #[serde(default)]
     pub fill: FillName,
+    /// The packing file of `kind = "file"`: CSV `x,y,r[,lining]` or YADE's text export
+    /// `x y z r`; a relative path is relative to the case file's folder.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub file: Option<String>,
 }
 
 /// Irregular fill methods as written in case files.
@@ -215,6 +219,8 @@ pub enum PackingKindName {
     Regular,
     /// Random polydisperse.
     Irregular,
+    /// The interior disks of a file (`packing.file`; [`crate::packing_file`]).
+    File,
 }
 
 /// A force limit that may be infinite: a number (N) or the string "inf".
@@ -527,7 +533,22 @@ impl Case {
         let wrap = |source| CaseFileError { path: path.to_path_buf(), source };
         let text = crate::files::read_text_capped(path, MAX_CASE_BYTES)
             .map_err(|e| wrap(Error::invalid("(file)", e)))?;
-        Self::from_toml(&text, overrides).map_err(wrap)
+        let mut case = Self::from_toml(&text, overrides).map_err(wrap)?;
+        case.resolve_paths(path.parent().unwrap_or(Path::new("")));
+        Ok(case)
+    }
+
+    /// Makes the files a case names (`packing.file`) absolute, relative to `dir` (the case
+    /// file's folder), so that the resolved case in the outputs says which file was read.
+    pub fn resolve_paths(&mut self, dir: &Path) {
+        if let Some(file) = self.packing.as_mut().and_then(|p| p.file.as_mut()) {
+            let p = Path::new(file.as_str());
+            if p.is_relative() {
+                let joined = dir.join(p);
+                let abs = std::path::absolute(&joined).unwrap_or(joined);
+                *file = abs.display().to_string();
+            }
+        }
     }
 
     /// Parses and validates case text with `key=value` overrides.
@@ -610,6 +631,21 @@ impl Case {
                         p.spread
                     ),
                 ));
+            }
+            match (p.kind, &p.file) {
+                (PackingKindName::File, None) => {
+                    return Err(Error::invalid(
+                        "packing.file",
+                        "kind = \"file\" reads the disks from a file: give packing.file (CSV x,y,r or a YADE text export)",
+                    ));
+                }
+                (PackingKindName::File, Some(f)) if f.trim().is_empty() => {
+                    return Err(Error::invalid("packing.file", "is empty"));
+                }
+                (PackingKindName::Regular | PackingKindName::Irregular, Some(_)) => {
+                    return Err(Error::invalid("packing.file", "is read only with packing.kind = \"file\""));
+                }
+                _ => {}
             }
             if self.contact.is_none() {
                 return Err(Error::invalid("contact", "a case with [packing] needs a [contact] section"));
@@ -773,7 +809,9 @@ impl Case {
             kind: match p.kind {
                 PackingKindName::Regular => PackingKind::Regular,
                 PackingKindName::Irregular => PackingKind::Irregular,
+                PackingKindName::File => PackingKind::File,
             },
+            file: p.file.as_ref().map(PathBuf::from),
             d_ref: p.d_ref,
             spread: p.spread,
             seed: p.seed,

@@ -2,7 +2,7 @@
 //!
 //! Shared by `bem-assembler` (which needs the geometry, and for coupled cases the packing whose
 //! interface particles are the BEM nodes) and `dem-runner`. Pure data and geometry: no numerics
-//! of either method, no files but the case file itself.
+//! of either method, no files but the case file itself and a packing file it names.
 
 pub mod case;
 pub mod error;
@@ -12,6 +12,7 @@ pub mod geometry;
 pub mod history;
 pub mod limits;
 pub mod packing;
+pub mod packing_file;
 pub mod rng;
 
 pub use error::{Error, Result};

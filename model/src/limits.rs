@@ -300,6 +300,12 @@ fn dem_size(case: &Case) -> (f64, f64) {
             let mean = p.solid_fraction * area / (PI * r * r * (1.0 + p.spread * p.spread / 3.0));
             mean * 1.3 / (1.0 - p.spread)
         }
+        // A row of shortest round-trip numbers is about 60 bytes (an unreadable file is
+        // reported when the packing is read, not here).
+        PackingKindName::File => {
+            let bytes = p.file.as_ref().and_then(|f| std::fs::metadata(f).ok()).map_or(0, |m| m.len());
+            (area / (p.d_ref * p.d_ref)).max(bytes as f64 / 60.0)
+        }
     };
     let lining = interface / (p.d_ref * (1.0 - p.spread).max(0.05));
     (particles.max(1.0), lining)

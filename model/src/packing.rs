@@ -28,6 +28,8 @@ pub enum PackingKind {
     Regular,
     /// Random polydisperse disks, compacted.
     Irregular,
+    /// The interior disks of a file ([`crate::packing_file`]); the lining is generated.
+    File,
 }
 
 /// Widest diameter distribution (relative half-width) of an irregular packing. Wider, the holes
@@ -51,6 +53,8 @@ pub struct PackingSpec {
     pub solid_fraction: f64,
     /// How the irregular interior is filled.
     pub fill: FillMethod,
+    /// The packing file of [`PackingKind::File`].
+    pub file: Option<std::path::PathBuf>,
 }
 
 /// Irregular fill methods.
@@ -176,6 +180,10 @@ pub fn generate_until(region: &Region, spec: &PackingSpec, stop: &dyn Fn() -> bo
             )?
         }
         PackingKind::Irregular => fill_irregular(region, spec, &centre, &radius, stop)?,
+        PackingKind::File => {
+            let path = spec.file.as_deref().ok_or_else(|| Error::invalid("packing.file", "no file given"))?;
+            crate::packing_file::interior_disks(path, region, &centre, &radius)?
+        }
     };
     centre.extend(ic);
     radius.extend(ir);
@@ -686,7 +694,15 @@ mod tests {
     }
 
     fn spec(kind: PackingKind, d_ref: f64, seed: u64) -> PackingSpec {
-        PackingSpec { kind, d_ref, spread: 0.25, seed, solid_fraction: 0.84, fill: FillMethod::Relax }
+        PackingSpec {
+            kind,
+            d_ref,
+            spread: 0.25,
+            seed,
+            solid_fraction: 0.84,
+            fill: FillMethod::Relax,
+            file: None,
+        }
     }
 
     /// Largest overlap between any two disks, relative to the smaller radius (brute force).
@@ -868,6 +884,7 @@ mod polygon_tests {
             seed: 4,
             solid_fraction: 0.84,
             fill: FillMethod::Relax,
+            file: None,
         };
         let p = generate(&region, &spec).unwrap();
         for i in 0..p.len() {

@@ -20,7 +20,11 @@ pub(crate) struct PyCase {
 
 impl PyCase {
     fn parse(text: String, path: Option<PathBuf>, overrides: Vec<String>) -> PyResult<Self> {
-        let case = Case::from_toml(&text, &overrides).map_err(|e| from_model(&e, path.as_deref()))?;
+        let mut case = Case::from_toml(&text, &overrides).map_err(|e| from_model(&e, path.as_deref()))?;
+        // Files the case names are relative to its folder, as for Case::load.
+        if let Some(p) = &path {
+            case.resolve_paths(p.parent().unwrap_or(std::path::Path::new("")));
+        }
         Ok(Self { text, path, overrides, case })
     }
 

@@ -4,6 +4,7 @@
 pub(crate) mod bench;
 pub(crate) mod calibrate;
 pub(crate) mod demo;
+pub(crate) mod packing;
 #[cfg(feature = "server")]
 pub(crate) mod remote;
 pub(crate) mod run;
