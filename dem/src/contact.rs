@@ -45,6 +45,9 @@ pub struct ContactState {
     pub bonded: bool,
     /// Contact exists (an ended contact is dropped at the next rebuild).
     pub alive: bool,
+    /// Energy dissipated by sliding since the contact formed, J. An f32 fits the padding of
+    /// the state, which stays 24 bytes (the contact loop is bound by memory traffic).
+    pub dissipated: f32,
 }
 
 /// What a contact does to its two particles this step.
@@ -161,12 +164,14 @@ pub fn contact_disc_disc(
     }
     if !state.bonded {
         if d >= k.radius.0 + k.radius.1 {
-            *state = ContactState { alive: false, ..ContactState::default() };
+            *state = ContactState { alive: false, dissipated: state.dissipated, ..ContactState::default() };
             return ContactOut::default();
         }
         f_n = f_n.min(0.0);
         let limit = -f_n * law.tan_friction;
         if f_s.abs() > limit {
+            // Sliding: the plastic slip (|f_s| - limit) / k_s at the limit force.
+            state.dissipated += (limit * (f_s.abs() - limit) / props.ks) as f32;
             f_s = limit.copysign(f_s);
         }
     }
@@ -209,6 +214,8 @@ pub struct Contacts {
     pub state: Vec<ContactState>,
     /// Forces and moments of the last evaluation.
     pub out: Vec<ContactOut>,
+    /// Energy dissipated by sliding in contacts that have ended and been dropped, J.
+    pub dropped_dissipation: f64,
 }
 
 impl Contacts {
@@ -236,6 +243,9 @@ impl Contacts {
         if sorted && self.state.iter().all(|s| s.alive) {
             return false;
         }
+        // In index order: the same sum for any thread count.
+        self.dropped_dissipation +=
+            self.state.iter().filter(|s| !s.alive).map(|s| f64::from(s.dissipated)).sum::<f64>();
         let mut idx: Vec<usize> = (0..before).filter(|&c| self.state[c].alive).collect();
         idx.sort_by_key(|&c| (self.props[c].i, self.props[c].j));
         self.props = idx.iter().map(|&c| self.props[c]).collect();
@@ -266,6 +276,37 @@ mod tests {
             radius: (0.5, 0.5),
         };
         contact_disc_disc(&LAW, &PROPS, state, &k, dt)
+    }
+
+    #[test]
+    fn the_state_stays_24_bytes() {
+        assert_eq!(std::mem::size_of::<ContactState>(), 24);
+    }
+
+    #[test]
+    fn sliding_dissipates_the_limit_force_times_the_plastic_slip() {
+        let mut s = ContactState { f_n: -20.0, alive: true, ..Default::default() };
+        let k = PairKinematics {
+            branch: V2::new(0.99, 0.0),
+            rel_velocity: V2::new(0.0, 1.0),
+            omega: (0.0, 0.0),
+            radius: (0.5, 0.5),
+        };
+        let limit = 20.0 * LAW.tan_friction;
+        let dt = 1e-3;
+        let mut slip = 0.0;
+        for _ in 0..10 {
+            let before = s.f_s;
+            contact_disc_disc(&LAW, &PROPS, &mut s, &k, dt);
+            // Tangential displacement this step minus its elastic part.
+            slip += dt - (before - s.f_s).abs() / PROPS.ks;
+        }
+        let expected = limit * slip;
+        assert!(
+            (f64::from(s.dissipated) - expected).abs() < 1e-6 * expected,
+            "{} vs {expected}",
+            s.dissipated
+        );
     }
 
     #[test]
@@ -393,7 +434,7 @@ mod tests {
             let pi = V2::new(xi, yi);
             let d = ri + rj + gap;
             let pj = pi + V2::new(ang.cos(), ang.sin()) * d;
-            let mut s = ContactState { f_n, f_s, bonded: bond, alive: true };
+            let mut s = ContactState { f_n, f_s, bonded: bond, alive: true, dissipated: 0.0 };
             let k = PairKinematics { branch: pj - pi, rel_velocity: V2::new(vx, vy), omega: (wi, wj), radius: (ri, rj) };
             let out = contact_disc_disc(&LAW, &PROPS, &mut s, &k, 1e-3);
             // Force on j is -force_i by construction; the net moment about the origin of both

@@ -125,15 +125,20 @@ pub struct DemSystem {
 #[cold]
 #[inline(never)]
 fn record_break(
-    broken: &std::sync::Mutex<Vec<(u32, u32, Break)>>,
+    broken: &std::sync::Mutex<Vec<(u32, u32, Break, f64)>>,
     law: &ContactLaw,
     props: &ContactProps,
-    before: &ContactState,
+    (before, after): (&ContactState, &ContactState),
     k: &PairKinematics,
     dt: f64,
 ) {
     if let Some(b) = break_of(law, props, before, k, dt) {
-        broken.lock().unwrap_or_else(|e| e.into_inner()).push((props.i, props.j, b));
+        let spring = |f_n: f64, f_s: f64| f_n * f_n / (2.0 * props.kn) + f_s * f_s / (2.0 * props.ks);
+        let slid = f64::from(after.dissipated) - f64::from(before.dissipated);
+        // The spring energy the bond held before the step: the trial forces' extra energy was
+        // never applied to the particles, so it was never drawn from them.
+        let lost = spring(before.f_n, before.f_s) - spring(after.f_n, after.f_s) - slid;
+        broken.lock().unwrap_or_else(|e| e.into_inner()).push((props.i, props.j, b, lost));
     }
 }
 
@@ -154,6 +159,10 @@ pub struct BondBreak {
     pub f_s: f64,
     /// The contact point at t_n, m.
     pub point: V2,
+    /// Elastic energy the break released and the contact did not keep, J: the bond's spring
+    /// energy before the step minus what the contact holds after it (and minus what its
+    /// sliding dissipated in that step).
+    pub energy_lost: f64,
 }
 
 impl DemSystem {
@@ -324,7 +333,7 @@ impl DemSystem {
         if !broken.is_empty() {
             let p = &self.particles;
             let step = self.step;
-            self.breaks.extend(broken.into_iter().map(|(i, j, b)| BondBreak {
+            self.breaks.extend(broken.into_iter().map(|(i, j, b, energy_lost)| BondBreak {
                 step,
                 i,
                 j,
@@ -332,6 +341,7 @@ impl DemSystem {
                 f_n: b.f_n,
                 f_s: b.f_s,
                 point: p.x[i as usize] + b.arm_i,
+                energy_lost,
             }));
         }
         if c.state.par_iter().with_min_len(MIN_CHUNK).any(|s| !s.alive) {
@@ -340,12 +350,12 @@ impl DemSystem {
     }
 
     /// The contact law over every contact; with `WATCH`, the bonds that broke, sorted by (i, j).
-    fn evaluate_pairs<const WATCH: bool>(&mut self) -> Vec<(u32, u32, Break)> {
+    fn evaluate_pairs<const WATCH: bool>(&mut self) -> Vec<(u32, u32, Break, f64)> {
         let (law, dt) = (self.law, self.dt);
         let p = &self.particles;
         let c = &mut self.contacts;
         // Breaks are rare: a lock per break costs nothing in the loop.
-        let broken = std::sync::Mutex::new(Vec::<(u32, u32, Break)>::new());
+        let broken = std::sync::Mutex::new(Vec::<(u32, u32, Break, f64)>::new());
         c.state
             .par_iter_mut()
             .zip(c.out.par_iter_mut())
@@ -363,7 +373,7 @@ impl DemSystem {
                     let before = *state;
                     *out = contact_disc_disc(&law, props, state, &k, dt);
                     if before.bonded && !state.bonded {
-                        record_break(&broken, &law, props, &before, &k, dt);
+                        record_break(&broken, &law, props, (&before, state), &k, dt);
                     }
                 } else {
                     *out = contact_disc_disc(&law, props, state, &k, dt);
@@ -371,7 +381,7 @@ impl DemSystem {
             });
         let mut broken = broken.into_inner().unwrap_or_else(|e| e.into_inner());
         // The parallel order varies; (i, j) does not.
-        broken.sort_by_key(|&(i, j, _)| (i, j));
+        broken.sort_by_key(|&(i, j, _, _)| (i, j));
         broken
     }
 
@@ -428,6 +438,26 @@ impl DemSystem {
                 })
                 .reduce(|| false, |a, b| a || b);
         self.step += 1;
+    }
+
+    /// Kinetic energy (translational, rotational) at the half step: sum of m v^2 / 2 and
+    /// J omega^2 / 2 over every particle, J.
+    pub fn kinetic_energy(&self) -> (f64, f64) {
+        let p = &self.particles;
+        let t = p.v.iter().zip(&p.mass).map(|(v, m)| 0.5 * m * v.norm_squared()).sum();
+        let r = p.omega.iter().zip(&p.inertia).map(|(w, j)| 0.5 * j * w * w).sum();
+        (t, r)
+    }
+
+    /// Energy dissipated by sliding so far, in live and ended contacts, J.
+    pub fn friction_dissipation(&self) -> f64 {
+        let c = &self.contacts;
+        c.dropped_dissipation + c.state.iter().map(|s| f64::from(s.dissipated)).sum::<f64>()
+    }
+
+    /// Energy lost in broken bonds so far ([`BondBreak::energy_lost`]), J.
+    pub fn broken_bond_loss(&self) -> f64 {
+        self.breaks.iter().fold(0.0, |a, b| a + b.energy_lost)
     }
 
     /// Elastic energy stored in the contacts, sum of f_n^2 / 2 k_n + f_s^2 / 2 k_s.

@@ -70,6 +70,9 @@ class Result:
     broken_bonds: Dict[str, np.ndarray] = field(default_factory=dict)
     """Every bond broken over the run, in the order they broke: time, step, i, j, mode (1 tension,
     2 shear), x, y (contact point), normal_force, shear_force (the trial forces that broke it)."""
+    energy: Dict[str, np.ndarray] = field(default_factory=dict)
+    """(F,) the energy account at each frame, J: kinetic, rotational, elastic, friction,
+    broken_bonds, work_of_loads, into_bem, residual (as energy.csv)."""
     probe_stress: Dict[str, np.ndarray] = field(default_factory=dict)
     """(F, 4) mean Love-Weber stress of each particle probe's particles, per frame."""
     notices: List[str] = field(default_factory=list)
@@ -108,6 +111,7 @@ class Result:
             frames=frames,
             summary=summary,
             broken_bonds={k: np.asarray(v) for k, v in raw["broken_bonds"].items()},
+            energy=dict(raw["energy"]),
             probe_stress=dict(raw["probe_stress"]),
             notices=list(raw["notices"]),
         )

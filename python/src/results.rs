@@ -111,6 +111,14 @@ pub(crate) fn read_results<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Boun
         }
     }
     d.set_item("probe_stress", probe_stress)?;
+    let energy = PyDict::new(py);
+    if let Ok(g) = file.group("energy") {
+        for name in g.member_names().map_err(h5(p, "listing /energy"))? {
+            let v = g.dataset(&name).and_then(|d| d.read_raw::<f64>()).map_err(h5(p, "reading /energy"))?;
+            energy.set_item(&name, array1(py, v))?;
+        }
+    }
+    d.set_item("energy", energy)?;
     let case_toml = file
         .attr("case_toml")
         .and_then(|a| a.read_scalar::<hdf5::types::VarLenUnicode>())

@@ -149,6 +149,11 @@ fn result_dict<'py>(py: Python<'py>, r: &RunResult, summary_json: &str) -> PyRes
         }
     }
     d.set_item("probe_stress", probe_stress)?;
+    let energy = PyDict::new(py);
+    for (name, get, _) in dem_runner::run::ENERGY_FIELDS {
+        energy.set_item(name, array1(py, r.frames.iter().map(|x| get(&x.energy)).collect()))?;
+    }
+    d.set_item("energy", energy)?;
     d.set_item("summary_json", summary_json)?;
     d.set_item("notices", r.notices.clone())?;
     Ok(d)

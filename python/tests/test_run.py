@@ -60,6 +60,8 @@ def test_out_writes_the_binarys_folder_and_read_results_reads_it_back(tmp_path):
     assert list(back.frames.step) == list(result.frames.step)
     assert back.errors == result.errors
     assert back.summary == result.summary
+    assert same_bits(back.energy["residual"], result.energy["residual"])
+    assert abs(result.energy["residual"][-1]) < 0.01 * result.energy["work_of_loads"][-1]
 
 
 def test_results_are_the_same_bits_for_any_thread_count(cavity_store):

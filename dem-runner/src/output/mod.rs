@@ -76,6 +76,42 @@ pub fn broken_bonds_csv(result: &RunResult) -> String {
     s
 }
 
+/// energy.csv: the energy account at each frame, J: `t,kinetic,rotational,elastic,friction,
+/// broken_bonds,work_of_loads,into_bem,residual` (residual: stored + dissipated + transmitted
+/// - work; [`crate::run::Energy`]).
+pub fn energy_csv(result: &RunResult) -> String {
+    let mut s = String::from("t");
+    for (name, _, _) in crate::run::ENERGY_FIELDS {
+        let _ = write!(s, ",{name}");
+    }
+    s.push('\n');
+    for f in &result.frames {
+        s.push_str(&csv_number(f.time));
+        for (_, get, _) in crate::run::ENERGY_FIELDS {
+            let _ = write!(s, ",{}", csv_number(get(&f.energy)));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// The energy balance of a run: its residual at the end and its largest over the frames,
+/// each divided by the largest work of the loads (None without frames or without work).
+pub fn energy_balance(result: &RunResult) -> Option<serde_json::Value> {
+    let last = result.frames.last()?;
+    let work = result.frames.iter().map(|f| f.energy.work_of_loads.abs()).fold(0.0, f64::max);
+    if work == 0.0 {
+        return None;
+    }
+    let worst = result.frames.iter().map(|f| f.energy.residual().abs()).fold(0.0, f64::max);
+    Some(serde_json::json!({
+        "work_of_loads": last.energy.work_of_loads,
+        "into_bem": last.energy.into_bem,
+        "final_error": last.energy.residual() / work,
+        "max_error": worst / work,
+    }))
+}
+
 /// probe_stress.csv: `t,NAME.sxx,NAME.sxy,NAME.syx,NAME.syy,...` at each frame, the mean
 /// Love-Weber stress (Pa, tension positive) of the particles each particle probe reads.
 pub fn probe_stress_csv(result: &RunResult) -> String {
@@ -129,6 +165,7 @@ pub fn summary(case: &Case, result: &RunResult) -> serde_json::Value {
             "shear": result.breaks.iter().filter(|b| b.mode == bemdem_dem::BreakMode::Shear).count(),
         },
         "errors_vs_analytic": result.errors,
+        "energy_balance": energy_balance(result),
         "resolved_case": resolved,
     })
 }
@@ -145,6 +182,9 @@ pub fn write_outputs_into(dir: &Path, case: &Case, result: &RunResult) -> Result
     }
     if !result.stress_probes.is_empty() && !result.frames.is_empty() {
         write_atomic(&dir.join("probe_stress.csv"), probe_stress_csv(result).as_bytes())?;
+    }
+    if !result.frames.is_empty() {
+        write_atomic(&dir.join("energy.csv"), energy_csv(result).as_bytes())?;
     }
     frames::write_frames(dir, result, case.output.vtk)
 }

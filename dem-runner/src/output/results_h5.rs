@@ -5,7 +5,8 @@
 //! `/frames/{time (F), step (F, uint64), position, displacement, velocity, force (F, P, 2),
 //! rotation, angular_velocity, damage (F, P), stress (F, P, 4: σxx, σxy, σyx, σyy)}`;
 //! `/broken_bonds/{time, step, i, j, mode (1 tension, 2 shear), x, y, normal_force,
-//! shear_force}` (one entry per broken bond); `/probe_stress/NAME` (F, 4) for the particle
+//! shear_force}` (one entry per broken bond); `/energy/{kinetic, rotational, elastic, friction,
+//! broken_bonds, work_of_loads, into_bem, residual}` (F); `/probe_stress/NAME` (F, 4) for the particle
 //! probes. Attributes `case_toml` and `version` on the root.
 
 use super::{io, mode_code, probe_description};
@@ -144,6 +145,7 @@ pub(crate) fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Re
         .map_err(h5("writing /radius"))?;
         write_frames(&file, r).map_err(h5("writing /frames"))?;
         write_breaks(&file, r).map_err(h5("writing /broken_bonds"))?;
+        write_energy(&file, r).map_err(h5("writing /energy"))?;
         if !r.stress_probes.is_empty() && !r.frames.is_empty() {
             let g = file.create_group("probe_stress").map_err(h5("creating /probe_stress"))?;
             for (k, name) in r.stress_probes.iter().enumerate() {
@@ -198,6 +200,17 @@ fn write_frames(file: &hdf5::File, r: &RunResult) -> hdf5::Result<()> {
     let stress: Vec<f64> = r.frames.iter().flat_map(|x| x.stress.iter().flatten().copied()).collect();
     let description = "Love-Weber stress of each particle (σxx, σxy, σyx, σyy), tension positive";
     put_f64(&g, Described { name: "stress", unit: "Pa", description }, &[f, p, 4], &stress)
+}
+
+/// `/energy`: the energy account at each frame (J), as energy.csv.
+fn write_energy(file: &hdf5::File, r: &RunResult) -> hdf5::Result<()> {
+    let g = file.create_group("energy")?;
+    let f = r.frames.len();
+    for (name, get, description) in crate::run::ENERGY_FIELDS {
+        let data: Vec<f64> = r.frames.iter().map(|x| get(&x.energy)).collect();
+        put_f64(&g, Described { name, unit: "J", description }, &[f], &data)?;
+    }
+    Ok(())
 }
 
 /// `/broken_bonds`: one entry per bond broken over the run, in the order they broke.

@@ -1,7 +1,9 @@
 //! Checks a run loop makes as it steps: progress and cancellation, divergence, and the
 //! records it keeps (frames, errors against the analytic solution).
 
-use super::types::{ContactLine, Frame, ProbeError, RunOptions, RunResult, RunStats, love_weber_stress};
+use super::types::{
+    ContactLine, Energy, Frame, ProbeError, RunOptions, RunResult, RunStats, love_weber_stress,
+};
 use crate::analytic::normalised_errors;
 use crate::probe::Probe;
 use crate::{Error, Result};
@@ -127,8 +129,9 @@ impl FrameTaker {
         self.probes.iter().map(|(n, _)| n.clone()).collect()
     }
 
-    /// A snapshot of the particles now.
-    pub(crate) fn take(&self, sys: &DemSystem) -> Frame {
+    /// A snapshot of the particles now, with the work of the loads and the energy into the
+    /// BEM so far.
+    pub(crate) fn take(&self, sys: &DemSystem, work_of_loads: f64, into_bem: f64) -> Frame {
         let p = sys.particles();
         let contacts = sys.contacts();
         let mut intact = vec![0u32; p.len()];
@@ -180,6 +183,40 @@ impl FrameTaker {
             contacts: lines,
             broken: sys.breaks().len(),
             probe_stress,
+            energy: Energy::of(sys, work_of_loads, into_bem),
+        }
+    }
+}
+
+/// The work of the external loads, step by step: W += F^k . (x^(k+1) - x^(k-1)) / 2 over the
+/// loaded particles, F^k the load at t_k (as [`DemSystem::step`] applies it).
+pub(crate) struct LoadWork {
+    loaded: Vec<usize>,
+    previous: Vec<bemdem_dem::V2>,
+    current: Vec<bemdem_dem::V2>,
+    /// The work so far, J.
+    pub(crate) work: f64,
+}
+
+impl LoadWork {
+    /// For `sys` at rest before its first step (x^(-1) = x^(0)).
+    pub(crate) fn new(sys: &DemSystem) -> Self {
+        let unit = &sys.load().unit_force;
+        let loaded: Vec<usize> = (0..unit.len()).filter(|&q| unit[q] != bemdem_dem::V2::zeros()).collect();
+        let x: Vec<_> = loaded.iter().map(|&q| sys.particles().x[q]).collect();
+        Self { loaded, previous: x.clone(), current: x, work: 0.0 }
+    }
+
+    /// Adds the work of the step `sys` has just taken.
+    pub(crate) fn after_step(&mut self, sys: &DemSystem) {
+        let load = sys.load();
+        let t_k = (sys.steps_taken() - 1) as f64 * sys.dt();
+        let g = load.magnitude * load.history.factor(t_k);
+        for (a, &q) in self.loaded.iter().enumerate() {
+            let next = sys.particles().x[q];
+            self.work += (load.unit_force[q] * g).dot(&(next - self.previous[a])) * 0.5;
+            self.previous[a] = self.current[a];
+            self.current[a] = next;
         }
     }
 }

@@ -8,7 +8,7 @@
 //! The operators come from an operator file (memory-mapped, checked against the case) or
 //! are assembled in memory when no file is given.
 
-use super::checks::{FrameSchedule, FrameTaker, Recorded, check_finite, checkpoint};
+use super::checks::{FrameSchedule, FrameTaker, LoadWork, Recorded, check_finite, checkpoint};
 use super::types::{CoupledTimings, CouplingPath, OperatorFileUse, RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -133,6 +133,27 @@ fn coupled_probes(
     Ok((probes, columns))
 }
 
+/// The energy the interface particles give the BEM region in one step: the BEM's force on
+/// them is f_B^(n+1) = K_D (u^(n+1) - 2 u^(n) + u^(n-1)) - f_D^(n) (the interface equation, eq.
+/// 43, solved for it), and they do the work -f_B^(n+1) . (u^(n+1) - u^(n-1)) / 2 on it, the
+/// pairing under which their kinetic energy at half steps balances exactly.
+fn bem_work(
+    sys: &DemSystem,
+    iface: &[usize],
+    kd: &[f64],
+    (u_prev, un, next): (&[f64], &[f64], &[f64]),
+) -> f64 {
+    let mut w = 0.0;
+    for (a, &p) in iface.iter().enumerate() {
+        let f = sys.particles().force[p];
+        for (d, f_d) in [(2 * a, f.x), (2 * a + 1, f.y)] {
+            let f_b = kd[d] * (next[d] - 2.0 * un[d] + u_prev[d]) - f_d;
+            w -= f_b * (next[d] - u_prev[d]) * 0.5;
+        }
+    }
+    w
+}
+
 /// The right-hand side of the interface equation (eq. 43): h_D = f_D + K_D (2 u^(n) - u^(n-1))
 /// per interface particle, with f_D the DEM contact forces on it.
 fn interface_load(sys: &DemSystem, iface: &[usize], kd: &[f64], un: &[f64], u_prev: &[f64]) -> Vec<f64> {
@@ -209,7 +230,9 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
             CoupledProbe::Bem { .. } => None,
         }),
     );
-    let mut frames = if schedule.at_start() { vec![frame.take(&sys)] } else { vec![] };
+    let mut frames = if schedule.at_start() { vec![frame.take(&sys, 0.0, 0.0)] } else { vec![] };
+    let mut work = LoadWork::new(&sys);
+    let mut into_bem = 0.0;
     sample(&sys, &mut rows);
     let mut u_prev = vec![0.0; kd.len()];
     for n in 0..steps {
@@ -222,6 +245,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         let un = stepper.interface_levels()[n].clone();
         let next = stepper.step(&interface_load(&sys, iface, &kd, &un, &u_prev));
         timings.bem += t_bem.elapsed().as_secs_f64();
+        work.after_step(&sys);
+        into_bem += bem_work(&sys, iface, &kd, (&u_prev, &un, &next));
         for (a, &p) in iface.iter().enumerate() {
             sys.move_coupled(p, V2::new(next[2 * a], next[2 * a + 1]));
         }
@@ -229,7 +254,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         times.push(sys.time());
         sample(&sys, &mut rows);
         if schedule.after_step(n) {
-            frames.push(frame.take(&sys));
+            frames.push(frame.take(&sys, work.work, into_bem));
         }
     }
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).

@@ -1,7 +1,7 @@
 //! The DEM-only run loop: step the particles, record probes and frames, compare with the
 //! analytic solution where the case has one.
 
-use super::checks::{FrameSchedule, FrameTaker, Recorded, check_finite, checkpoint};
+use super::checks::{FrameSchedule, FrameTaker, LoadWork, Recorded, check_finite, checkpoint};
 use super::types::{RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -37,17 +37,19 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
         rows.push(row);
     };
     record(&sys, &mut times, &mut rows);
+    let mut work = LoadWork::new(&sys);
     if schedule.at_start() {
-        frames.push(frame.take(&sys));
+        frames.push(frame.take(&sys, 0.0, 0.0));
     }
     let t1 = Instant::now();
     for n in 0..steps {
         checkpoint(opts, n, steps)?;
         check_finite(&sys, n, ratio, false)?;
         sys.step();
+        work.after_step(&sys);
         record(&sys, &mut times, &mut rows);
         if schedule.after_step(n) {
-            frames.push(frame.take(&sys));
+            frames.push(frame.take(&sys, work.work, 0.0));
         }
     }
     let step_seconds = t1.elapsed().as_secs_f64();

@@ -10,8 +10,8 @@ pub mod types;
 
 pub use checks::errors_against;
 pub use types::{
-    ContactLine, CoupledTimings, CouplingPath, Frame, Monitor, ProbeError, RunMonitor, RunOptions, RunResult,
-    RunStats,
+    ContactLine, CoupledTimings, CouplingPath, ENERGY_FIELDS, Energy, EnergyField, Frame, Monitor,
+    ProbeError, RunMonitor, RunOptions, RunResult, RunStats,
 };
 
 use crate::{Error, Result};
@@ -23,7 +23,7 @@ use std::time::Instant;
 
 /// A frame of `sys` now (its particles, contacts and stresses), for a model of `thickness`.
 pub fn snapshot(sys: &bemdem_dem::DemSystem, thickness: f64) -> Frame {
-    checks::FrameTaker { thickness, probes: vec![] }.take(sys)
+    checks::FrameTaker { thickness, probes: vec![] }.take(sys, 0.0, 0.0)
 }
 
 /// Runs any case: DEM-only or coupled when it has `[packing]`, BEM-only otherwise (on

@@ -99,6 +99,67 @@ pub struct Frame {
     pub broken: usize,
     /// Mean stress of the particles of each particle probe ([`RunResult::stress_probes`]).
     pub probe_stress: Vec<[f64; 4]>,
+    /// The energy account at this frame.
+    pub energy: Energy,
+}
+
+/// The energy account of a particle run, J (thickness included). With leapfrog velocities at
+/// half steps, the kinetic energy and the work of the loads obey the discrete identity
+/// K^(n+1/2) - K^(-1/2) = sum_k F^k . (x^(k+1) - x^(k-1)) / 2 exactly; the elastic energy
+/// of the contacts balances their work to O(Δt²), which is what [`Energy::residual`] shows.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct Energy {
+    /// Translational kinetic energy at the half step.
+    pub kinetic: f64,
+    /// Rotational kinetic energy at the half step.
+    pub rotational: f64,
+    /// Elastic energy in the bonds and contacts.
+    pub elastic: f64,
+    /// Dissipated by sliding contacts so far.
+    pub friction: f64,
+    /// Lost in broken bonds so far.
+    pub broken_bonds: f64,
+    /// Work of the loads so far.
+    pub work_of_loads: f64,
+    /// Energy transmitted into the BEM region across the interface so far (coupled runs).
+    pub into_bem: f64,
+}
+
+/// One column of the energy account: name, value, description.
+pub type EnergyField = (&'static str, fn(&Energy) -> f64, &'static str);
+
+/// The columns of the energy account, in the order of energy.csv and results.h5's /energy.
+pub const ENERGY_FIELDS: [EnergyField; 8] = [
+    ("kinetic", |e| e.kinetic, "translational kinetic energy at the half step"),
+    ("rotational", |e| e.rotational, "rotational kinetic energy at the half step"),
+    ("elastic", |e| e.elastic, "elastic energy in the bonds and contacts"),
+    ("friction", |e| e.friction, "energy dissipated by sliding contacts so far"),
+    ("broken_bonds", |e| e.broken_bonds, "energy lost in broken bonds so far"),
+    ("work_of_loads", |e| e.work_of_loads, "work of the loads so far"),
+    ("into_bem", |e| e.into_bem, "energy transmitted into the BEM region so far"),
+    ("residual", |e| e.residual(), "stored + dissipated + transmitted - work"),
+];
+
+impl Energy {
+    /// The account of `sys` now, with the work of the loads and the energy into the BEM.
+    pub fn of(sys: &DemSystem, work_of_loads: f64, into_bem: f64) -> Self {
+        let (kinetic, rotational) = sys.kinetic_energy();
+        Self {
+            kinetic,
+            rotational,
+            elastic: sys.elastic_energy(),
+            friction: sys.friction_dissipation(),
+            broken_bonds: sys.broken_bond_loss(),
+            work_of_loads,
+            into_bem,
+        }
+    }
+
+    /// What the account does not explain: stored + dissipated + transmitted - work.
+    pub fn residual(&self) -> f64 {
+        self.kinetic + self.rotational + self.elastic + self.friction + self.broken_bonds + self.into_bem
+            - self.work_of_loads
+    }
 }
 
 /// A contact in a frame.
