@@ -13,7 +13,7 @@
 //! depend on the thread count).
 
 use crate::coupled_problem::dem_inertia_diagonal;
-use crate::history::{History, Levels, StackView, Term};
+use crate::history::{History, Levels, SavedHistory, StackView, Term};
 use crate::linalg::DenseLu;
 use crate::operators::Condensation;
 use crate::{Error, Result};
@@ -26,6 +26,23 @@ pub trait InterfaceStepper {
     fn step(&mut self, h_d: &[f64]) -> Vec<f64>;
     /// The interface displacements u_I^(0..=n) so far.
     fn interface_levels(&self) -> &Levels;
+    /// What a checkpoint keeps of the stepper.
+    fn saved(&self) -> SavedStepper;
+    /// Continues from `saved` (of a stepper of the same operators), bit for bit.
+    fn resume(&mut self, saved: SavedStepper) -> Result<()>;
+}
+
+/// An [`InterfaceStepper`] as a checkpoint keeps it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SavedStepper {
+    /// The BEM history.
+    pub history: SavedHistory,
+    /// The interface levels u_I^(0..=n) (the paper path keeps them beside its history).
+    pub interface: Levels,
+}
+
+fn resumed(history: &mut History<'_>, saved: SavedHistory) -> Result<()> {
+    history.resume(saved).map_err(|problem| Error::Case { key: "(checkpoint)".into(), problem })
 }
 
 fn solve(lu: &DenseLu<f64>, rhs: &[f64]) -> Vec<f64> {
@@ -74,6 +91,14 @@ impl InterfaceStepper for FastCoupling<'_> {
 
     fn interface_levels(&self) -> &Levels {
         self.history.input(0)
+    }
+
+    fn saved(&self) -> SavedStepper {
+        SavedStepper { history: self.history.saved(), interface: vec![] }
+    }
+
+    fn resume(&mut self, saved: SavedStepper) -> Result<()> {
+        resumed(&mut self.history, saved.history)
     }
 }
 
@@ -214,5 +239,21 @@ impl InterfaceStepper for PaperCoupling<'_> {
 
     fn interface_levels(&self) -> &Levels {
         &self.ui
+    }
+
+    fn saved(&self) -> SavedStepper {
+        SavedStepper { history: self.history.saved(), interface: self.ui.clone() }
+    }
+
+    fn resume(&mut self, saved: SavedStepper) -> Result<()> {
+        if saved.interface.len() != saved.history.inputs.first().map_or(0, Vec::len) {
+            return Err(Error::Case {
+                key: "(checkpoint)".into(),
+                problem: "interface levels and history disagree".into(),
+            });
+        }
+        resumed(&mut self.history, saved.history)?;
+        self.ui = saved.interface;
+        Ok(())
     }
 }

@@ -73,6 +73,17 @@ pub struct Term<'a> {
     pub sign: f64,
 }
 
+/// A [`History`] as a checkpoint keeps it ([`History::saved`], [`History::resume`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SavedHistory {
+    /// x_t^(0..n), one sequence per term.
+    pub inputs: Vec<Levels>,
+    /// The first level of the current block.
+    pub block_start: usize,
+    /// Whether the current block's far part has been computed.
+    pub block_computed: bool,
+}
+
 /// The history y^(n) of one or more convolutions with a common result (module docs), with
 /// their inputs x_t^(0..n).
 #[derive(Debug, Clone)]
@@ -153,6 +164,46 @@ impl<'a> History<'a> {
         }
     }
 
+    /// What a checkpoint needs to continue bit for bit: the inputs and where the current
+    /// block starts (0 when none has been computed).
+    pub fn saved(&self) -> SavedHistory {
+        SavedHistory {
+            inputs: self.inputs.clone(),
+            block_start: self.n0,
+            block_computed: self.far.ncols() > 0,
+        }
+    }
+
+    /// Continues from `saved` (of a history of the same terms): the inputs are put back and the
+    /// current block's far part is recomputed from the same levels in the same order, so the
+    /// sums that follow are the same bits as without the interruption.
+    pub fn resume(&mut self, saved: SavedHistory) -> Result<(), String> {
+        let SavedHistory { inputs, block_start, block_computed } = saved;
+        let sizes_differ = inputs.len() != self.terms.len()
+            || inputs.iter().zip(&self.terms).any(|(i, t)| i.iter().any(|x| x.len() != t.weights.cols));
+        if sizes_differ {
+            return Err(format!(
+                "the saved history has {} inputs of other sizes than this one's",
+                inputs.len()
+            ));
+        }
+        let n = inputs[0].len();
+        if inputs.iter().any(|i| i.len() != n) || block_start > n || n > self.end {
+            return Err(format!("the saved history is inconsistent ({n} levels, block at {block_start})"));
+        }
+        self.inputs = inputs;
+        self.n0 = block_start;
+        self.far = Mat::zeros(self.far.nrows(), 0);
+        if block_computed {
+            let n1 = (block_start + BLOCK).min(self.end).max(block_start + 1);
+            self.far = Mat::zeros(self.far.nrows(), n1 - block_start);
+            for (term, input) in self.terms.iter().zip(&self.inputs) {
+                add_far(term.weights, input, block_start, n1, term.sign, &mut self.far);
+            }
+        }
+        Ok(())
+    }
+
     /// y^(n) at `rows`: far part, then near part.
     pub fn sum(&mut self, rows: &[usize]) -> Vec<f64> {
         let mut y = self.far(rows);
@@ -225,5 +276,36 @@ mod tests {
         }
         assert!(worst < 1e-12, "blocked vs naive: {worst:e}");
         assert_eq!(h.input(1).len(), len);
+    }
+
+    #[test]
+    fn a_resumed_history_gives_the_same_bits_mid_block_and_at_a_boundary() {
+        let (rows, cols, len) = (3, 2, 3 * BLOCK + 5);
+        let a: Vec<f64> = (0..len * rows * cols).map(|q| (q as f64 * 0.37).sin()).collect();
+        let va = StackView { rows, cols, data: &a };
+        let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];
+        let all: Vec<usize> = (0..rows).collect();
+        for stop in [0, 1, BLOCK / 2, BLOCK, BLOCK + 3, 2 * BLOCK] {
+            let mut straight = History::new(vec![Term { weights: va, sign: 1.0 }], len);
+            let mut sums = vec![];
+            let mut saved = None;
+            for n in 0..len {
+                if n == stop {
+                    saved = Some(straight.saved());
+                }
+                sums.push(straight.sum(&all));
+                straight.push(vec![x(n)]);
+            }
+            let mut resumed = History::new(vec![Term { weights: va, sign: 1.0 }], len);
+            resumed.resume(saved.unwrap()).unwrap();
+            for n in stop..len {
+                let got = resumed.sum(&all);
+                assert!(
+                    got.iter().zip(&sums[n]).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "stop {stop}, level {n}"
+                );
+                resumed.push(vec![x(n)]);
+            }
+        }
     }
 }

@@ -206,7 +206,7 @@ pub fn pair_stiffness(c: f64, e_i: f64, r_i: f64, e_j: f64, r_j: f64) -> f64 {
 }
 
 /// The contacts of a model, sorted by (i, j), with their outputs of the last evaluation.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Contacts {
     /// Constant data.
     pub props: Vec<ContactProps>,

@@ -17,7 +17,7 @@ pub use contact::BreakMode;
 pub use contact::{ContactLaw, ContactProps, ContactState, Contacts};
 pub use error::{Error, Result};
 pub use particles::{Kinematics, Particles};
-pub use system::{BondBreak, DemSystem};
+pub use system::{BondBreak, DemState, DemSystem};
 
 /// A 2-vector (m, m/s, N).
 pub type V2 = nalgebra::Vector2<f64>;

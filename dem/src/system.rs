@@ -13,6 +13,7 @@ use crate::contact::{
 };
 use crate::detect::VerletList;
 use crate::particles::{Kinematics, Particles};
+use crate::{Error, Result};
 use bemdem_model::history::History;
 use rayon::prelude::{
     IndexedParallelIterator, IntoParallelRefIterator, IntoParallelRefMutIterator, ParallelIterator,
@@ -119,6 +120,38 @@ pub struct DemSystem {
     stale: bool,
     /// Every bond broken so far, in the order they broke (by step, then (i, j)).
     breaks: Vec<BondBreak>,
+}
+
+/// Everything of a [`DemSystem`] that stepping changes: with the case it was built from,
+/// [`DemSystem::restore`] makes a system that continues bit for bit (a checkpoint).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemState {
+    /// Steps taken.
+    pub step: usize,
+    /// Centres, velocities, angular velocities, rotations, forces and moments.
+    pub x: Vec<V2>,
+    /// Velocities at the half step.
+    pub v: Vec<V2>,
+    /// Angular velocities at the half step.
+    pub omega: Vec<f64>,
+    /// Rotations.
+    pub theta: Vec<f64>,
+    /// Forces of the last evaluation.
+    pub force: Vec<V2>,
+    /// Moments of the last evaluation.
+    pub moment: Vec<f64>,
+    /// The contacts with their state and last outputs.
+    pub contacts: Contacts,
+    /// Positions at the last Verlet build (the near pairs are rebuilt from them).
+    pub anchor: Vec<V2>,
+    /// Near pairs not yet in contact.
+    pub candidates: Vec<(u32, u32)>,
+    /// A neighbour rebuild is due.
+    pub rebuild: bool,
+    /// Some particle moved more than skin/2 since the Verlet build.
+    pub stale: bool,
+    /// The bonds broken so far.
+    pub breaks: Vec<BondBreak>,
 }
 
 /// The rare path of the contact loop: how a bond broke, kept out of the loop's code.
@@ -232,6 +265,54 @@ impl DemSystem {
     /// Bonds at t = 0.
     pub fn initial_bond_count(&self) -> usize {
         self.particles.initial_bonds.iter().map(|&b| b as usize).sum::<usize>() / 2
+    }
+
+    /// What stepping has changed (a checkpoint's content).
+    pub fn state(&self) -> DemState {
+        let p = &self.particles;
+        DemState {
+            step: self.step,
+            x: p.x.clone(),
+            v: p.v.clone(),
+            omega: p.omega.clone(),
+            theta: p.theta.clone(),
+            force: p.force.clone(),
+            moment: p.moment.clone(),
+            contacts: self.contacts.clone(),
+            anchor: self.verlet.anchor().to_vec(),
+            candidates: self.candidates.clone(),
+            rebuild: self.rebuild,
+            stale: self.stale,
+            breaks: self.breaks.clone(),
+        }
+    }
+
+    /// Puts `state` (taken from a system built from the same case and packing) into this one,
+    /// which then continues as that one would have.
+    pub fn restore(&mut self, state: DemState) -> Result<()> {
+        let n = self.particles.len();
+        let lengths = [state.x.len(), state.v.len(), state.omega.len(), state.theta.len(), state.force.len()];
+        if lengths.iter().any(|&l| l != n) || state.moment.len() != n || state.anchor.len() != n {
+            return Err(Error::case(
+                "(checkpoint)",
+                format!("the state holds other particles than this model's {n}: another case or packing"),
+            ));
+        }
+        if state.contacts.props.iter().any(|c| c.i as usize >= n || c.j as usize >= n) {
+            return Err(Error::case("(checkpoint)", "a contact names a particle this model does not have"));
+        }
+        let p = &mut self.particles;
+        (p.x, p.v, p.omega, p.theta, p.force, p.moment) =
+            (state.x, state.v, state.omega, state.theta, state.force, state.moment);
+        self.step = state.step;
+        self.adjacency = Adjacency::build(n, &state.contacts.props);
+        self.contacts = state.contacts;
+        self.verlet = VerletList::build(&state.anchor, &self.particles.radius, self.verlet.skin);
+        self.candidates = state.candidates;
+        self.rebuild = state.rebuild;
+        self.stale = state.stale;
+        self.breaks = state.breaks;
+        Ok(())
     }
 
     /// Every bond broken so far, in the order they broke (by step, then (i, j)); its length is
