@@ -298,10 +298,10 @@ mod tests {
             }
             let mut resumed = History::new(vec![Term { weights: va, sign: 1.0 }], len);
             resumed.resume(saved.unwrap()).unwrap();
-            for n in stop..len {
+            for (n, want) in sums.iter().enumerate().skip(stop) {
                 let got = resumed.sum(&all);
                 assert!(
-                    got.iter().zip(&sums[n]).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits()),
                     "stop {stop}, level {n}"
                 );
                 resumed.push(vec![x(n)]);
