@@ -91,7 +91,7 @@ pub(crate) fn bonds(f: &Frame, breaks: &[BondBreak], dt: f64) -> PolyData {
     }
 }
 
-/// The particle and bond files of one frame, as [`write_frames`] writes them.
+/// The particle and bond files of one frame, as a run writes them into `frames/`.
 pub fn frame_files(
     f: &Frame,
     radius: &[f64],
