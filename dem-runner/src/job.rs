@@ -3,6 +3,7 @@
 //! operator files of a store.
 
 use crate::output::write_outputs;
+use crate::run::checkpoint::CheckpointPlan;
 use crate::run::{Monitor, RunMonitor, RunOptions, run_case};
 use bem_assembler::cli::error_chain;
 use bem_assembler::problem::BemProblem;
@@ -79,18 +80,42 @@ impl Executor for CaseExecutor {
     ) -> Result<(), RunFailure> {
         let failed = |e: &dyn std::error::Error| RunFailure::Failed(error_chain(e));
         let case = Case::from_toml(case_toml, overrides).map_err(|e| failed(&e))?;
-        let opts = RunOptions {
+        // Particle runs keep a checkpoint beside their output (in the job's directory), ten
+        // over the run: a job restarted after a crash continues from the last one.
+        let ckpt = out.with_file_name("checkpoint.h5");
+        let plan = case
+            .has_dem()
+            .then(|| CheckpointPlan { every: (case.time.steps() / 10).max(1), path: ckpt.clone() });
+        let mut opts = RunOptions {
             operators: Some(operators.to_path_buf()),
             monitor: Some(Monitor(Arc::new(Progress(progress)))),
             limits: Some(self.limits),
+            checkpoint: plan.clone(),
+            resume: (plan.is_some() && ckpt.is_file()).then(|| ckpt.clone()),
             ..Default::default()
         };
-        let result = match run_case(&case, &opts) {
+        let mut outcome = run_case(&case, &opts);
+        if opts.resume.is_some()
+            && matches!(&outcome, Err(crate::Error::Case { key, .. }) if key == "--resume")
+        {
+            // A checkpoint this run cannot use (another case, damaged): start from step 0.
+            opts.resume = None;
+            outcome = run_case(&case, &opts);
+        }
+        let result = match outcome {
             Ok(r) => r,
-            Err(crate::Error::Cancelled) => return Err(RunFailure::Cancelled),
-            Err(e) => return Err(failed(&e)),
+            Err(crate::Error::Cancelled) => {
+                let _ = std::fs::remove_file(&ckpt);
+                return Err(RunFailure::Cancelled);
+            }
+            Err(e) => {
+                let _ = std::fs::remove_file(&ckpt);
+                return Err(failed(&e));
+            }
         };
-        write_outputs(out, &case, &result).map_err(|e| failed(&e))
+        write_outputs(out, &case, &result).map_err(|e| failed(&e))?;
+        let _ = std::fs::remove_file(&ckpt);
+        Ok(())
     }
 
     /// Cheap: attributes and shapes, no verification (a listing of 100 files stays fast);

@@ -544,3 +544,50 @@ async fn a_job_whose_record_cannot_be_written_fails_visibly() {
     assert!(e.starts_with("InvalidArgument") && e.contains("DEM-only") && !e.contains("d_ref"), "{e}");
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_interrupted_by_a_server_kill_resumes_from_its_checkpoint_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    // The coupled 20 cm cavity (600 steps; a checkpoint every 60).
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-20cm.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let case = Case::from_toml(&text, &[]).unwrap();
+    let built = assemble(&case, Wanted { g_and_h: false }, &|_| {}).unwrap();
+    let ops = dir.path().join(format!("{}.h5", built.id));
+    built.write(&ops, &case).unwrap();
+    // The uninterrupted run, through the library call of `dem-runner run`.
+    let opts = dem_runner::run::RunOptions { operators: Some(ops.clone()), ..Default::default() };
+    let whole = dem_runner::run::run_case(&case, &opts).unwrap();
+    let local = tempfile::tempdir().unwrap();
+    dem_runner::output::write_outputs(local.path(), &case, &whole).unwrap();
+
+    let (mut child, url) = spawn_server(dir.path(), 1);
+    let mut c = Client::connect(&url, None).await.unwrap();
+    let job = c.submit(text.clone(), built.id.clone(), vec![]).await.unwrap();
+    let ckpt = dir.path().join("jobs").join(&job).join("checkpoint.h5");
+    let t0 = Instant::now();
+    while !ckpt.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(120), "no checkpoint appeared");
+        tokio::time::sleep(Duration::from_millis(1)).await;
+    }
+    child.kill().unwrap(); // SIGKILL, with the job running
+    child.wait().unwrap();
+    let (mut child, url) = spawn_server(dir.path(), 1);
+    let mut c = Client::connect(&url, None).await.unwrap();
+    let last = c.watch(&job, |_| {}).await.unwrap();
+    assert_eq!(last.state, pb::JobState::Done as i32, "{last:?}");
+    assert_eq!(last.attempts, 2, "{last:?}");
+    let out = tempfile::tempdir().unwrap();
+    let summary = c.fetch(&job, out.path()).await.unwrap();
+    let s: serde_json::Value = serde_json::from_str(&summary.summary_json).unwrap();
+    let from = s["run"]["resumed_from"].as_u64().expect("the job resumed from a checkpoint");
+    assert!(from > 0 && from < 600, "resumed from step {from}");
+    for file in ["probes.csv", "energy.csv", "frames/frame_00020.vtp", "frames/bonds_00020.vtp"] {
+        let a = std::fs::read(out.path().join(file)).unwrap();
+        let b = std::fs::read(local.path().join(file)).unwrap();
+        assert!(a == b, "{file} differs from the uninterrupted run");
+    }
+    assert!(!ckpt.exists(), "the checkpoint is removed when the job is done");
+    child.kill().unwrap();
+    child.wait().unwrap();
+}

@@ -35,7 +35,14 @@ pub(crate) fn run<'py>(
     let c = &case.case;
     let file = case.path.as_deref();
     let result = run_detached(py, threads, progress, |watch| {
-        let opts = RunOptions { allow_unstable, operators, coupling, monitor: Some(monitor(watch)), limits };
+        let opts = RunOptions {
+            allow_unstable,
+            operators,
+            coupling,
+            monitor: Some(monitor(watch)),
+            limits,
+            ..Default::default()
+        };
         let r = run_case(c, &opts)?;
         if let Some(dir) = &out {
             dem_runner::output::write_outputs(dir, c, &r)?;

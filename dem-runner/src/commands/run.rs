@@ -3,6 +3,7 @@ use super::{print_errors, with_progress};
 use anyhow::{Context, Result};
 use bemdem_model::case::Case;
 use dem_runner::output::write_outputs;
+use dem_runner::run::checkpoint::CheckpointPlan;
 use dem_runner::run::{CouplingPath, RunOptions, run_case};
 use std::path::PathBuf;
 
@@ -33,25 +34,70 @@ pub(crate) struct Args {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub(crate) threads: Option<usize>,
+    /// Write a checkpoint every N steps (DEM-only and coupled runs), to --checkpoint.
+    #[arg(long, value_name = "N")]
+    pub(crate) checkpoint_every: Option<usize>,
+    /// The checkpoint file (default: OUT.checkpoint.h5 beside --out); removed when the run
+    /// completes.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) checkpoint: Option<PathBuf>,
+    /// Continue from a checkpoint of the same case (and --set values): the outputs are bit for
+    /// bit those of the uninterrupted run.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) resume: Option<PathBuf>,
 }
 
 /// Runs the case and writes its outputs.
 pub(crate) fn run(args: Args) -> Result<()> {
-    let Args { case, out, operators, set, allow_unstable, coupling, max_memory, threads } = args;
+    let Args {
+        case,
+        out,
+        operators,
+        set,
+        allow_unstable,
+        coupling,
+        max_memory,
+        threads,
+        checkpoint_every,
+        checkpoint,
+        resume,
+    } = args;
     bem_assembler::cli::set_threads(threads)?;
     let limits = super::limits(max_memory);
     let parsed = Case::load(&case, &set)?;
     if let Some(note) = parsed.time.rounding_note() {
         eprintln!("notice: {note}");
     }
+    let file = checkpoint.unwrap_or_else(|| {
+        let mut name = out.file_name().unwrap_or_default().to_os_string();
+        name.push(".checkpoint.h5");
+        out.with_file_name(name)
+    });
+    if checkpoint_every == Some(0) {
+        anyhow::bail!("--checkpoint-every takes a number of steps above 0");
+    }
+    let plan = checkpoint_every.map(|every| CheckpointPlan { every, path: file.clone() });
     let result = with_progress(|monitor| {
-        run_case(&parsed, &RunOptions { allow_unstable, operators, coupling, monitor, limits })
+        let opts = RunOptions {
+            allow_unstable,
+            operators,
+            coupling,
+            monitor,
+            limits,
+            checkpoint: plan.clone(),
+            resume: resume.clone(),
+        };
+        run_case(&parsed, &opts)
     })
     .with_context(|| format!("running {}", case.display()))?;
     for note in &result.notices {
         eprintln!("notice: {note}");
     }
     write_outputs(&out, &parsed, &result)?;
+    // The outputs are complete: the checkpoint has served.
+    if plan.is_some() && file.exists() {
+        let _ = std::fs::remove_file(&file);
+    }
     let s = &result.stats;
     if parsed.has_dem() {
         eprintln!(

@@ -40,6 +40,12 @@ fn divergence_hint(dt_ratio: f64, coupled: bool) -> &'static str {
     }
 }
 
+/// Whether the plan asks for a checkpoint after `done` of `steps` steps (none after the last:
+/// the outputs are then complete).
+pub(crate) fn checkpoint_due(opts: &RunOptions, done: usize, steps: usize) -> bool {
+    opts.checkpoint.as_ref().is_some_and(|p| p.every > 0 && done.is_multiple_of(p.every) && done < steps)
+}
+
 /// Reports to the monitor, if any, every 16 steps and at the end.
 pub(crate) fn checkpoint(opts: &RunOptions, step: usize, steps: usize) -> Result<()> {
     match &opts.monitor {
@@ -205,6 +211,25 @@ impl LoadWork {
         let loaded: Vec<usize> = (0..unit.len()).filter(|&q| unit[q] != bemdem_dem::V2::zeros()).collect();
         let x: Vec<_> = loaded.iter().map(|&q| sys.particles().x[q]).collect();
         Self { loaded, previous: x.clone(), current: x, work: 0.0 }
+    }
+
+    /// The tracker as a checkpoint keeps it.
+    pub(crate) fn state(&self) -> super::checkpoint::LoadWorkState {
+        super::checkpoint::LoadWorkState {
+            previous: self.previous.clone(),
+            current: self.current.clone(),
+            work: self.work,
+        }
+    }
+
+    /// The tracker of `sys` continued from `state`.
+    pub(crate) fn resumed(sys: &DemSystem, state: super::checkpoint::LoadWorkState) -> Result<Self> {
+        let mut w = Self::new(sys);
+        if state.previous.len() != w.loaded.len() || state.current.len() != w.loaded.len() {
+            return Err(Error::case("--resume", "the checkpoint's loaded particles are not this case's"));
+        }
+        (w.previous, w.current, w.work) = (state.previous, state.current, state.work);
+        Ok(w)
     }
 
     /// Adds the work of the step `sys` has just taken.

@@ -8,7 +8,10 @@
 //! The operators come from an operator file (memory-mapped, checked against the case) or
 //! are assembled in memory when no file is given.
 
-use super::checks::{FrameSchedule, FrameTaker, LoadWork, Recorded, check_finite, checkpoint};
+use super::checkpoint::{Checkpoint, MarchState, read_checkpoint, write_checkpoint};
+use super::checks::{
+    FrameSchedule, FrameTaker, LoadWork, Recorded, check_finite, checkpoint, checkpoint_due,
+};
 use super::types::{CoupledTimings, CouplingPath, OperatorFileUse, RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -230,12 +233,27 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
             CoupledProbe::Bem { .. } => None,
         }),
     );
-    let mut frames = if schedule.at_start() { vec![frame.take(&sys, 0.0, 0.0)] } else { vec![] };
-    let mut work = LoadWork::new(&sys);
-    let mut into_bem = 0.0;
-    sample(&sys, &mut rows);
-    let mut u_prev = vec![0.0; kd.len()];
-    for n in 0..steps {
+    let fingerprint = crate::output::fingerprint(&case.to_toml());
+    let mut frames = vec![];
+    let (start, mut work, mut into_bem, mut u_prev) = match &opts.resume {
+        Some(path) => {
+            let ck = read_checkpoint(path, &fingerprint)?;
+            let march =
+                ck.march.ok_or_else(|| Error::case("--resume", "the checkpoint is of a DEM-only run"))?;
+            sys.restore(ck.dem)?;
+            stepper.resume(march.stepper)?;
+            (times, rows, frames) = (ck.times, ck.rows, ck.frames);
+            (ck.step, LoadWork::resumed(&sys, ck.work)?, march.into_bem, march.u_prev)
+        }
+        None => {
+            if schedule.at_start() {
+                frames.push(frame.take(&sys, 0.0, 0.0));
+            }
+            sample(&sys, &mut rows);
+            (0, LoadWork::new(&sys), 0.0, vec![0.0; kd.len()])
+        }
+    };
+    for n in start..steps {
         checkpoint(opts, n, steps)?;
         check_finite(&sys, n, dt / dt_cr, true)?;
         let t_dem = Instant::now();
@@ -256,6 +274,19 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         if schedule.after_step(n) {
             frames.push(frame.take(&sys, work.work, into_bem));
         }
+        if checkpoint_due(opts, n + 1, steps) {
+            let ck = Checkpoint {
+                case_fingerprint: fingerprint.clone(),
+                step: n + 1,
+                dem: sys.state(),
+                times: times.clone(),
+                rows: rows.clone(),
+                frames: frames.clone(),
+                work: work.state(),
+                march: Some(MarchState { stepper: stepper.saved(), u_prev: u_prev.clone(), into_bem }),
+            };
+            write_checkpoint(&opts.checkpoint.as_ref().expect("due").path, &ck)?;
+        }
     }
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).
     if !cp.point_probes.is_empty() {
@@ -268,6 +299,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let radius = sys.particles().radius.clone();
     // Operators read from a file that changed meanwhile cannot be trusted.
     let mut stats = stats;
+    stats.resumed_from = opts.resume.is_some().then_some(start);
     if let Source::File(file) = &source {
         file.unchanged()?;
         stats.operator_file = Some(OperatorFileUse::of(file));

@@ -1,7 +1,10 @@
 //! The DEM-only run loop: step the particles, record probes and frames, compare with the
 //! analytic solution where the case has one.
 
-use super::checks::{FrameSchedule, FrameTaker, LoadWork, Recorded, check_finite, checkpoint};
+use super::checkpoint::{Checkpoint, read_checkpoint, write_checkpoint};
+use super::checks::{
+    FrameSchedule, FrameTaker, LoadWork, Recorded, check_finite, checkpoint, checkpoint_due,
+};
 use super::types::{RunOptions, RunResult, RunStats};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -36,13 +39,27 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
         times.push(sys.time());
         rows.push(row);
     };
-    record(&sys, &mut times, &mut rows);
-    let mut work = LoadWork::new(&sys);
-    if schedule.at_start() {
-        frames.push(frame.take(&sys, 0.0, 0.0));
-    }
+    let fingerprint = crate::output::fingerprint(&case.to_toml());
+    let (start, mut work) = match &opts.resume {
+        Some(path) => {
+            let ck = read_checkpoint(path, &fingerprint)?;
+            if ck.march.is_some() {
+                return Err(Error::case("--resume", "the checkpoint is of a coupled run"));
+            }
+            sys.restore(ck.dem)?;
+            (times, rows, frames) = (ck.times, ck.rows, ck.frames);
+            (ck.step, LoadWork::resumed(&sys, ck.work)?)
+        }
+        None => {
+            record(&sys, &mut times, &mut rows);
+            if schedule.at_start() {
+                frames.push(frame.take(&sys, 0.0, 0.0));
+            }
+            (0, LoadWork::new(&sys))
+        }
+    };
     let t1 = Instant::now();
-    for n in 0..steps {
+    for n in start..steps {
         checkpoint(opts, n, steps)?;
         check_finite(&sys, n, ratio, false)?;
         sys.step();
@@ -51,9 +68,23 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
         if schedule.after_step(n) {
             frames.push(frame.take(&sys, work.work, 0.0));
         }
+        if checkpoint_due(opts, n + 1, steps) {
+            let ck = Checkpoint {
+                case_fingerprint: fingerprint.clone(),
+                step: n + 1,
+                dem: sys.state(),
+                times: times.clone(),
+                rows: rows.clone(),
+                frames: frames.clone(),
+                work: work.state(),
+                march: None,
+            };
+            write_checkpoint(&opts.checkpoint.as_ref().expect("due").path, &ck)?;
+        }
     }
     let step_seconds = t1.elapsed().as_secs_f64();
-    let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, step_seconds, None);
+    let mut stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, step_seconds, None);
+    stats.resumed_from = opts.resume.is_some().then_some(start);
     let radius = sys.particles().radius.clone();
     let (breaks, stress_probes) = (sys.breaks().to_vec(), frame.probe_names());
     Recorded { columns, times, rows, frames, radius, breaks, stress_probes }.finish(case, stats, vec![])

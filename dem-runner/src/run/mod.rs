@@ -3,6 +3,7 @@
 //! which imports none of them; the dispatcher here is the only module that knows all three.
 
 pub mod bem;
+pub mod checkpoint;
 mod checks;
 pub mod coupled;
 pub mod dem;
@@ -33,6 +34,12 @@ pub fn run_case(case: &Case, opts: &RunOptions) -> Result<RunResult> {
         return run_dem(case, opts); // which checks the limits
     }
     check_limits(case, opts)?;
+    if opts.checkpoint.is_some() || opts.resume.is_some() {
+        return Err(Error::case(
+            "--checkpoint-every",
+            "checkpoints are for runs with particles; a BEM-only run is one march over its operators",
+        ));
+    }
     match &opts.operators {
         Some(ops) => bem::run_bem_from_file(case, ops),
         None => bem::run_bem(case),

@@ -66,6 +66,10 @@ pub struct RunOptions {
     pub monitor: Option<Monitor>,
     /// Sizes the run may reach; `None`: [`Limits::for_this_machine`](bemdem_model::limits::Limits::for_this_machine).
     pub limits: Option<bemdem_model::limits::Limits>,
+    /// Write checkpoints of a particle run (DEM-only or coupled).
+    pub checkpoint: Option<super::checkpoint::CheckpointPlan>,
+    /// Continue a particle run from this checkpoint.
+    pub resume: Option<std::path::PathBuf>,
 }
 
 /// A snapshot of the particles, their contacts and their stresses (ParaView frames,
@@ -283,6 +287,9 @@ pub struct RunStats {
     /// The operator file the run read, and how many of its steps.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub operator_file: Option<OperatorFileUse>,
+    /// The step a resumed run continued from (its checkpoint's).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resumed_from: Option<usize>,
 }
 
 /// Which operator file a run used, and how much of it.
@@ -338,6 +345,7 @@ impl RunStats {
             particle_steps_per_second: (n * steps) as f64 / dem_seconds.max(1e-12),
             coupled,
             operator_file: None,
+            resumed_from: None,
         }
     }
 
@@ -356,6 +364,7 @@ impl RunStats {
             particle_steps_per_second: 0.0,
             coupled: None,
             operator_file: None,
+            resumed_from: None,
         }
     }
 }
