@@ -2,7 +2,7 @@
 //! read back into the same parts as a run's result.
 
 use crate::errors::RunError;
-use crate::run::{array_nd, array1, columns_dict};
+use crate::run::{array_nd, array1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::{Path, PathBuf};
@@ -11,22 +11,13 @@ fn h5<'a>(path: &'a Path, what: &'a str) -> impl FnOnce(hdf5::Error) -> PyErr + 
     move |e| RunError::new_err(format!("{}: {what}: {e}", path.display()))
 }
 
-/// Reads the series of every dataset of `group`, in name order.
-fn series(file: &hdf5::File, path: &Path, group: &str) -> PyResult<(Vec<String>, Vec<Vec<f64>>)> {
-    let g = file.group(group).map_err(h5(path, "opening a group"))?;
-    let mut names = g.member_names().map_err(h5(path, "listing a group"))?;
-    names.sort();
-    let cols = names
-        .iter()
-        .map(|n| g.dataset(n).and_then(|d| d.read_raw::<f64>()))
-        .collect::<hdf5::Result<Vec<_>>>()
-        .map_err(h5(path, "reading a series"))?;
-    Ok((names, cols))
-}
-
-/// Column series as rows.
-fn rows(cols: &[Vec<f64>], len: usize) -> Vec<Vec<f64>> {
-    (0..len).map(|i| cols.iter().map(|c| c.get(i).copied().unwrap_or(f64::NAN)).collect()).collect()
+/// `{column: array}` from named series.
+fn series_dict<'py>(py: Python<'py>, series: Vec<(String, Vec<f64>)>) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, values) in series {
+        d.set_item(name, array1(py, values))?;
+    }
+    Ok(d)
 }
 
 /// Reads results.h5 (or the run directory holding it); see `bemdem.read_results`.
@@ -36,17 +27,22 @@ pub(crate) fn read_results<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Boun
     let p = path.as_path();
     let file = hdf5::File::open(p).map_err(h5(p, "opening"))?;
     let d = PyDict::new(py);
-    let time = file.dataset("time").and_then(|x| x.read_raw::<f64>()).map_err(h5(p, "reading /time"))?;
-    let n = time.len();
-    let (columns, cols) = series(&file, p, "probes")?;
+    // The probes in the run's column order, as the job service reads them.
+    let (time, probes) = dem_runner::output::read_series(p).map_err(RunError::new_err)?;
+    let columns: Vec<String> = probes.iter().map(|(c, _)| c.clone()).collect();
     d.set_item("t", array1(py, time))?;
     d.set_item("columns", columns.clone())?;
-    d.set_item("probes", columns_dict(py, &columns, &rows(&cols, n))?)?;
-    if file.group("analytic").is_ok() {
-        let (names, exact) = series(&file, p, "analytic")?;
-        d.set_item("analytic", columns_dict(py, &names, &rows(&exact, n))?)?;
-    } else {
-        d.set_item("analytic", py.None())?;
+    d.set_item("probes", series_dict(py, probes)?)?;
+    match file.group("analytic") {
+        Ok(g) => {
+            let exact = columns
+                .iter()
+                .map(|c| g.dataset(c).and_then(|x| x.read_raw::<f64>()).map(|v| (c.clone(), v)))
+                .collect::<hdf5::Result<Vec<_>>>()
+                .map_err(h5(p, "reading /analytic"))?;
+            d.set_item("analytic", series_dict(py, exact)?)?;
+        }
+        Err(_) => d.set_item("analytic", py.None())?,
     }
     let radius =
         file.dataset("radius").and_then(|x| x.read_raw::<f64>()).map_err(h5(p, "reading /radius"))?;

@@ -42,6 +42,8 @@ def test_the_coupled_cavity_gives_the_binarys_probes_bitwise(tmp_path, cavity_st
     run_binary(CAVITY, tmp_path / "bin", "--operators", str(ops.path))
     assert_same_as_binary(result, tmp_path / "bin")
     assert result.columns == ["A.ur", "B.ur", "C.ux", "C.uy"]
+    # results.h5 read back keeps the run's column order.
+    assert bemdem.read_results(tmp_path / "bin").columns == result.columns
     assert result.summary["run"]["operator_file"]["fingerprint"] == ops.id
     # The store reuses the file on a second build.
     again = bemdem.build_operators(CAVITY, store=store)

@@ -285,23 +285,41 @@ fn read_frame(g: &hdf5::Group) -> hdf5::Result<Frame> {
     })
 }
 
+/// What a loop hands to [`write_checkpoint`]: the record so far borrowed, not copied.
+pub struct Snapshot<'a> {
+    /// Fingerprint of the resolved case.
+    pub case_fingerprint: &'a str,
+    /// The DEM, after its step.
+    pub dem: &'a bemdem_dem::DemSystem,
+    /// Times recorded so far.
+    pub times: &'a [f64],
+    /// Probe rows recorded so far.
+    pub rows: &'a [Vec<f64>],
+    /// Frames taken so far.
+    pub frames: &'a [Frame],
+    /// The load-work tracker.
+    pub work: LoadWorkState,
+    /// The coupled march (coupled runs).
+    pub march: Option<MarchState>,
+}
+
 /// Writes `ck` to `path` through a temporary name: a run killed while writing leaves the
 /// previous checkpoint.
-pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<()> {
+pub fn write_checkpoint(path: &Path, ck: &Snapshot<'_>) -> Result<()> {
     let tmp = bemdem_model::files::temp_name(path);
     let e = |what: &str| h5(&tmp, what);
     {
         let file = hdf5::File::create(&tmp).map_err(e("creating"))?;
         let text = |t: &str| -> VarLenUnicode { t.parse().unwrap_or_default() };
-        for (name, value) in [("format", FORMAT), ("case_fingerprint", ck.case_fingerprint.as_str())] {
+        for (name, value) in [("format", FORMAT), ("case_fingerprint", ck.case_fingerprint)] {
             file.new_attr::<VarLenUnicode>()
                 .create(name)
                 .and_then(|a| a.write_scalar(&text(value)))
                 .map_err(e("attributes"))?;
         }
         attr_u64(&file, "version", VERSION).map_err(e("attributes"))?;
-        attr_u64(&file, "step", ck.step as u64).map_err(e("attributes"))?;
-        let d = &ck.dem;
+        attr_u64(&file, "step", ck.dem.steps_taken() as u64).map_err(e("attributes"))?;
+        let d = &ck.dem.state();
         let dem = file.create_group("dem").map_err(e("/dem"))?;
         (|| -> hdf5::Result<()> {
             attr_u64(&dem, "step", d.step as u64)?;
@@ -320,8 +338,8 @@ pub fn write_checkpoint(path: &Path, ck: &Checkpoint) -> Result<()> {
         .map_err(e("writing /dem"))?;
         let rec = file.create_group("record").map_err(e("/record"))?;
         (|| -> hdf5::Result<()> {
-            put(&rec, "times", &ck.times)?;
-            put_levels(&rec, "rows", &ck.rows)?;
+            put(&rec, "times", ck.times)?;
+            put_levels(&rec, "rows", ck.rows)?;
             put(&rec, "work_previous", &flat(&ck.work.previous))?;
             put(&rec, "work_current", &flat(&ck.work.current))?;
             attr_f64(&rec, "work", ck.work.work)?;

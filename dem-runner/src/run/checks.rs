@@ -40,10 +40,14 @@ fn divergence_hint(dt_ratio: f64, coupled: bool) -> &'static str {
     }
 }
 
-/// Whether the plan asks for a checkpoint after `done` of `steps` steps (none after the last:
-/// the outputs are then complete).
-pub(crate) fn checkpoint_due(opts: &RunOptions, done: usize, steps: usize) -> bool {
-    opts.checkpoint.as_ref().is_some_and(|p| p.every > 0 && done.is_multiple_of(p.every) && done < steps)
+/// The plan, when it asks for a checkpoint after `done` of `steps` steps (none after the
+/// last: the outputs are then complete).
+pub(crate) fn checkpoint_due(
+    opts: &RunOptions,
+    done: usize,
+    steps: usize,
+) -> Option<&super::checkpoint::CheckpointPlan> {
+    opts.checkpoint.as_ref().filter(|p| p.every > 0 && done.is_multiple_of(p.every) && done < steps)
 }
 
 /// Reports to the monitor, if any, every 16 steps and at the end.

@@ -8,7 +8,7 @@
 //! The operators come from an operator file (memory-mapped, checked against the case) or
 //! are assembled in memory when no file is given.
 
-use super::checkpoint::{Checkpoint, MarchState, read_checkpoint, write_checkpoint};
+use super::checkpoint::{MarchState, Snapshot, read_checkpoint, write_checkpoint};
 use super::checks::{
     FrameSchedule, FrameTaker, LoadWork, Recorded, check_finite, checkpoint, checkpoint_due,
 };
@@ -274,18 +274,19 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         if schedule.after_step(n) {
             frames.push(frame.take(&sys, work.work, into_bem));
         }
-        if checkpoint_due(opts, n + 1, steps) {
-            let ck = Checkpoint {
-                case_fingerprint: fingerprint.clone(),
-                step: n + 1,
-                dem: sys.state(),
-                times: times.clone(),
-                rows: rows.clone(),
-                frames: frames.clone(),
+        if let Some(plan) = checkpoint_due(opts, n + 1, steps) {
+            let march = Some(MarchState { stepper: stepper.saved(), u_prev: u_prev.clone(), into_bem });
+            let (times, rows, frames) = (&times, &rows, &frames);
+            let ck = Snapshot {
+                case_fingerprint: &fingerprint,
+                dem: &sys,
+                times,
+                rows,
+                frames,
                 work: work.state(),
-                march: Some(MarchState { stepper: stepper.saved(), u_prev: u_prev.clone(), into_bem }),
+                march,
             };
-            write_checkpoint(&opts.checkpoint.as_ref().expect("due").path, &ck)?;
+            write_checkpoint(&plan.path, &ck)?;
         }
     }
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).

@@ -1,7 +1,7 @@
 //! The DEM-only run loop: step the particles, record probes and frames, compare with the
 //! analytic solution where the case has one.
 
-use super::checkpoint::{Checkpoint, read_checkpoint, write_checkpoint};
+use super::checkpoint::{Snapshot, read_checkpoint, write_checkpoint};
 use super::checks::{
     FrameSchedule, FrameTaker, LoadWork, Recorded, check_finite, checkpoint, checkpoint_due,
 };
@@ -68,18 +68,18 @@ pub fn run_dem_only(case: &Case, packing: &Packing, opts: &RunOptions, t0: Insta
         if schedule.after_step(n) {
             frames.push(frame.take(&sys, work.work, 0.0));
         }
-        if checkpoint_due(opts, n + 1, steps) {
-            let ck = Checkpoint {
-                case_fingerprint: fingerprint.clone(),
-                step: n + 1,
-                dem: sys.state(),
-                times: times.clone(),
-                rows: rows.clone(),
-                frames: frames.clone(),
+        if let Some(plan) = checkpoint_due(opts, n + 1, steps) {
+            let (times, rows, frames) = (&times, &rows, &frames);
+            let ck = Snapshot {
+                case_fingerprint: &fingerprint,
+                dem: &sys,
+                times,
+                rows,
+                frames,
                 work: work.state(),
                 march: None,
             };
-            write_checkpoint(&opts.checkpoint.as_ref().expect("due").path, &ck)?;
+            write_checkpoint(&plan.path, &ck)?;
         }
     }
     let step_seconds = t1.elapsed().as_secs_f64();
