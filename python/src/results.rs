@@ -25,7 +25,7 @@ fn series_dict<'py>(py: Python<'py>, series: Vec<(String, Vec<f64>)>) -> PyResul
 pub(crate) fn read_results<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
     let path = if path.is_dir() { path.join("results.h5") } else { path };
     let p = path.as_path();
-    let file = hdf5::File::open(p).map_err(h5(p, "opening"))?;
+    let file = bem_assembler::store::open_read_only(p).map_err(h5(p, "opening"))?;
     let d = PyDict::new(py);
     // The probes in the run's column order, as the job service reads them.
     let (time, probes) = dem_runner::output::read_series(p).map_err(RunError::new_err)?;

@@ -185,18 +185,30 @@ impl MappedF64 {
     }
 }
 
-/// Opens an operator file read-only without HDF5's file lock. Store files are written under a
-/// temporary name and never change after the rename, so readers need no lock; and a lock can
-/// be held by a descriptor that a child process inherited from a concurrent writer (HDF5 opens
-/// files without close-on-exec), which made readers fail with EAGAIN.
+/// Opens an HDF5 file read-only without HDF5's file lock.
+///
+/// HDF5 opens files without close-on-exec and locks them with `flock`, so a child process
+/// spawned by any thread while a file is open inherits the descriptor and keeps the lock for
+/// its whole life: readers then failed with EAGAIN, and so did the store's own in-use lock
+/// (seen in CI, a job-service test whose server started while another thread wrote an
+/// operator file). The project never needs HDF5's lock: every file it writes is written under
+/// a temporary name and renamed into place complete, and never changes afterwards; the store's
+/// in-use lock is its own (`catalog::lock_shared`), on a descriptor Rust opens close-on-exec.
 pub fn open_read_only(path: &Path) -> hdf5::Result<hdf5::File> {
     hdf5::File::with_options().with_fapl(|p| p.file_locking(false)).open(path)
 }
 
-/// Creates a new HDF5 file whose datasets are aligned to [`DATA_ALIGNMENT`] bytes.
+/// Creates (truncates) an HDF5 file for writing, without HDF5's file lock (see
+/// [`open_read_only`] for why). Callers write it under a temporary name and rename it.
+pub fn create_unlocked(path: &Path) -> hdf5::Result<hdf5::File> {
+    hdf5::File::with_options().with_fapl(|p| p.file_locking(false)).create(path)
+}
+
+/// Creates a new HDF5 file whose datasets are aligned to [`DATA_ALIGNMENT`] bytes (without
+/// HDF5's file lock, as [`create_unlocked`]).
 pub fn create_aligned(path: &Path) -> Result<hdf5::File> {
     hdf5::File::with_options()
-        .with_fapl(|fapl| fapl.alignment(0, DATA_ALIGNMENT))
+        .with_fapl(|fapl| fapl.alignment(0, DATA_ALIGNMENT).file_locking(false))
         .create(path)
         .map_err(|source| Error::Hdf5 { path: PathBuf::from(path), what: "creating file".into(), source })
 }
@@ -253,5 +265,25 @@ mod tests {
         let file = create_aligned(&path).unwrap();
         let err = write_contiguous_f64(&file, &path, "x", &[2, 2], &[1.0; 3]).unwrap_err().to_string();
         assert!(err.contains("holds 4 values, data has 3"), "{err}");
+    }
+
+    #[test]
+    fn a_child_spawned_while_a_file_is_written_does_not_lock_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let (aligned, plain) = (dir.path().join("ops.h5"), dir.path().join("results.h5"));
+        let file = create_aligned(&aligned).unwrap();
+        let other = create_unlocked(&plain).unwrap();
+        // The child inherits HDF5's descriptors (opened without close-on-exec) and outlives
+        // the writer's close.
+        let mut child = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+        drop((file, other));
+        for path in [&aligned, &plain] {
+            let fd = std::fs::File::open(path).unwrap();
+            let shared = crate::store::catalog::lock_shared(&fd, path);
+            let read = open_read_only(path).map(drop);
+            assert!(shared.is_ok() && read.is_ok(), "{}: {shared:?} {read:?}", path.display());
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
     }
 }

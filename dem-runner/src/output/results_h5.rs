@@ -55,7 +55,7 @@ pub fn read_series(path: &Path) -> std::result::Result<Series, String> {
         let what = what.to_owned();
         move |e: hdf5::Error| format!("{}: {what}: {e}", path.display())
     };
-    let file = hdf5::File::open(path).map_err(err("opening"))?;
+    let file = bem_assembler::store::open_read_only(path).map_err(err("opening"))?;
     let times = file.dataset("time").and_then(|d| d.read_raw::<f64>()).map_err(err("reading /time"))?;
     let probes = file.group("probes").map_err(err("opening /probes"))?;
     let columns: Vec<String> = match probes.attr("columns").and_then(|a| a.read_scalar::<VarLenUnicode>()) {
@@ -89,7 +89,7 @@ pub(crate) fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Re
         move |source| Error::Assembler(bem_assembler::Error::Hdf5 { path, what, source })
     };
     {
-        let file = hdf5::File::create(&tmp).map_err(h5("creating"))?;
+        let file = bem_assembler::store::create_unlocked(&tmp).map_err(h5("creating"))?;
         for (name, value) in [("case_toml", resolved), ("version", env!("CARGO_PKG_VERSION"))] {
             file.new_attr::<VarLenUnicode>()
                 .create(name)

@@ -309,7 +309,7 @@ pub fn write_checkpoint(path: &Path, ck: &Snapshot<'_>) -> Result<()> {
     let tmp = bemdem_model::files::temp_name(path);
     let e = |what: &str| h5(&tmp, what);
     {
-        let file = hdf5::File::create(&tmp).map_err(e("creating"))?;
+        let file = bem_assembler::store::create_unlocked(&tmp).map_err(e("creating"))?;
         let text = |t: &str| -> VarLenUnicode { t.parse().unwrap_or_default() };
         for (name, value) in [("format", FORMAT), ("case_fingerprint", ck.case_fingerprint)] {
             file.new_attr::<VarLenUnicode>()
@@ -377,7 +377,7 @@ pub fn write_checkpoint(path: &Path, ck: &Snapshot<'_>) -> Result<()> {
 /// Reads a checkpoint, refusing a file that is not one or belongs to another case.
 pub fn read_checkpoint(path: &Path, case_fingerprint: &str) -> Result<Checkpoint> {
     let e = |what: &str| h5(path, what);
-    let file = hdf5::File::open(path).map_err(e("opening"))?;
+    let file = bem_assembler::store::open_read_only(path).map_err(e("opening"))?;
     let text = |name: &str| -> Option<String> {
         file.attr(name).and_then(|a| a.read_scalar::<VarLenUnicode>()).ok().map(|s| s.as_str().to_owned())
     };
