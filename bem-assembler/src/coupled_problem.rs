@@ -13,7 +13,7 @@ use crate::mesh::{BoundaryMesh, P2};
 use crate::operators::{Condensation, Operators, Wanted, build_condensed};
 use crate::problem::{BemProblem, contour_of, point_probe_inside};
 use crate::{Error, Result};
-use bemdem_model::case::{At, Case, Geometry, ProbeKind};
+use bemdem_model::case::{At, Case, CqMethod, Geometry, ProbeKind};
 use bemdem_model::packing::{Packing, generate};
 use faer::Mat;
 
@@ -32,6 +32,68 @@ pub struct CoupledProblem {
     pub masses: Vec<f64>,
     /// Indices (in case order) of the probes that are BEM internal points, one per point.
     pub point_probes: Vec<usize>,
+    /// The BEM's step: k DEM steps.
+    pub step: BemStepChoice,
+}
+
+/// The BEM step of a coupled case (`bem.dt`): Δt_B = k Δt_D.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BemStepChoice {
+    /// k, DEM steps per BEM step.
+    pub substeps: usize,
+    /// β = c_p Δt_B / h_I, h_I the mean length of the interface's elements (the particle
+    /// spacing of a conforming interface).
+    pub beta: f64,
+    /// Whether `bem.dt = "auto"` chose k.
+    pub auto: bool,
+}
+
+/// The smallest β = c_p Δt_B / h_I that `bem.dt = "auto"` aims at for a CQ scheme
+/// ([`bemdem_model::case::CqMethod::beta_floor`] gives the figures and where they were measured).
+pub fn beta_floor(method: CqScheme) -> f64 {
+    let m = match method {
+        CqScheme::Bdf1 => CqMethod::Bdf1,
+        CqScheme::Bdf2 => CqMethod::Bdf2,
+        CqScheme::Radau2 => CqMethod::Radau2,
+        CqScheme::Radau3 => CqMethod::Radau3,
+    };
+    m.beta_floor()
+}
+
+/// Mean length of the elements between two interface nodes (all elements if none is).
+pub fn interface_element_length(mesh: &BoundaryMesh, interface: &[usize]) -> f64 {
+    let mut on = vec![false; mesh.node_count()];
+    for &k in interface {
+        on[k] = true;
+    }
+    let lens: Vec<f64> = (0..mesh.elements.len())
+        .filter(|&e| mesh.elements[e].iter().all(|&k| on[k]))
+        .map(|e| mesh.length(e))
+        .collect();
+    if lens.is_empty() {
+        (0..mesh.elements.len()).map(|e| mesh.length(e)).sum::<f64>() / mesh.elements.len() as f64
+    } else {
+        lens.iter().sum::<f64>() / lens.len() as f64
+    }
+}
+
+/// k for `bem.dt`: as given, or for "auto" the smallest k with β_B = k β_D at least
+/// [`beta_floor`] (k = 1 when the DEM's own step reaches it), rounded up to a multiple of 3
+/// for radau2 so that its stage time t_n + Δt_B / 3 falls on a DEM step.
+pub fn bem_substeps(case: &Case, mesh: &BoundaryMesh, interface: &[usize], c_p: f64) -> BemStepChoice {
+    let beta_d = c_p * case.time.dt / interface_element_length(mesh, interface);
+    let method = CqScheme::from(case.bem.cq);
+    let (substeps, auto) = match case.bem.dt.given_substeps(case.time.dt) {
+        Some(k) => (k, false),
+        None => {
+            let mut k = ((beta_floor(method) / beta_d) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
+            if method == CqScheme::Radau2 && k > 1 {
+                k = k.div_ceil(3) * 3;
+            }
+            (k, true)
+        }
+    };
+    BemStepChoice { substeps, beta: beta_d * substeps as f64, auto }
 }
 
 /// What a coupled operator file holds beyond a BEM-only one: the interface and its K.
@@ -94,9 +156,10 @@ impl CoupledProblem {
             }
         }
         let material = Elastic::from_young(m.young, m.poisson, m.density);
-        let contour = contour_of(case)?;
+        let step = bem_substeps(case, &mesh, &condensation.interface, material.c_p());
+        let contour = contour_of(case, step.substeps)?;
         let bem = BemProblem { mesh, material, thickness: case.model.thickness, contour, points };
-        Ok(Self { bem, condensation, particles, masses, point_probes })
+        Ok(Self { bem, condensation, particles, masses, point_probes, step })
     }
 
     /// Packs the case's DEM region and derives its BEM region.
@@ -117,8 +180,17 @@ impl CoupledProblem {
             fixed: self.condensation.fixed.clone(),
             particles: self.particles.clone(),
             masses: self.masses.clone(),
-            k_lu: coupled_matrix(s0, &self.masses, self.bem.contour.dt)?,
+            k_lu: self.k1_matrix(s0)?,
         })
+    }
+
+    /// K = S^(0) + K_D at Δt_B, the matrix of the paper's step when the DEM steps with the
+    /// BEM (k = 1, BDF). With stages, K_D repeats over the stage blocks; runs that sub-step or
+    /// use stages build their own system ([`Self::step`]), so this is stored for k = 1 runs.
+    fn k1_matrix(&self, s0: &[f64]) -> Result<DenseLu<f64>> {
+        let st = self.method().stages();
+        let masses: Vec<f64> = (0..st).flat_map(|_| self.masses.iter().copied()).collect();
+        coupled_matrix(s0, &masses, self.bem.contour.dt)
     }
 
     /// Assembles the condensed sequences S_c^(k), P_c^(k) (and G^(k), H^(k) of the whole

@@ -47,7 +47,7 @@ impl BemProblem {
                 return Err(invalid("geometry.kind", "polygon geometries are DEM-only"));
             }
         };
-        let contour = contour_of(case)?;
+        let contour = contour_of(case, 1)?;
         let mut points = vec![];
         for (i, p) in case.probes.iter().enumerate() {
             if let (ProbeKind::Point, Some(At::Point([x, y]))) = (p.kind, p.at) {
@@ -73,25 +73,27 @@ impl BemProblem {
     }
 }
 
-/// The CQ contour of a case: method, Δt, N, eps and L from `[bem]` and `[time]`.
-pub fn contour_of(case: &Case) -> Result<Contour> {
+/// The CQ contour of a case whose BEM steps `substeps` DEM steps at a time: method,
+/// Δt_B = k time.dt, N_B = round(duration / Δt_B), eps and L from `[bem]` and `[time]`.
+pub fn contour_of(case: &Case, substeps: usize) -> Result<Contour> {
     let method = CqScheme::from(case.bem.cq);
     if !(case.bem.cq_eps > 0.0 && case.bem.cq_eps < 1e-2) {
         return Err(invalid("bem.cq_eps", format!("must be in (0, 0.01), got {}", case.bem.cq_eps)));
     }
-    let steps = case.time.steps();
+    let dt = case.time.dt * substeps as f64;
+    let steps = case.time.steps_of(dt);
+    if steps == 0 {
+        return Err(invalid(
+            "bem.dt",
+            format!("the BEM step {dt} s is longer than twice time.duration = {} s", case.time.duration),
+        ));
+    }
     if let Some(l) = case.bem.cq_points
         && l < steps + 1
     {
         return Err(invalid("bem.cq_points", format!("must be at least N + 1 = {}, got {l}", steps + 1)));
     }
-    Ok(Contour::with_points(
-        method,
-        case.time.dt,
-        steps,
-        case.bem.cq_eps,
-        case.bem.cq_points.unwrap_or(steps + 1),
-    ))
+    Ok(Contour::with_points(method, dt, steps, case.bem.cq_eps, case.bem.cq_points.unwrap_or(steps + 1)))
 }
 
 /// Refuses point probe number `i` at `q` unless it lies inside the BEM domain of `mesh`, at

@@ -328,7 +328,12 @@ pub struct TimeSection {
 impl TimeSection {
     /// Number of steps N = round(duration / dt).
     pub fn steps(&self) -> usize {
-        (self.duration / self.dt).round() as usize
+        self.steps_of(self.dt)
+    }
+
+    /// Number of steps of another size, round(duration / dt) (the BEM's of a sub-stepped run).
+    pub fn steps_of(&self, dt: f64) -> usize {
+        (self.duration / dt).round() as usize
     }
 
     /// A notice when the duration is not a whole number of steps (the run uses N steps).
@@ -354,11 +359,81 @@ pub struct BemSection {
     /// Number of contour points L (>= N + 1). Default N + 1.
     #[serde(default)]
     pub cq_points: Option<usize>,
+    /// The BEM's time step Δt_B: a whole multiple k of `time.dt` in seconds (the DEM sub-steps
+    /// k times per BEM step), "dem" (k = 1, the paper's scheme), or "auto" (default): k from
+    /// β = c_p Δt_B / element length (`bem_assembler::coupled_problem::bem_substeps`).
+    /// BEM-only cases step at `time.dt`.
+    #[serde(default)]
+    pub dt: BemStep,
 }
 
 impl Default for BemSection {
     fn default() -> Self {
-        Self { cq: CqMethod::default(), cq_eps: default_cq_eps(), cq_points: None }
+        Self { cq: CqMethod::default(), cq_eps: default_cq_eps(), cq_points: None, dt: BemStep::Auto }
+    }
+}
+
+/// `bem.dt`: the BEM's step in seconds, or chosen by the assembler.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum BemStep {
+    /// k chosen from β (see [`BemSection::dt`]).
+    #[default]
+    Auto,
+    /// "dem": the BEM steps with the DEM, k = 1 (the paper's scheme), whatever `time.dt` is.
+    Dem,
+    /// Δt_B in seconds, a whole multiple of `time.dt`.
+    Seconds(f64),
+}
+
+impl BemStep {
+    /// k = Δt_B / time.dt when it is given in seconds (checked whole by [`Case::validate`]).
+    pub fn given_substeps(self, dem_dt: f64) -> Option<usize> {
+        match self {
+            Self::Auto => None,
+            Self::Dem => Some(1),
+            Self::Seconds(s) => Some((s / dem_dt).round().max(1.0) as usize),
+        }
+    }
+}
+
+impl Serialize for BemStep {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            Self::Auto => s.serialize_str("auto"),
+            Self::Dem => s.serialize_str("dem"),
+            Self::Seconds(x) => s.serialize_f64(*x),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for BemStep {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl serde::de::Visitor<'_> for V {
+            type Value = BemStep;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a time step in seconds, \"auto\" or \"dem\"")
+            }
+            fn visit_f64<E: serde::de::Error>(self, x: f64) -> std::result::Result<BemStep, E> {
+                Ok(BemStep::Seconds(x))
+            }
+            fn visit_i64<E: serde::de::Error>(self, x: i64) -> std::result::Result<BemStep, E> {
+                Ok(BemStep::Seconds(x as f64))
+            }
+            fn visit_u64<E: serde::de::Error>(self, x: u64) -> std::result::Result<BemStep, E> {
+                Ok(BemStep::Seconds(x as f64))
+            }
+            fn visit_str<E: serde::de::Error>(self, v: &str) -> std::result::Result<BemStep, E> {
+                if v == "auto" {
+                    Ok(BemStep::Auto)
+                } else if v == "dem" {
+                    Ok(BemStep::Dem)
+                } else {
+                    Err(E::invalid_value(serde::de::Unexpected::Str(v), &self))
+                }
+            }
+        }
+        d.deserialize_any(V)
     }
 }
 
@@ -371,11 +446,34 @@ pub enum CqMethod {
     /// Second-order backward differences (default; the paper's choice).
     #[default]
     Bdf2,
-    /// Radau IIA, 2 stages (order 3; BEM-only cases for now).
+    /// Radau IIA, 2 stages (order 3).
     Radau2,
-    /// Radau IIA, 3 stages (order 5; BEM-only cases for now).
+    /// Radau IIA, 3 stages (order 5).
     Radau3,
 }
+impl CqMethod {
+    /// Stages per step: 1 for BDF.
+    pub fn stages(self) -> usize {
+        match self {
+            Self::Bdf1 | Self::Bdf2 => 1,
+            Self::Radau2 => 2,
+            Self::Radau3 => 3,
+        }
+    }
+
+    /// The smallest β = c_p Δt_B / h_I that `bem.dt = "auto"` aims at (docs/multirate.md
+    /// gives the measurements): BDF 0.2, the β of the paper's own rod runs (the 1.25 cm
+    /// irregular rod at k = 1: damped at 0.21, growing slowly at 0.17, diverging at 0.10);
+    /// Radau IIA 0.4 (2 stages) and 0.8 (3 stages), the floors seen stable on rod-bem.
+    pub fn beta_floor(self) -> f64 {
+        match self {
+            Self::Bdf1 | Self::Bdf2 => 0.2,
+            Self::Radau2 => 0.4,
+            Self::Radau3 => 0.8,
+        }
+    }
+}
+
 fn default_cq_eps() -> f64 {
     1e-10
 }
@@ -607,11 +705,27 @@ impl Case {
         if self.time.steps() == 0 {
             return Err(Error::invalid("time.duration", "shorter than half a time step"));
         }
-        if matches!(self.bem.cq, CqMethod::Radau2 | CqMethod::Radau3) && self.has_dem() {
-            return Err(Error::invalid(
-                "bem.cq",
-                "the Radau IIA schemes run BEM-only cases for now; a coupled case needs \"bdf1\" or \"bdf2\"",
-            ));
+        if let BemStep::Seconds(b) = self.bem.dt {
+            within("bem.dt", b, (1e-12, 1e6), "s")?;
+            let k = b / self.time.dt;
+            if (k - k.round()).abs() > 1e-9 * k || k.round() < 1.0 {
+                return Err(Error::invalid(
+                    "bem.dt",
+                    format!(
+                        "must be a whole multiple of time.dt = {} s (the DEM sub-steps k times per BEM step), got {b} s = {k:.6} time.dt",
+                        self.time.dt
+                    ),
+                ));
+            }
+            if !self.has_dem() && k.round() != 1.0 {
+                return Err(Error::invalid(
+                    "bem.dt",
+                    format!(
+                        "a BEM-only case steps at time.dt = {} s; give bem.dt = \"auto\" or leave it out",
+                        self.time.dt
+                    ),
+                ));
+            }
         }
         if !(1e-16..1e-2).contains(&self.bem.cq_eps) {
             return Err(Error::invalid(

@@ -3,7 +3,7 @@
 //! a factor of about two: they exist to refuse a case that cannot run here with an error that
 //! names the key, not to plan memory to the byte.
 
-use crate::case::{Case, Geometry, PackingKindName};
+use crate::case::{BemStep, Case, Geometry, PackingKindName};
 use crate::{Error, Result};
 use std::f64::consts::PI;
 
@@ -209,6 +209,24 @@ pub fn bytes(v: f64) -> String {
     }
 }
 
+/// The BEM's steps and stages: N_B = duration / Δt_B, Δt_B = k time.dt from `bem.dt` (for
+/// "auto", k from β on an interface spacing of d_ref, as the assembler chooses it).
+fn bem_steps(case: &Case) -> (f64, f64) {
+    let stages = case.bem.cq.stages() as f64;
+    let dt = case.time.dt;
+    let k = match (case.bem.dt, &case.packing) {
+        (BemStep::Seconds(b), _) if case.has_dem() => (b / dt).round().max(1.0),
+        (BemStep::Auto, Some(p)) if case.has_dem() => {
+            let m = &case.material;
+            let (e, nu) = (m.young, m.poisson);
+            let c_p = (e * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu) * m.density)).sqrt();
+            (case.bem.cq.beta_floor() / (c_p * dt / p.d_ref)).ceil().max(1.0)
+        }
+        _ => 1.0,
+    };
+    (case.time.duration / (k * dt), stages)
+}
+
 /// Bytes of memory per particle (state, neighbour lists, bins) and per contact, measured on
 /// the lattice benchmark with headroom.
 const BYTES_PER_PARTICLE: f64 = 600.0;
@@ -219,7 +237,8 @@ impl Estimate {
     /// overflows); validated cases only.
     pub fn of(case: &Case) -> Self {
         let steps = case.time.duration / case.time.dt;
-        let frequencies = case.bem.cq_points.map_or(steps + 1.0, |l| l as f64);
+        let (bem_steps, stages) = bem_steps(case);
+        let frequencies = case.bem.cq_points.map_or(bem_steps + 1.0, |l| l as f64);
         let (particles, lined) = dem_size(case);
         let contacts = 3.0 * particles;
         let bem_nodes = bem_nodes(case, lined);
@@ -227,12 +246,14 @@ impl Estimate {
         let points = case.probes.len() as f64;
         let columns = 2.0 * points.max(1.0);
         // Per step: S (2n x 2n), P (2p x 2n); the paper path adds G and H (nt ~ n + 4 corners).
-        let dofs = 2.0 * bem_nodes;
+        // Stage blocks of a Runge-Kutta CQ: stages x the DOFs each way, no G and H.
+        let dofs = 2.0 * bem_nodes * stages;
         let has_bem = if bem_nodes > 0.0 { 1.0 } else { 0.0 };
-        let stack_bytes = has_bem * 8.0 * (steps + 1.0) * (dofs * dofs + 2.0 * points * dofs);
-        let gh_bytes = has_bem * 8.0 * (steps + 1.0) * 2.0 * (dofs + 8.0) * (dofs + 8.0);
+        let stack_bytes = has_bem * 8.0 * (bem_steps + 1.0) * (dofs * dofs + 2.0 * stages * points * dofs);
+        let has_gh = if stages == 1.0 { has_bem } else { 0.0 };
+        let gh_bytes = has_gh * 8.0 * (bem_steps + 1.0) * 2.0 * (dofs + 8.0) * (dofs + 8.0);
         let frame_bytes = frames * particles * 8.0 * 7.0;
-        let history_bytes = has_bem * 2.0 * 8.0 * (steps + 1.0) * dofs;
+        let history_bytes = has_bem * 2.0 * 8.0 * (bem_steps + 1.0) * dofs;
         let run_bytes = particles * BYTES_PER_PARTICLE
             + contacts * BYTES_PER_CONTACT
             + frame_bytes

@@ -275,13 +275,13 @@ fn radau_iia_cavity_at_4_ms_and_its_operator_file() {
     let bdf = case("cavity-bem.toml", &["geometry.element_length=0.1", "time.dt=4e-3"]);
     let e = run_bem_from_file(&bdf, &path).unwrap_err().to_string();
     assert!(e.contains("bem.cq") && e.contains("radau2") && e.contains("bdf2"), "{e}");
-    // Coupled cases stay on BDF for now, and say so.
+    // Coupled cases take the Radau schemes too (tests/coupled_multirate.rs runs them); an
+    // unknown scheme is refused.
     let coupled = std::fs::read_to_string(
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-35cm.toml"),
     )
     .unwrap();
-    let e = Case::from_toml(&coupled, &["bem.cq=radau2".into()]).unwrap_err().to_string();
-    assert!(e.contains("bem.cq") && e.contains("BEM-only"), "{e}");
+    assert!(Case::from_toml(&coupled, &["bem.cq=radau2".into()]).is_ok());
     let e = Case::from_toml(&coupled, &["bem.cq=radau9".into()]).unwrap_err().to_string();
     assert!(e.contains("bem.cq") || e.contains("radau9"), "{e}");
 }

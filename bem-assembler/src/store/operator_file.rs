@@ -260,7 +260,8 @@ pub struct Metadata {
 /// The scalars an operator file and a case must share.
 struct Scalars {
     method: CqScheme,
-    dt: f64,
+    /// None: not known before the mesh is (a coupled case with `bem.dt = "auto"`).
+    dt: Option<f64>,
     steps: usize,
     young: f64,
     poisson: f64,
@@ -273,7 +274,7 @@ impl Scalars {
         let (c, mat) = (&p.contour, &p.material);
         Self {
             method: c.method,
-            dt: c.dt,
+            dt: Some(c.dt),
             steps: c.steps,
             young: mat.young(),
             poisson: mat.poisson(),
@@ -453,7 +454,14 @@ fn read_mesh(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<BoundaryMes
     })
 }
 
-fn read_coupling(file: &hdf5::File, path: &Path, nodes: usize, bad: Bad<'_>) -> Result<CouplingData> {
+/// `stages` of the CQ scheme: K of a staged file holds the stage blocks (K_D repeated).
+fn read_coupling(
+    file: &hdf5::File,
+    path: &Path,
+    nodes: usize,
+    stages: usize,
+    bad: Bad<'_>,
+) -> Result<CouplingData> {
     let index = |name: &str| -> Result<Vec<usize>> {
         let v = read_u64(file, path, name)?;
         v.iter()
@@ -466,7 +474,7 @@ fn read_coupling(file: &hdf5::File, path: &Path, nodes: usize, bad: Bad<'_>) -> 
     let masses = read_f64(file, path, "/coupling/masses")?;
     let packed = read_f64(file, path, "/coupling/K_lu")?;
     let perm = index("/coupling/K_perm")?;
-    let m2 = 2 * interface.len();
+    let m2 = 2 * interface.len() * stages;
     if interface.iter().chain(&fixed).any(|&k| k >= nodes)
         || particles.len() != interface.len()
         || masses.len() != interface.len()
@@ -501,7 +509,7 @@ impl OperatorFile {
         let traction_to_force = read_f64(&file, path, "/N")?;
         let coupling = match meta.kind {
             FileKind::Bem => None,
-            FileKind::Coupled => Some(read_coupling(&file, path, n, &bad)?),
+            FileKind::Coupled => Some(read_coupling(&file, path, n, meta.cq_method.stages(), &bad)?),
         };
         let has_g = file.link_exists("/cq/G");
         drop(file);
@@ -611,10 +619,16 @@ impl OperatorFile {
             });
         }
         let m = &case.material;
+        let (dt, steps) = match (coupled, case.bem.dt.given_substeps(case.time.dt)) {
+            (false, _) => (Some(case.time.dt), case.time.steps()),
+            (true, Some(k)) => (Some(k as f64 * case.time.dt), case.time.steps_of(k as f64 * case.time.dt)),
+            // k follows from the mesh: checked when the run builds its problem.
+            (true, None) => (None, 0),
+        };
         self.check_scalars(Scalars {
             method: case.bem.cq.into(),
-            dt: case.time.dt,
-            steps: case.time.steps(),
+            dt,
+            steps,
             young: m.young,
             poisson: m.poisson,
             density: m.density,
@@ -631,8 +645,11 @@ impl OperatorFile {
         if m.cq_method != want.method {
             return mismatch("bem.cq", m.cq_method.name().into(), want.method.name().into());
         }
-        if !close(m.dt, want.dt) {
-            return mismatch("time.dt", m.dt.to_string(), want.dt.to_string());
+        if let Some(dt) = want.dt
+            && !close(m.dt, dt)
+        {
+            let field = if self.coupling.is_some() { "bem.dt (Δt_B = k time.dt)" } else { "time.dt" };
+            return mismatch(field, m.dt.to_string(), dt.to_string());
         }
         if want.steps > m.steps {
             return Err(Error::Case {

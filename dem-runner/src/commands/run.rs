@@ -104,6 +104,17 @@ pub(crate) fn run(args: Args) -> Result<()> {
             "Δt / Δt_cr = {:.3} (Δt = {:e} s, Δt_cr = {:e} s, eq. 13)",
             s.dt_ratio, s.dt, s.dt_critical
         );
+        if let Some(b) = &s.bem_step {
+            eprintln!(
+                "BEM step Δt_B = {:e} s = {} DEM steps ({}), β = c_p Δt_B / interface element = {:.3}, CQ {}{}",
+                b.dt,
+                b.substeps,
+                if b.auto { "bem.dt = \"auto\"" } else { "bem.dt" },
+                b.beta,
+                b.cq,
+                if b.passes > 0 { format!(", {} passes of sub-steps", b.passes) } else { String::new() }
+            );
+        }
         eprintln!(
             "{} particles, {} bonds ({} broken), {} steps in {:.2} s ({:.3e} particle-steps/s)",
             s.particles, s.bonds, s.broken_bonds, s.steps, s.step_seconds, s.particle_steps_per_second

@@ -32,9 +32,10 @@ pub(crate) fn check_finite(sys: &DemSystem, step: usize, dt_ratio: f64, coupled:
 fn divergence_hint(dt_ratio: f64, coupled: bool) -> &'static str {
     if coupled && dt_ratio < 0.9 {
         "the DEM is inside its stable step, so the growth is most likely a spurious mode of the BEM \
-         region at a frequency its mesh does not resolve; raise time.dt towards the DEM's limit \
-         (BDF2 damps such modes more at a larger step; a smaller one makes it worse) or refine the \
-         BEM mesh (geometry.element_length)"
+         region at a frequency its mesh does not resolve; give the BEM a larger step than the DEM's \
+         (bem.dt = \"auto\", or a whole multiple of time.dt: BDF2 damps such modes more at a larger \
+         step, a smaller one makes it worse; bem.cq = \"radau2\" damps them more still) or refine \
+         the BEM mesh (geometry.element_length)"
     } else {
         "lower time.dt"
     }
@@ -234,6 +235,11 @@ impl LoadWork {
         }
         (w.previous, w.current, w.work) = (state.previous, state.current, state.work);
         Ok(w)
+    }
+
+    /// Puts back what [`Self::state`] took (of this tracker).
+    pub(crate) fn restore(&mut self, state: super::checkpoint::LoadWorkState) {
+        (self.previous, self.current, self.work) = (state.previous, state.current, state.work);
     }
 
     /// Adds the work of the step `sys` has just taken.

@@ -12,7 +12,10 @@ use super::checkpoint::{MarchState, Snapshot, read_checkpoint, write_checkpoint}
 use super::checks::{
     FrameSchedule, FrameTaker, LoadWork, Recorded, check_finite, checkpoint, checkpoint_due,
 };
-use super::types::{CoupledTimings, CouplingPath, OperatorFileUse, RunOptions, RunResult, RunStats};
+use super::multirate::{MAX_CORRECTIONS, March, Marched, MultirateCoupling, Substeps, sensitivity};
+use super::types::{
+    CoupledTimings, CouplingPath, MultirateStats, OperatorFileUse, RunOptions, RunResult, RunStats,
+};
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
 use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, PaperCoupling};
@@ -66,8 +69,10 @@ fn operators(
     cp: &CoupledProblem,
     opts: &RunOptions,
     notices: &mut Vec<String>,
-) -> Result<(Source, DenseLu<f64>)> {
+) -> Result<(Source, Option<DenseLu<f64>>)> {
     let dt = cp.bem.contour.dt;
+    // A sub-stepped or staged march builds its own system (multirate.rs).
+    let paper_step = !sub_stepped(cp);
     match &opts.operators {
         Some(path) => {
             let mut file = OperatorFile::open(path)?;
@@ -80,14 +85,16 @@ fn operators(
                 .zip(&cp.masses)
                 .map(|(a, b)| (a - b).abs() / a.abs().max(b.abs()))
                 .fold(0.0, f64::max);
-            let k = if worst == 0.0 {
-                stored.k_lu.clone()
+            let k = if !paper_step {
+                None
+            } else if worst == 0.0 {
+                Some(stored.k_lu.clone())
             } else {
                 notices.push(format!(
                     "the interface masses differ from those of {} (largest relative difference {worst:.2e}): refactorising K = S^(0) + K_D",
                     path.display()
                 ));
-                coupled_matrix(file.stiffness_view().matrix(0), &cp.masses, dt)?
+                Some(coupled_matrix(file.stiffness_view().matrix(0), &cp.masses, dt)?)
             };
             if opts.coupling == CouplingPath::Paper && file.g_and_h.is_none() {
                 return Err(Error::case(
@@ -100,7 +107,9 @@ fn operators(
         None => {
             let want = Wanted { g_and_h: opts.coupling == CouplingPath::Paper };
             let ops = cp.operators(want, &|_| {})?;
-            let k = coupled_matrix(ops.stiffness.view().matrix(0), &cp.masses, dt)?;
+            let k = paper_step
+                .then(|| coupled_matrix(ops.stiffness.view().matrix(0), &cp.masses, dt))
+                .transpose()?;
             Ok((Source::Memory(Box::new(ops)), k))
         }
     }
@@ -140,7 +149,7 @@ fn coupled_probes(
 /// them is f_B^(n+1) = K_D (u^(n+1) - 2 u^(n) + u^(n-1)) - f_D^(n) (the interface equation, eq.
 /// 43, solved for it), and they do the work -f_B^(n+1) . (u^(n+1) - u^(n-1)) / 2 on it, the
 /// pairing under which their kinetic energy at half steps balances exactly.
-fn bem_work(
+pub(super) fn bem_work(
     sys: &DemSystem,
     iface: &[usize],
     kd: &[f64],
@@ -187,6 +196,23 @@ fn fill_internal_points(probes: &[CoupledProbe], rows: &mut [Vec<f64>], u_int: &
     }
 }
 
+/// Whether the run sub-steps the DEM or marches stages (else it is the paper's step).
+fn sub_stepped(cp: &CoupledProblem) -> bool {
+    cp.step.substeps > 1 || cp.method().stages() > 1
+}
+
+/// The BEM step of a run, before any sub-stepping is counted.
+fn bem_step_stats(cp: &CoupledProblem) -> MultirateStats {
+    MultirateStats {
+        substeps: cp.step.substeps,
+        dt: cp.bem.contour.dt,
+        beta: cp.step.beta,
+        auto: cp.step.auto,
+        cq: cp.method().name().into(),
+        ..Default::default()
+    }
+}
+
 /// Runs a coupled case on its packing.
 pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instant) -> Result<RunResult> {
     let cp = CoupledProblem::from_case(case, packing)?;
@@ -203,13 +229,6 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let (source, k) = operators(&cp, opts, &mut notices)?;
     let views = source.views();
     let mut timings = CoupledTimings { operators: t_ops.elapsed().as_secs_f64(), ..Default::default() };
-    let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
-        (CouplingPath::Fast, _) => Box::new(FastCoupling::new(views.s, k)?),
-        (CouplingPath::Paper, Some((g, h))) => {
-            Box::new(PaperCoupling::new(g, h, views.n_mat, &cp.condensation, &cp.masses, dt)?)
-        }
-        (CouplingPath::Paper, None) => unreachable!("checked when the operators were loaded"),
-    };
     let steps = case.time.steps();
     let schedule = FrameSchedule::new(case.output.frames, steps);
     let setup_seconds = t0.elapsed().as_secs_f64();
@@ -234,6 +253,79 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         }),
     );
     let fingerprint = crate::output::fingerprint(&case.to_toml());
+    if sub_stepped(&cp) {
+        let sub = Substeps { k: cp.step.substeps, nodes: cp.method().butcher().1 };
+        let steps = cp.bem.contour.steps * sub.k;
+        if opts.coupling == CouplingPath::Paper {
+            return Err(Error::case(
+                "--coupling paper",
+                format!(
+                    "the paper's path steps the BEM with the DEM by BDF (k = 1); this case's BEM steps k = {} DEM steps by {}: use the fast path",
+                    sub.k,
+                    cp.method().name()
+                ),
+            ));
+        }
+        let t_sens = Instant::now();
+        let sens = sensitivity(&mut sys, iface, &kd, &sub)?;
+        let stats =
+            MultirateStats { sensitivity_seconds: t_sens.elapsed().as_secs_f64(), ..bem_step_stats(&cp) };
+        let st = sub.stages();
+        let mut bem = MultirateCoupling::new(views.s, sub, sens, stats)?;
+        let march = March {
+            opts,
+            iface,
+            kd: &kd,
+            schedule: &schedule,
+            frame: &frame,
+            steps,
+            dt_ratio: dt / dt_cr,
+            fingerprint: &fingerprint,
+        };
+        let setup_seconds = t0.elapsed().as_secs_f64();
+        let Marched { times, mut rows, frames, start } = march.run(&mut sys, &mut bem, &sample)?;
+        timings.dem = bem.dem_seconds;
+        timings.bem = bem.total_seconds - bem.dem_seconds;
+        if !cp.point_probes.is_empty() {
+            let t_bem = Instant::now();
+            let stages = internal_history(views.p, bem.stage_levels());
+            let size = views.p.rows / st;
+            let ends: Vec<Vec<f64>> = std::iter::once(vec![0.0; size])
+                .chain(stages.iter().map(|x| x[(st - 1) * size..].to_vec()))
+                .collect();
+            fill_internal_points(&probes, &mut rows, &ends);
+            timings.bem += t_bem.elapsed().as_secs_f64();
+        }
+        let step_seconds = timings.dem + timings.bem;
+        let mut stats =
+            RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
+        stats.resumed_from = opts.resume.is_some().then_some(start);
+        stats.bem_step = Some(bem.stats.clone());
+        if bem.stats.unconverged_steps > 0 {
+            notices.push(format!(
+                "{} of {} BEM steps ended with the stage forces and the DEM positions apart by up to {:.1e} of the largest force after {MAX_CORRECTIONS} corrections (a strongly nonlinear interface: lower bem.dt)",
+                bem.stats.unconverged_steps,
+                cp.bem.contour.steps,
+                bem.stats.largest_gap
+            ));
+        }
+        if let Source::File(file) = &source {
+            file.unchanged()?;
+            stats.operator_file = Some(OperatorFileUse::of(file));
+        }
+        let (breaks, stress_probes) = (sys.breaks().to_vec(), frame.probe_names());
+        let radius = sys.particles().radius.clone();
+        return Recorded { columns, times, rows, frames, radius, breaks, stress_probes }
+            .finish(case, stats, notices);
+    }
+    let k = k.expect("the paper's step has its K");
+    let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
+        (CouplingPath::Fast, _) => Box::new(FastCoupling::new(views.s, k)?),
+        (CouplingPath::Paper, Some((g, h))) => {
+            Box::new(PaperCoupling::new(g, h, views.n_mat, &cp.condensation, &cp.masses, dt)?)
+        }
+        (CouplingPath::Paper, None) => unreachable!("checked when the operators were loaded"),
+    };
     let mut frames = vec![];
     let (start, mut work, mut into_bem, mut u_prev) = match &opts.resume {
         Some(path) => {
@@ -301,6 +393,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     // Operators read from a file that changed meanwhile cannot be trusted.
     let mut stats = stats;
     stats.resumed_from = opts.resume.is_some().then_some(start);
+    stats.bem_step = Some(bem_step_stats(&cp));
     if let Source::File(file) = &source {
         file.unchanged()?;
         stats.operator_file = Some(OperatorFileUse::of(file));

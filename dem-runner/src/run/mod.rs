@@ -7,6 +7,7 @@ pub mod checkpoint;
 mod checks;
 pub mod coupled;
 pub mod dem;
+mod multirate;
 pub mod types;
 
 pub use checks::errors_against;

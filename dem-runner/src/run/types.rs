@@ -290,6 +290,32 @@ pub struct RunStats {
     /// The step a resumed run continued from (its checkpoint's).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub resumed_from: Option<usize>,
+    /// The BEM's step of a coupled run, and how its sub-stepping went.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bem_step: Option<MultirateStats>,
+}
+
+/// The BEM step of a coupled run (`bem.dt`) and, when the DEM sub-steps, the corrections.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct MultirateStats {
+    /// k = Δt_B / Δt_D.
+    pub substeps: usize,
+    /// Δt_B, s.
+    pub dt: f64,
+    /// β = c_p Δt_B / smallest element length.
+    pub beta: f64,
+    /// Whether `bem.dt = "auto"` chose k.
+    pub auto: bool,
+    /// CQ scheme.
+    pub cq: String,
+    /// Passes of k sub-steps run (a BEM step takes one, plus one per correction).
+    pub passes: usize,
+    /// BEM steps whose forces still disagreed with the positions after the last correction.
+    pub unconverged_steps: usize,
+    /// Largest disagreement accepted, relative to the largest force.
+    pub largest_gap: f64,
+    /// Seconds to compute the DEM's sensitivity.
+    pub sensitivity_seconds: f64,
 }
 
 /// Which operator file a run used, and how much of it.
@@ -346,6 +372,7 @@ impl RunStats {
             coupled,
             operator_file: None,
             resumed_from: None,
+            bem_step: None,
         }
     }
 
@@ -365,6 +392,7 @@ impl RunStats {
             coupled: None,
             operator_file: None,
             resumed_from: None,
+            bem_step: None,
         }
     }
 }

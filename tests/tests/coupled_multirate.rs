@@ -1,0 +1,129 @@
+//! A BEM step of k DEM steps, and Radau IIA in coupled runs (issue 13): the coupled cavity
+//! keeps its accuracy against the analytic solution and its energy balance when the BEM steps
+//! 4 DEM steps at a time (BDF2) or 3 (Radau IIA, 2 stages); `bem.dt = "auto"` picks k from β;
+//! a sub-stepped run resumes from a checkpoint bit for bit; wrong `bem.dt` values and operator
+//! files of another BEM step are refused by name.
+
+use bem_assembler::coupled_problem::{CoupledProblem, beta_floor};
+use bem_assembler::cq::CqScheme;
+use bem_assembler::operators::Wanted;
+use bem_assembler::store::build::assemble;
+use bemdem_model::case::Case;
+use dem_runner::run::{RunOptions, RunResult, run_case};
+use std::path::Path;
+
+fn case(set: &[&str]) -> Case {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-20cm.toml");
+    let o: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+    Case::load(&path, &o).unwrap()
+}
+
+fn error(r: &RunResult, column: &str) -> (f64, f64) {
+    let e = r.errors.iter().find(|e| e.column == column).unwrap();
+    (e.rms, e.max)
+}
+
+fn energy_error(r: &RunResult) -> f64 {
+    let work = r.frames.iter().map(|f| f.energy.work_of_loads.abs()).fold(0.0, f64::max);
+    r.frames.iter().map(|f| f.energy.residual().abs()).fold(0.0, f64::max) / work
+}
+
+#[test]
+fn a_bem_step_of_several_dem_steps_keeps_the_cavitys_accuracy_and_energy_balance() {
+    let paper = run_case(&case(&["output.frames=60"]), &RunOptions::default()).unwrap();
+    let base = energy_error(&paper);
+    for (cq, dt, k) in [("bdf2", "4e-3", 4), ("radau2", "3e-3", 3)] {
+        let r = run_case(
+            &case(&["output.frames=60", &format!("bem.cq=\"{cq}\""), &format!("bem.dt={dt}")]),
+            &RunOptions::default(),
+        )
+        .unwrap();
+        let step = r.stats.bem_step.clone().unwrap();
+        assert_eq!((step.substeps, step.cq.as_str()), (k, cq));
+        // One BEM level per k DEM steps: the probe rows are at the BEM's levels.
+        assert_eq!(r.times.len(), 600 / k + 1);
+        // Each step agreed after at most a few passes of its sub-steps.
+        assert_eq!(step.unconverged_steps, 0, "{step:?}");
+        assert!(step.passes <= 3 * 600 / k, "{step:?}");
+        for col in ["A.ur", "B.ur", "C.ux"] {
+            let (a, b) = (error(&paper, col), error(&r, col));
+            eprintln!(
+                "{cq} Δt_B = {dt}: {col} RMS {:.3} % max {:.3} % (k = 1 BDF2: {:.3} / {:.3} %)",
+                100.0 * b.0,
+                100.0 * b.1,
+                100.0 * a.0,
+                100.0 * a.1
+            );
+            assert!(b.0 <= a.0 + 0.001 && b.1 <= a.1 + 0.003, "{cq} {col}: {b:?} against {a:?}");
+        }
+        let e = energy_error(&r);
+        eprintln!("{cq}: energy residual {:.3} % of the work (k = 1: {:.3} %)", 100.0 * e, 100.0 * base);
+        assert!(e < 0.005 && e < 1.5 * base, "{e} against {base}");
+    }
+}
+
+#[test]
+fn auto_picks_the_smallest_k_whose_beta_reaches_the_schemes_floor() {
+    for (cq, expect) in [("bdf2", 4), ("radau2", 9)] {
+        let (cp, _) =
+            CoupledProblem::generate(&case(&["bem.dt=\"auto\"", &format!("bem.cq=\"{cq}\"")])).unwrap();
+        let step = cp.step;
+        let floor = beta_floor(CqScheme::parse(cq).unwrap());
+        let beta_d = step.beta / step.substeps as f64;
+        eprintln!("{cq}: β_D = {beta_d:.4}, k = {}, β_B = {:.3} (floor {floor})", step.substeps, step.beta);
+        assert!(step.auto && step.substeps == expect, "{step:?}");
+        assert!(
+            step.beta >= floor && beta_d * (step.substeps - if cq == "bdf2" { 1 } else { 3 }) as f64 <= floor
+        );
+        let steps = (600.0 / expect as f64).round() as usize;
+        assert!(
+            (cp.bem.contour.dt / (expect as f64 * 1e-3) - 1.0).abs() < 1e-12 && cp.bem.contour.steps == steps
+        );
+    }
+    // "dem" keeps the paper's step whatever time.dt is.
+    let (cp, _) = CoupledProblem::generate(&case(&["time.dt=5e-4"])).unwrap();
+    assert_eq!((cp.step.substeps, cp.bem.contour.dt), (1, 5e-4));
+}
+
+#[test]
+fn a_sub_stepped_run_resumes_from_its_checkpoint_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let ckpt = dir.path().join("ck.h5");
+    let c = case(&["time.duration=0.2", "bem.dt=4e-3", "output.frames=20"]);
+    let plan = dem_runner::run::checkpoint::CheckpointPlan { every: 90, path: ckpt.clone() };
+    let whole = run_case(&c, &RunOptions { checkpoint: Some(plan), ..Default::default() }).unwrap();
+    // The last checkpoint due was passed at DEM step 180 (BEM level 45 ends at 180).
+    let step = hdf5::File::open(&ckpt).unwrap().attr("step").unwrap().read_scalar::<u64>().unwrap();
+    assert_eq!(step, 180);
+    let resumed = run_case(&c, &RunOptions { resume: Some(ckpt), ..Default::default() }).unwrap();
+    assert_eq!(resumed.rows, whole.rows);
+    assert_eq!(resumed.times, whole.times);
+    assert_eq!(resumed.frames.len(), whole.frames.len());
+    for (a, b) in resumed.frames.iter().zip(&whole.frames) {
+        assert_eq!((a.step, &a.position, a.energy.into_bem), (b.step, &b.position, b.energy.into_bem));
+    }
+}
+
+#[test]
+fn wrong_bem_steps_and_operator_files_of_another_step_are_refused_by_name() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-20cm.toml");
+    for (set, key, says) in [
+        ("bem.dt=1.5e-3", "bem.dt", "whole multiple of time.dt"),
+        ("bem.dt=\"often\"", "bem.dt", "\"auto\" or \"dem\""),
+        ("bem.cq=\"radau4\"", "bem.cq", "radau4"),
+    ] {
+        let e = Case::load(&path, &[set.to_string()]).unwrap_err().to_string();
+        assert!(e.contains(key) && e.contains(says), "{set}: {e}");
+    }
+    // An operator file of Δt_B = 4 ms against a case stepping its BEM at 2 ms.
+    let dir = tempfile::tempdir().unwrap();
+    let built = case(&["time.duration=0.1", "bem.dt=4e-3"]);
+    let ops = assemble(&built, Wanted { g_and_h: false }, &|_| {}).unwrap();
+    let file = dir.path().join("ops.h5");
+    ops.write(&file, &built).unwrap();
+    let other = case(&["time.duration=0.1", "bem.dt=2e-3"]);
+    let e = run_case(&other, &RunOptions { operators: Some(file), ..Default::default() })
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("bem.dt") && e.contains("0.004") && e.contains("0.002"), "{e}");
+}
