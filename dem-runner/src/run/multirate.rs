@@ -1,5 +1,5 @@
 //! Coupled runs whose BEM steps k DEM steps at a time, Δt_B = k Δt_D, with any CQ scheme
-//! (issue 13; DESIGN §5.1 of this project's docs/multirate.md). The paper's step (k = 1, BDF)
+//! (issue 13; docs/multirate.md). The paper's step (k = 1, BDF)
 //! stays in [`super::coupled`]; everything else is marched here:
 //!
 //! - the BEM works at its levels: the stage values U_N (st blocks of the interface DOFs, at
