@@ -45,12 +45,6 @@ fn resumed(history: &mut History<'_>, saved: SavedHistory) -> Result<()> {
     history.resume(saved).map_err(|problem| Error::Case { key: "(checkpoint)".into(), problem })
 }
 
-fn solve(lu: &DenseLu<f64>, rhs: &[f64]) -> Vec<f64> {
-    let mut x = Mat::<f64>::from_fn(rhs.len(), 1, |i, _| rhs[i]);
-    lu.solve_in_place(x.as_mut());
-    (0..rhs.len()).map(|i| x[(i, 0)]).collect()
-}
-
 /// The fast path: interface-sized S^(k).
 pub struct FastCoupling<'a> {
     k: DenseLu<f64>,
@@ -84,7 +78,7 @@ impl InterfaceStepper for FastCoupling<'_> {
     fn step(&mut self, h_d: &[f64]) -> Vec<f64> {
         let hist = self.history.sum(&self.rows);
         let rhs: Vec<f64> = h_d.iter().zip(&hist).map(|(d, b)| d - b).collect();
-        let next = solve(&self.k, &rhs);
+        let next = self.k.solve_vec(&rhs);
         self.history.push(vec![next.clone()]);
         next
     }
@@ -204,7 +198,7 @@ impl InterfaceStepper for PaperCoupling<'_> {
         let (idof, fdof) = (&self.idof, &self.fdof);
         let r_f: Vec<f64> = fdof.iter().map(|&f| r[(f, 0)]).collect();
         let y_f = match &self.kff {
-            Some(lu) => solve(lu, &r_f),
+            Some(lu) => lu.solve_vec(&r_f),
             None => vec![],
         };
         let rhs: Vec<f64> = idof
@@ -215,7 +209,7 @@ impl InterfaceStepper for PaperCoupling<'_> {
                 d - rc
             })
             .collect();
-        let ui = solve(&self.k, &rhs);
+        let ui = self.k.solve_vec(&rhs);
         let mut un = vec![0.0; m];
         for (&i, &v) in idof.iter().zip(&ui) {
             un[i] = v;
@@ -226,7 +220,7 @@ impl InterfaceStepper for PaperCoupling<'_> {
                 .enumerate()
                 .map(|(a, &f)| idof.iter().zip(&ui).map(|(&i, v)| self.kb[(f, i)] * v).sum::<f64>() + r_f[a])
                 .collect();
-            for (&f, v) in fdof.iter().zip(solve(lu, &z)) {
+            for (&f, v) in fdof.iter().zip(lu.solve_vec(&z)) {
                 un[f] = -v;
             }
         }

@@ -13,7 +13,7 @@ use crate::mesh::{BoundaryMesh, P2};
 use crate::operators::{Condensation, Operators, Wanted, build_condensed};
 use crate::problem::{BemProblem, contour_of, point_probe_inside};
 use crate::{Error, Result};
-use bemdem_model::case::{At, Case, CqMethod, Geometry, ProbeKind};
+use bemdem_model::case::{At, Case, Geometry, ProbeKind};
 use bemdem_model::packing::{Packing, generate};
 use faer::Mat;
 
@@ -48,18 +48,6 @@ pub struct BemStepChoice {
     pub auto: bool,
 }
 
-/// The smallest β = c_p Δt_B / h_I that `bem.dt = "auto"` aims at for a CQ scheme
-/// ([`bemdem_model::case::CqMethod::beta_floor`] gives the figures and where they were measured).
-pub fn beta_floor(method: CqScheme) -> f64 {
-    let m = match method {
-        CqScheme::Bdf1 => CqMethod::Bdf1,
-        CqScheme::Bdf2 => CqMethod::Bdf2,
-        CqScheme::Radau2 => CqMethod::Radau2,
-        CqScheme::Radau3 => CqMethod::Radau3,
-    };
-    m.beta_floor()
-}
-
 /// Mean length of the elements between two interface nodes (all elements if none is).
 pub fn interface_element_length(mesh: &BoundaryMesh, interface: &[usize]) -> f64 {
     let mut on = vec![false; mesh.node_count()];
@@ -78,15 +66,16 @@ pub fn interface_element_length(mesh: &BoundaryMesh, interface: &[usize]) -> f64
 }
 
 /// k for `bem.dt`: as given, or for "auto" the smallest k with β_B = k β_D at least
-/// [`beta_floor`] (k = 1 when the DEM's own step reaches it), rounded up to a multiple of 3
-/// for radau2 so that its stage time t_n + Δt_B / 3 falls on a DEM step.
+/// [`bemdem_model::case::CqMethod::beta_floor`] (k = 1 when the DEM's own step reaches it),
+/// rounded up to a multiple of 3 for radau2 so that its stage time t_n + Δt_B / 3 falls on a
+/// DEM step.
 pub fn bem_substeps(case: &Case, mesh: &BoundaryMesh, interface: &[usize], c_p: f64) -> BemStepChoice {
     let beta_d = c_p * case.time.dt / interface_element_length(mesh, interface);
     let method = CqScheme::from(case.bem.cq);
     let (substeps, auto) = match case.bem.dt.given_substeps(case.time.dt) {
         Some(k) => (k, false),
         None => {
-            let mut k = ((beta_floor(method) / beta_d) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
+            let mut k = ((case.bem.cq.beta_floor() / beta_d) * (1.0 - 1e-12)).ceil().max(1.0) as usize;
             if method == CqScheme::Radau2 && k > 1 {
                 k = k.div_ceil(3) * 3;
             }

@@ -133,6 +133,13 @@ impl<T: Modulus> DenseLu<T> {
         self.solve_in_place(x.as_mut());
         x
     }
+
+    /// A^-1 rhs for one right-hand side.
+    pub fn solve_vec(&self, rhs: &[T]) -> Vec<T> {
+        let mut x = Mat::<T>::from_fn(rhs.len(), 1, |i, _| rhs[i]);
+        self.solve_in_place(x.as_mut());
+        (0..rhs.len()).map(|i| x[(i, 0)]).collect()
+    }
 }
 
 #[cfg(test)]

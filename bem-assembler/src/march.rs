@@ -148,6 +148,12 @@ pub fn internal_history(p: StackView<'_>, u: &[Vec<f64>]) -> Levels {
     full_convolution(p, u)
 }
 
+/// The values at the step ends of a Runge-Kutta march's stage levels (stiffly accurate: the
+/// last stage, the last `size` entries of each level), after the rest at t = 0.
+pub fn stage_ends(levels: &[Vec<f64>], size: usize) -> Levels {
+    std::iter::once(vec![0.0; size]).chain(levels.iter().map(|x| x[x.len() - size..].to_vec())).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -217,10 +217,7 @@ fn bem_steps(case: &Case) -> (f64, f64) {
     let k = match (case.bem.dt, &case.packing) {
         (BemStep::Seconds(b), _) if case.has_dem() => (b / dt).round().max(1.0),
         (BemStep::Auto, Some(p)) if case.has_dem() => {
-            let m = &case.material;
-            let (e, nu) = (m.young, m.poisson);
-            let c_p = (e * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu) * m.density)).sqrt();
-            (case.bem.cq.beta_floor() / (c_p * dt / p.d_ref)).ceil().max(1.0)
+            (case.bem.cq.beta_floor() / (case.material.c_p() * dt / p.d_ref)).ceil().max(1.0)
         }
         _ => 1.0,
     };

@@ -4,8 +4,7 @@
 //! a sub-stepped run resumes from a checkpoint bit for bit; wrong `bem.dt` values and operator
 //! files of another BEM step are refused by name.
 
-use bem_assembler::coupled_problem::{CoupledProblem, beta_floor};
-use bem_assembler::cq::CqScheme;
+use bem_assembler::coupled_problem::CoupledProblem;
 use bem_assembler::operators::Wanted;
 use bem_assembler::store::build::assemble;
 use bemdem_model::case::Case;
@@ -65,10 +64,10 @@ fn a_bem_step_of_several_dem_steps_keeps_the_cavitys_accuracy_and_energy_balance
 #[test]
 fn auto_picks_the_smallest_k_whose_beta_reaches_the_schemes_floor() {
     for (cq, expect) in [("bdf2", 4), ("radau2", 9)] {
-        let (cp, _) =
-            CoupledProblem::generate(&case(&["bem.dt=\"auto\"", &format!("bem.cq=\"{cq}\"")])).unwrap();
+        let c = case(&["bem.dt=\"auto\"", &format!("bem.cq=\"{cq}\"")]);
+        let (cp, _) = CoupledProblem::generate(&c).unwrap();
         let step = cp.step;
-        let floor = beta_floor(CqScheme::parse(cq).unwrap());
+        let floor = c.bem.cq.beta_floor();
         let beta_d = step.beta / step.substeps as f64;
         eprintln!("{cq}: β_D = {beta_d:.4}, k = {}, β_B = {:.3} (floor {floor})", step.substeps, step.beta);
         assert!(step.auto && step.substeps == expect, "{step:?}");

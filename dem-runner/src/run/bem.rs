@@ -6,7 +6,7 @@ use super::checks::Recorded;
 use super::types::OperatorFileUse;
 use super::types::{RunResult, RunStats};
 use crate::{Error, Result};
-use bem_assembler::march::{Levels, Prescribed, StackView, internal_history, march};
+use bem_assembler::march::{Levels, Prescribed, StackView, internal_history, march, stage_ends};
 use bem_assembler::mesh::BoundaryMesh;
 use bem_assembler::operators::{Operators, Wanted};
 use bem_assembler::problem::BemProblem;
@@ -143,13 +143,9 @@ fn march_stages(
             }
         }
     })?;
-    let last = |levels: &[Vec<f64>], size: usize| -> Levels {
-        std::iter::once(vec![0.0; size]).chain(levels.iter().map(|x| x[(st - 1) * size..].to_vec())).collect()
-    };
-    let u = last(&stages, m);
+    let u = stage_ends(&stages, m);
     let ui = if points {
-        let size = ops.probes.rows / st;
-        last(&internal_history(ops.probes, &stages), size)
+        stage_ends(&internal_history(ops.probes, &stages), ops.probes.rows / st)
     } else {
         vec![vec![]; steps + 1]
     };

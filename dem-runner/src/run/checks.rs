@@ -48,7 +48,20 @@ pub(crate) fn checkpoint_due(
     done: usize,
     steps: usize,
 ) -> Option<&super::checkpoint::CheckpointPlan> {
-    opts.checkpoint.as_ref().filter(|p| p.every > 0 && done.is_multiple_of(p.every) && done < steps)
+    checkpoint_due_after(opts, done, 1, steps)
+}
+
+/// The plan, when a multiple of its interval lies in the last `span` steps before `done` (a
+/// sub-stepped run checkpoints at the BEM level that passed one).
+pub(crate) fn checkpoint_due_after(
+    opts: &RunOptions,
+    done: usize,
+    span: usize,
+    steps: usize,
+) -> Option<&super::checkpoint::CheckpointPlan> {
+    opts.checkpoint
+        .as_ref()
+        .filter(|p| p.every > 0 && done < steps && (done - span) / p.every != done / p.every)
 }
 
 /// Reports to the monitor, if any, every 16 steps and at the end.

@@ -14,14 +14,14 @@ use super::checks::{
 };
 use super::multirate::{MAX_CORRECTIONS, March, Marched, MultirateCoupling, Substeps, sensitivity};
 use super::types::{
-    CoupledTimings, CouplingPath, MultirateStats, OperatorFileUse, RunOptions, RunResult, RunStats,
+    BemStepStats, CoupledTimings, CouplingPath, OperatorFileUse, RunOptions, RunResult, RunStats,
 };
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
 use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, PaperCoupling};
 use bem_assembler::coupled_problem::{CoupledProblem, coupled_matrix, dem_inertia_diagonal};
 use bem_assembler::linalg::DenseLu;
-use bem_assembler::march::{StackView, internal_history};
+use bem_assembler::march::{StackView, internal_history, stage_ends};
 use bem_assembler::operators::{Operators, Wanted};
 use bem_assembler::store::operator_file::OperatorFile;
 use bemdem_dem::setup::build_system;
@@ -202,8 +202,8 @@ fn sub_stepped(cp: &CoupledProblem) -> bool {
 }
 
 /// The BEM step of a run, before any sub-stepping is counted.
-fn bem_step_stats(cp: &CoupledProblem) -> MultirateStats {
-    MultirateStats {
+fn bem_step_stats(cp: &CoupledProblem) -> BemStepStats {
+    BemStepStats {
         substeps: cp.step.substeps,
         dt: cp.bem.contour.dt,
         beta: cp.step.beta,
@@ -269,7 +269,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         let t_sens = Instant::now();
         let sens = sensitivity(&mut sys, iface, &kd, &sub)?;
         let stats =
-            MultirateStats { sensitivity_seconds: t_sens.elapsed().as_secs_f64(), ..bem_step_stats(&cp) };
+            BemStepStats { sensitivity_seconds: t_sens.elapsed().as_secs_f64(), ..bem_step_stats(&cp) };
         let st = sub.stages();
         let mut bem = MultirateCoupling::new(views.s, sub, sens, stats)?;
         let march = March {
@@ -289,11 +289,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         if !cp.point_probes.is_empty() {
             let t_bem = Instant::now();
             let stages = internal_history(views.p, bem.stage_levels());
-            let size = views.p.rows / st;
-            let ends: Vec<Vec<f64>> = std::iter::once(vec![0.0; size])
-                .chain(stages.iter().map(|x| x[(st - 1) * size..].to_vec()))
-                .collect();
-            fill_internal_points(&probes, &mut rows, &ends);
+            fill_internal_points(&probes, &mut rows, &stage_ends(&stages, views.p.rows / st));
             timings.bem += t_bem.elapsed().as_secs_f64();
         }
         let step_seconds = timings.dem + timings.bem;
@@ -309,14 +305,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
                 bem.stats.largest_gap
             ));
         }
-        if let Source::File(file) = &source {
-            file.unchanged()?;
-            stats.operator_file = Some(OperatorFileUse::of(file));
-        }
-        let (breaks, stress_probes) = (sys.breaks().to_vec(), frame.probe_names());
-        let radius = sys.particles().radius.clone();
-        return Recorded { columns, times, rows, frames, radius, breaks, stress_probes }
-            .finish(case, stats, notices);
+        return finish(case, &sys, &frame, &source, stats, (columns, times, rows, frames), notices);
     }
     let k = k.expect("the paper's step has its K");
     let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
@@ -388,16 +377,31 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         timings.bem += t_bem.elapsed().as_secs_f64();
     }
     let step_seconds = timings.dem + timings.bem;
-    let stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
-    let radius = sys.particles().radius.clone();
-    // Operators read from a file that changed meanwhile cannot be trusted.
-    let mut stats = stats;
+    let mut stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
     stats.resumed_from = opts.resume.is_some().then_some(start);
     stats.bem_step = Some(bem_step_stats(&cp));
-    if let Source::File(file) = &source {
+    finish(case, &sys, &frame, &source, stats, (columns, times, rows, frames), notices)
+}
+
+/// The probe columns, times, rows and frames a coupled march recorded.
+type Record = (Vec<String>, Vec<f64>, Vec<Vec<f64>>, Vec<super::types::Frame>);
+
+/// The result of either march: operators read from a file that changed meanwhile cannot be
+/// trusted, so the file is checked before the record becomes a result.
+fn finish(
+    case: &Case,
+    sys: &DemSystem,
+    frame: &FrameTaker,
+    source: &Source,
+    mut stats: RunStats,
+    (columns, times, rows, frames): Record,
+    notices: Vec<String>,
+) -> Result<RunResult> {
+    if let Source::File(file) = source {
         file.unchanged()?;
         stats.operator_file = Some(OperatorFileUse::of(file));
     }
     let (breaks, stress_probes) = (sys.breaks().to_vec(), frame.probe_names());
+    let radius = sys.particles().radius.clone();
     Recorded { columns, times, rows, frames, radius, breaks, stress_probes }.finish(case, stats, notices)
 }

@@ -17,9 +17,9 @@
 //!   (for a bonded, linear DEM after one correction; nonlinear contacts may take more).
 
 use super::checkpoint::{MarchState, Snapshot, read_checkpoint, write_checkpoint};
-use super::checks::{FrameSchedule, FrameTaker, LoadWork, check_finite, checkpoint};
+use super::checks::{FrameSchedule, FrameTaker, LoadWork, check_finite, checkpoint, checkpoint_due_after};
 use super::coupled::bem_work;
-use super::types::{MultirateStats, RunOptions};
+use super::types::{BemStepStats, RunOptions};
 use crate::{Error, Result};
 use bem_assembler::history::{History, Levels, StackView, Term};
 use bem_assembler::linalg::DenseLu;
@@ -70,6 +70,30 @@ impl Substeps {
                 (a, b)
             })
             .collect()
+    }
+
+    /// The forces of the k sub-steps (`m` DOFs each) from F^N `f_end` and the stage forces
+    /// `f` (stages x m).
+    fn sub_forces(&self, f_end: &[f64], f: &[f64]) -> Vec<Vec<f64>> {
+        let m = f_end.len();
+        self.force_weights()
+            .into_iter()
+            .map(|(a, b)| {
+                (0..m)
+                    .map(|d| a * f_end[d] + b.iter().enumerate().map(|(j, w)| w * f[j * m + d]).sum::<f64>())
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// The stage values (stages x m) from the sub-step positions u_0..=u_k.
+    fn stage_values(&self, u: &[Vec<f64>]) -> Vec<f64> {
+        let m = u[0].len();
+        let mut out = Vec::with_capacity(self.stages() * m);
+        for [(i0, w0), (i1, w1)] in self.stage_weights() {
+            out.extend((0..m).map(|d| w0 * u[i0][d] + w1 * u[i1][d]));
+        }
+        out
     }
 
     /// Weights of the stage values on the sub-step positions u_0..=u_k: U_j = sum (i, w) w u_i.
@@ -158,7 +182,7 @@ pub(crate) struct MultirateCoupling<'a> {
     /// Largest |F| so far: the scale of the agreement test.
     scale: f64,
     /// What the run reports.
-    pub(crate) stats: MultirateStats,
+    pub(crate) stats: BemStepStats,
     /// Seconds in BEM steps, and of them in the DEM's sub-steps.
     pub(crate) total_seconds: f64,
     pub(crate) dem_seconds: f64,
@@ -174,12 +198,7 @@ fn mat_vec(a: MatRef<'_, f64>, x: &[f64]) -> Vec<f64> {
 impl<'a> MultirateCoupling<'a> {
     /// The march of the stage sequence `s` (stage blocks W_j, st 2m square), with the DEM's
     /// sensitivity `sens` = dU/dF (st 2m square).
-    pub(crate) fn new(
-        s: StackView<'a>,
-        sub: Substeps,
-        sens: Mat<f64>,
-        stats: MultirateStats,
-    ) -> Result<Self> {
+    pub(crate) fn new(s: StackView<'a>, sub: Substeps, sens: Mat<f64>, stats: BemStepStats) -> Result<Self> {
         let n = s.rows;
         let m = n / sub.stages();
         let w0 = MatRef::from_row_major_slice(s.matrix(0), n, n).to_owned();
@@ -202,31 +221,6 @@ impl<'a> MultirateCoupling<'a> {
             total_seconds: 0.0,
             dem_seconds: 0.0,
         })
-    }
-
-    /// The forces of the k sub-steps from the stage forces `f` (st 2m).
-    fn sub_forces(&self, f: &[f64]) -> Vec<Vec<f64>> {
-        let m = self.m;
-        self.sub
-            .force_weights()
-            .into_iter()
-            .map(|(a, b)| {
-                (0..m)
-                    .map(|d| {
-                        a * self.f_end[d] + b.iter().enumerate().map(|(j, w)| w * f[j * m + d]).sum::<f64>()
-                    })
-                    .collect()
-            })
-            .collect()
-    }
-
-    /// The stage values from the sub-step positions u_0..=u_k.
-    fn stage_values(&self, u: &[Vec<f64>]) -> Vec<f64> {
-        let mut out = Vec::with_capacity(self.sub.stages() * self.m);
-        for [(i0, w0), (i1, w1)] in self.sub.stage_weights() {
-            out.extend((0..self.m).map(|d| w0 * u[i0][d] + w1 * u[i1][d]));
-        }
-        out
     }
 
     /// One BEM step: the k sub-steps of `sys` from its current state, repeated until the
@@ -260,9 +254,9 @@ impl<'a> MultirateCoupling<'a> {
             }
             passes += 1;
             let t_dem = Instant::now();
-            let u = run_substeps(sys, iface, kd, motion, &self.sub_forces(&f), each);
+            let u = run_substeps(sys, iface, kd, motion, &self.sub.sub_forces(&self.f_end, &f), each);
             self.dem_seconds += t_dem.elapsed().as_secs_f64();
-            let u_act = self.stage_values(&u);
+            let u_act = self.sub.stage_values(&u);
             // What the BEM says the stage forces are for these positions.
             let implied: Vec<f64> =
                 mat_vec(self.w0.as_ref(), &u_act).iter().zip(&h).map(|(a, b)| a + b).collect();
@@ -282,9 +276,7 @@ impl<'a> MultirateCoupling<'a> {
             for (r, x) in rhs.iter_mut().zip(&u_act) {
                 *r += x;
             }
-            let mut x = Mat::<f64>::from_fn(rhs.len(), 1, |i, _| rhs[i]);
-            self.system.solve_in_place(x.as_mut());
-            let u_new: Vec<f64> = (0..rhs.len()).map(|i| x[(i, 0)]).collect();
+            let u_new = self.system.solve_vec(&rhs);
             f = mat_vec(self.w0.as_ref(), &u_new).iter().zip(&h).map(|(a, b)| a + b).collect();
         };
         self.stats.passes += passes;
@@ -347,29 +339,16 @@ pub(crate) fn sensitivity(
     let m = kd.len();
     let n = sub.stages() * m;
     let saved = sys.state();
-    let weights = sub.force_weights();
-    let stage_of = |u: &[Vec<f64>]| -> Vec<f64> {
-        let mut out = Vec::with_capacity(n);
-        for [(i0, w0), (i1, w1)] in sub.stage_weights() {
-            out.extend((0..m).map(|d| w0 * u[i0][d] + w1 * u[i1][d]));
-        }
-        out
-    };
-    let rest = InterfaceMotion { prev: vec![0.0; m], cur: vec![0.0; m] };
+    let rest = vec![0.0; m];
     let run = |sys: &mut DemSystem, col: Option<(usize, f64)>| -> Result<Vec<f64>> {
         sys.restore(saved.clone())?;
-        let forces: Vec<Vec<f64>> = weights
-            .iter()
-            .map(|(_, b)| {
-                let mut f = vec![0.0; m];
-                if let Some((c, eps)) = col {
-                    f[c % m] = b[c / m] * eps;
-                }
-                f
-            })
-            .collect();
-        let mut motion = rest.clone();
-        Ok(stage_of(&run_substeps(sys, iface, kd, &mut motion, &forces, &mut Blind)))
+        let mut f = vec![0.0; n];
+        if let Some((c, eps)) = col {
+            f[c] = eps;
+        }
+        let mut motion = InterfaceMotion { prev: rest.clone(), cur: rest.clone() };
+        let forces = sub.sub_forces(&rest, &f);
+        Ok(sub.stage_values(&run_substeps(sys, iface, kd, &mut motion, &forces, &mut Blind)))
     };
     let base = run(sys, None)?;
     let mut c = Mat::<f64>::zeros(n, n);
@@ -385,12 +364,6 @@ pub(crate) fn sensitivity(
     }
     sys.restore(saved)?;
     Ok(c)
-}
-
-/// The checkpoint after BEM step `done_bem` (DEM step `done_bem * k`) is due when a multiple
-/// of `every` DEM steps was passed in that BEM step.
-pub(crate) fn checkpoint_passed(every: usize, k: usize, done_dem: usize, steps: usize) -> bool {
-    every > 0 && done_dem < steps && (done_dem - k) / every != done_dem / every
 }
 
 /// What a sub-stepped run keeps of its sub-steps: the work of the loads, the energy into the
@@ -494,10 +467,7 @@ impl March<'_> {
             bem.step(sys, self.iface, self.kd, &mut motion, &mut tally)?;
             times.push(sys.time());
             sample(sys, &mut rows);
-            let done = (level + 1) * k;
-            if let Some(plan) =
-                self.opts.checkpoint.as_ref().filter(|p| checkpoint_passed(p.every, k, done, self.steps))
-            {
+            if let Some(plan) = checkpoint_due_after(self.opts, (level + 1) * k, k, self.steps) {
                 let march = Some(MarchState {
                     stepper: bem.saved(&motion),
                     u_prev: motion.prev.clone(),

@@ -292,12 +292,12 @@ pub struct RunStats {
     pub resumed_from: Option<usize>,
     /// The BEM's step of a coupled run, and how its sub-stepping went.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub bem_step: Option<MultirateStats>,
+    pub bem_step: Option<BemStepStats>,
 }
 
 /// The BEM step of a coupled run (`bem.dt`) and, when the DEM sub-steps, the corrections.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
-pub struct MultirateStats {
+pub struct BemStepStats {
     /// k = Δt_B / Δt_D.
     pub substeps: usize,
     /// Δt_B, s.
