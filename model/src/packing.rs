@@ -109,6 +109,19 @@ pub struct Packing {
 }
 
 impl Packing {
+    /// The packing as the CSV that [`crate::packing_file`] reads: `x,y,r,lining`, shortest
+    /// round-trip numbers, so that reading it back gives the same bits.
+    pub fn to_csv(&self) -> String {
+        use std::fmt::Write as _;
+        let mut s = String::with_capacity(self.len() * 64);
+        s.push_str("x,y,r,lining\n");
+        let lining = self.lining.len();
+        for (k, (c, r)) in self.centre.iter().zip(&self.radius).enumerate() {
+            let _ = writeln!(s, "{:?},{:?},{:?},{}", c.x, c.y, r, u8::from(k < lining));
+        }
+        s
+    }
+
     /// Number of particles.
     pub fn len(&self) -> usize {
         self.centre.len()

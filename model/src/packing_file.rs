@@ -143,19 +143,6 @@ pub fn interior_disks(
     Ok((centre, radius))
 }
 
-/// A packing as the CSV that [`read_disks`] reads: `x,y,r,lining`, shortest round-trip numbers,
-/// so that reading it back gives the same bits.
-pub fn packing_csv(p: &crate::packing::Packing) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::with_capacity(p.len() * 64);
-    s.push_str("x,y,r,lining\n");
-    let lining = p.lining.len();
-    for (k, (c, r)) in p.centre.iter().zip(&p.radius).enumerate() {
-        let _ = writeln!(s, "{:?},{:?},{:?},{}", c.x, c.y, r, u8::from(k < lining));
-    }
-    s
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -185,7 +172,7 @@ mod tests {
             Case::from_toml(ROD, &["packing.kind=\"irregular\"".into(), "packing.seed=7".into()]).unwrap();
         let region = irregular.region().unwrap().unwrap();
         let generated = generate(&region, &irregular.packing_spec().unwrap()).unwrap();
-        let path = write(dir.path(), "pack.csv", &packing_csv(&generated));
+        let path = write(dir.path(), "pack.csv", &generated.to_csv());
         let case = file_case(&path);
         let read = generate(&region, &case.packing_spec().unwrap()).unwrap();
         assert_eq!(read, generated);

@@ -21,7 +21,7 @@ pub(crate) fn run(args: Args) -> Result<()> {
     let case = Case::load(&args.case, &args.set)?;
     let packing =
         dem_runner::run::packing_of(&case).with_context(|| format!("packing {}", args.case.display()))?;
-    let csv = bemdem_model::packing_file::packing_csv(&packing);
+    let csv = packing.to_csv();
     dem_runner::output::write_atomic(&args.out, csv.as_bytes())?;
     eprintln!(
         "{} particles ({} lining the boundaries) written; read them back with packing.kind = \"file\", packing.file = \"{}\"",
