@@ -10,7 +10,7 @@ use crate::cq::CqScheme;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
 use crate::mesh::{BoundaryMesh, P2};
-use crate::operators::{Condensation, Operators, Wanted, build_condensed};
+use crate::operators::{Condensation, Operators, Target, Wanted};
 use crate::problem::{BemProblem, contour_of, point_probe_inside};
 use crate::{Error, Result};
 use bemdem_model::case::{At, Case, Geometry, ProbeKind};
@@ -182,20 +182,15 @@ impl CoupledProblem {
         coupled_matrix(s0, &masses, self.bem.contour.dt)
     }
 
+    /// What its assembly samples: the BEM region condensed onto the interface.
+    pub fn target(&self) -> Target<'_> {
+        self.bem.target(Some(&self.condensation))
+    }
+
     /// Assembles the condensed sequences S_c^(k), P_c^(k) (and G^(k), H^(k) of the whole
     /// boundary when `want.g_and_h`, for the paper path).
     pub fn operators(&self, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Operators> {
-        let b = &self.bem;
-        build_condensed(
-            &b.mesh,
-            &b.material,
-            b.thickness,
-            &b.contour,
-            &b.points,
-            &self.condensation,
-            want,
-            progress,
-        )
+        self.target().build(want, progress)
     }
 
     /// The CQ method name.

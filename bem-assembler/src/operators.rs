@@ -21,6 +21,7 @@ use faer::{Mat, c64};
 use num_complex::Complex64 as C64;
 use rayon::prelude::{IntoParallelIterator, ParallelIterator};
 use rustfft::FftPlanner;
+use std::ops::Range;
 
 /// A stack of N+1 real matrices, k-major, each row-major: entry (k, i, j) at
 /// `data[(k * rows + i) * cols + j]`.
@@ -63,11 +64,17 @@ pub struct Operators {
     pub traction_to_force: Vec<f64>,
 }
 
-/// Per-frequency samples.
-struct Sample {
-    s: Mat<c64>,
-    p: Mat<c64>,
-    gh: Option<(Mat<c64>, Mat<c64>)>,
+/// The Laplace-domain operators at one contour point (stage blocks for a Runge-Kutta scheme):
+/// what a part file of a distributed assembly holds, before the FFT turns them into weights.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// S(s): displacements -> equivalent nodal forces (condensed onto the interface when the
+    /// target has a condensation).
+    pub s: Mat<c64>,
+    /// P(s): displacements -> internal-point displacements.
+    pub p: Mat<c64>,
+    /// G(s), H(s) of the whole boundary (paper path), when asked for.
+    pub gh: Option<(Mat<c64>, Mat<c64>)>,
 }
 
 /// The geometry-only data every frequency needs.
@@ -145,17 +152,18 @@ fn g_and_h_stacks(contour: &Contour, samples: &[Sample], want: Wanted) -> Option
     })
 }
 
-/// `f` at every distinct CQ frequency, in parallel (each call sequential inside, so the result
+/// `f` at the distinct CQ frequencies of contour points `range`, in parallel (each call sequential inside, so the result
 /// does not depend on the thread count); `progress` gets the number of contour points done.
 /// A Runge-Kutta scheme evaluates `f` at each stage's s_k of a point and combines them into
 /// the stage blocks K(Delta(zeta) / Δt) ([`stage_blocks`]).
 fn sample_all(
     contour: &Contour,
+    range: Range<usize>,
     progress: &(dyn Fn(usize) + Sync),
     f: impl Fn(C64) -> Result<Sample> + Sync,
 ) -> Result<Vec<Sample>> {
     let done = std::sync::atomic::AtomicUsize::new(0);
-    (0..contour.samples_needed())
+    range
         .into_par_iter()
         .map(|l| {
             let r = if contour.method.stages() == 1 {
@@ -210,26 +218,9 @@ fn finish(contour: &Contour, samples: &[Sample], cols: usize, want: Wanted, n_re
     Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force }
 }
 
-/// Builds the operators of `mesh` for `contour`, with internal `points`; `progress` is called
-/// with the number of frequencies done.
-pub fn build(
-    mesh: &BoundaryMesh,
-    mat: &Elastic,
-    thickness: f64,
-    contour: &Contour,
-    points: &[P2],
-    want: Wanted,
-    progress: &(dyn Fn(usize) + Sync),
-) -> Result<Operators> {
-    let want = runge_kutta_wants(contour, want);
-    let (geo, n_real) = Geometry::new(mesh, mat, thickness, points, contour);
-    let samples = sample_all(contour, progress, |s| sample(&geo, mat, s, want))?;
-    Ok(finish(contour, &samples, 2 * mesh.node_count(), want, &n_real))
-}
-
 /// The paper path's G^(k), H^(k) are stepped by a multistep march only: a Runge-Kutta scheme
 /// builds S^(k) and P^(k) alone.
-fn runge_kutta_wants(contour: &Contour, want: Wanted) -> Wanted {
+pub fn runge_kutta_wants(contour: &Contour, want: Wanted) -> Wanted {
     Wanted { g_and_h: want.g_and_h && contour.method.stages() == 1 }
 }
 
@@ -243,45 +234,82 @@ pub struct Condensation {
     pub fixed: Vec<usize>,
 }
 
-/// Builds the condensed interface sequence S_c^(k) = CQ of S_II - S_IF S_FF^-1 S_FI and the
-/// probe transfer P_c^(k) = CQ of P_I - P_F S_FF^-1 S_FI (interface displacements -> internal
-/// points), per frequency, so that the runner steps interface-sized operators only. With
-/// `want.g_and_h` the uncondensed G^(k), H^(k) of the whole boundary come too (paper path).
-#[allow(clippy::too_many_arguments)]
-pub fn build_condensed(
-    mesh: &BoundaryMesh,
-    mat: &Elastic,
-    thickness: f64,
-    contour: &Contour,
-    points: &[P2],
-    cond: &Condensation,
-    want: Wanted,
-    progress: &(dyn Fn(usize) + Sync),
-) -> Result<Operators> {
-    let want = runge_kutta_wants(contour, want);
-    let (geo, n_real) = Geometry::new(mesh, mat, thickness, points, contour);
-    let dofs = |nodes: &[usize]| nodes.iter().flat_map(|&k| [2 * k, 2 * k + 1]).collect::<Vec<usize>>();
-    let idof = dofs(&cond.interface);
-    let mut held = vec![false; mesh.node_count()];
-    for &k in cond.interface.iter().chain(&cond.fixed) {
-        held[k] = true;
+/// What an assembly samples: a boundary with its material, thickness, contour and internal
+/// probe points, and for a coupled case the condensation onto the interface.
+#[derive(Debug, Clone, Copy)]
+pub struct Target<'a> {
+    /// The boundary mesh.
+    pub mesh: &'a BoundaryMesh,
+    /// Its material.
+    pub material: &'a Elastic,
+    /// Thickness t_h, m.
+    pub thickness: f64,
+    /// The CQ contour.
+    pub contour: &'a Contour,
+    /// Internal probe points.
+    pub points: &'a [P2],
+    /// Interface condensation (coupled cases); `None`: S and P of all boundary DOFs.
+    pub condensation: Option<&'a Condensation>,
+}
+
+impl Target<'_> {
+    /// The operators, assembled in one process: [`Self::samples`] of every contour point, then
+    /// [`Self::operators`]; `progress` is called with the number of contour points done.
+    pub fn build(&self, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Operators> {
+        let samples = self.samples(want, 0..self.contour.samples_needed(), progress)?;
+        Ok(self.operators(want, &samples))
     }
-    let fdof = dofs(&(0..mesh.node_count()).filter(|&k| !held[k]).collect::<Vec<_>>());
-    let samples = sample_all(contour, progress, |freq| {
-        let smp = sample(&geo, mat, freq, want)?;
-        let pick = |m: &Mat<c64>, rows: &[usize], cols: &[usize]| {
-            Mat::<c64>::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
+
+    /// The samples of contour points `range` (a slice of `0..contour.samples_needed()`; a
+    /// distributed assembly samples one slice per part).
+    ///
+    /// Condensed (DESIGN §5, fast path): S_c = S_II - S_IF S_FF^-1 S_FI and the probe transfer
+    /// P_c = P_I - P_F S_FF^-1 S_FI (interface displacements -> internal points), per
+    /// frequency, so that the runner steps interface-sized operators only. With
+    /// `want.g_and_h` the uncondensed G(s), H(s) of the whole boundary come too (paper path).
+    pub fn samples(
+        &self,
+        want: Wanted,
+        range: Range<usize>,
+        progress: &(dyn Fn(usize) + Sync),
+    ) -> Result<Vec<Sample>> {
+        let want = runge_kutta_wants(self.contour, want);
+        let (geo, _) = Geometry::new(self.mesh, self.material, self.thickness, self.points, self.contour);
+        let mat = self.material;
+        let Some(cond) = self.condensation else {
+            return sample_all(self.contour, range, progress, |s| sample(&geo, mat, s, want));
         };
-        let all_p: Vec<usize> = (0..smp.p.nrows()).collect();
-        let (s_ii, p_i) = (pick(&smp.s, &idof, &idof), pick(&smp.p, &all_p, &idof));
-        let (s, p) = if fdof.is_empty() {
-            (s_ii, p_i)
-        } else {
-            let lu = DenseLu::factor(pick(&smp.s, &fdof, &fdof).as_ref())?;
-            let x = lu.solve(pick(&smp.s, &fdof, &idof).as_ref()); // S_FF^-1 S_FI
-            (&s_ii - pick(&smp.s, &idof, &fdof) * &x, &p_i - pick(&smp.p, &all_p, &fdof) * &x)
-        };
-        Ok(Sample { s, p, gh: smp.gh })
-    })?;
-    Ok(finish(contour, &samples, idof.len(), want, &n_real))
+        let mesh = self.mesh;
+        let dofs = |nodes: &[usize]| nodes.iter().flat_map(|&k| [2 * k, 2 * k + 1]).collect::<Vec<usize>>();
+        let idof = dofs(&cond.interface);
+        let mut held = vec![false; mesh.node_count()];
+        for &k in cond.interface.iter().chain(&cond.fixed) {
+            held[k] = true;
+        }
+        let fdof = dofs(&(0..mesh.node_count()).filter(|&k| !held[k]).collect::<Vec<_>>());
+        sample_all(self.contour, range, progress, |freq| {
+            let smp = sample(&geo, mat, freq, want)?;
+            let pick = |m: &Mat<c64>, rows: &[usize], cols: &[usize]| {
+                Mat::<c64>::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
+            };
+            let all_p: Vec<usize> = (0..smp.p.nrows()).collect();
+            let (s_ii, p_i) = (pick(&smp.s, &idof, &idof), pick(&smp.p, &all_p, &idof));
+            let (s, p) = if fdof.is_empty() {
+                (s_ii, p_i)
+            } else {
+                let lu = DenseLu::factor(pick(&smp.s, &fdof, &fdof).as_ref())?;
+                let x = lu.solve(pick(&smp.s, &fdof, &idof).as_ref()); // S_FF^-1 S_FI
+                (&s_ii - pick(&smp.s, &idof, &fdof) * &x, &p_i - pick(&smp.p, &all_p, &fdof) * &x)
+            };
+            Ok(Sample { s, p, gh: smp.gh })
+        })
+    }
+
+    /// The weight stacks of the samples of every contour point, in order (one FFT per entry).
+    pub fn operators(&self, want: Wanted, samples: &[Sample]) -> Operators {
+        let want = runge_kutta_wants(self.contour, want);
+        let n_real = traction_to_force(self.mesh, &TractionSpace::new(self.mesh), self.thickness);
+        let cols = self.condensation.map_or(2 * self.mesh.node_count(), |c| 2 * c.interface.len());
+        finish(self.contour, samples, cols, want, &n_real)
+    }
 }

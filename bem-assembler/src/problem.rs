@@ -4,7 +4,7 @@
 use crate::cq::{Contour, CqScheme};
 use crate::kernels::Elastic;
 use crate::mesh::{BoundaryMesh, P2};
-use crate::operators::{Operators, Wanted, build};
+use crate::operators::{Condensation, Operators, Target, Wanted};
 use crate::{Error, Result};
 use bemdem_model::case::{At, Case, Geometry, ProbeKind};
 
@@ -59,9 +59,21 @@ impl BemProblem {
         Ok(Self { mesh, material, thickness: case.model.thickness, contour, points })
     }
 
-    /// Assembles this problem's CQ operators (see [`crate::operators::build`]).
+    /// What its assembly samples, with `condensation` for a coupled case.
+    pub fn target<'a>(&'a self, condensation: Option<&'a Condensation>) -> Target<'a> {
+        Target {
+            mesh: &self.mesh,
+            material: &self.material,
+            thickness: self.thickness,
+            contour: &self.contour,
+            points: &self.points,
+            condensation,
+        }
+    }
+
+    /// Assembles this problem's CQ operators (see [`Target::build`]).
     pub fn operators(&self, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Operators> {
-        build(&self.mesh, &self.material, self.thickness, &self.contour, &self.points, want, progress)
+        self.target(None).build(want, progress)
     }
 
     /// beta = c_p Δt / (smallest element length): CQ-BEM accuracy degrades for small beta

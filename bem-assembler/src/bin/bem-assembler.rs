@@ -4,6 +4,7 @@ use anyhow::{Context, Result, bail};
 use bem_assembler::operators::Wanted;
 use bem_assembler::store::build::{Destination, build_operators};
 use bem_assembler::store::operator_file::OperatorFile;
+use bem_assembler::store::parts::{Part, build_part};
 use bemdem_model::case::Case;
 use bemdem_model::limits::Limits;
 use clap::{Parser, Subcommand};
@@ -21,6 +22,9 @@ struct Cli {
 enum Command {
     /// Assemble the operators of CASE and write them to an HDF5 operator file.
     Build(BuildArgs),
+    /// Merge the part files of `build --part` into the operator file (the same bits as a
+    /// one-process build).
+    Merge(MergeArgs),
     /// Print what an operator file holds.
     Info(InfoArgs),
     /// Check every checksum of operator files; exit code 1 when one is damaged.
@@ -97,6 +101,24 @@ struct BuildArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
+    /// Sample only part I of N of the CQ contour into the file of -o (a part file, for
+    /// `bem-assembler merge`); parts can run on different machines.
+    #[arg(long, value_name = "I/N", conflicts_with_all = ["store", "force"], requires = "output")]
+    part: Option<Part>,
+}
+
+/// Arguments of `bem-assembler merge`.
+#[derive(clap::Args)]
+struct MergeArgs {
+    /// The part files, every part of one build once (any order).
+    #[arg(required = true)]
+    parts: Vec<PathBuf>,
+    /// Output operator file.
+    #[arg(short, long, required_unless_present = "store", conflicts_with = "store")]
+    output: Option<PathBuf>,
+    /// Operator store directory: the file is DIR/ID.h5, ID printed last.
+    #[arg(long)]
+    store: Option<PathBuf>,
 }
 
 /// Arguments of `bem-assembler info`.
@@ -110,6 +132,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let done = match cli.command {
         Command::Build(args) => build(args),
+        Command::Merge(args) => merge(args),
         Command::Info(args) => info(args),
         Command::Verify(args) => verify(args),
         Command::Store(c) => store(c),
@@ -124,9 +147,24 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// Merges part files into an operator file or the store.
+fn merge(args: MergeArgs) -> Result<()> {
+    let MergeArgs { parts, output, store } = args;
+    let dest = match (&output, &store) {
+        (Some(o), _) => Destination::File(o),
+        (None, Some(dir)) => Destination::Store(dir),
+        (None, None) => bail!("give -o FILE or --store DIR"),
+    };
+    let built = bem_assembler::store::parts::merge(&parts, dest, &|line| eprintln!("{line}"))
+        .context("merging the parts")?;
+    eprintln!("merged in {:.2} s; wrote {}", built.seconds, built.path.display());
+    println!("{}", if store.is_some() { built.id } else { built.path.display().to_string() });
+    Ok(())
+}
+
 /// Assembles the case's operators into a file or the store.
 fn build(args: BuildArgs) -> Result<()> {
-    let BuildArgs { case, output, store, force, set, no_g_h, max_memory, threads } = args;
+    let BuildArgs { case, output, store, force, set, no_g_h, max_memory, threads, part } = args;
     bem_assembler::cli::set_threads(threads)?;
     let parsed = Case::load(&case, &set)?;
     if let Some(note) = parsed.time.rounding_note() {
@@ -139,6 +177,27 @@ fn build(args: BuildArgs) -> Result<()> {
     };
     let limits = Limits::for_this_machine().with_max_memory(max_memory);
     let bar = bem_assembler::cli::Progress::new("frequency");
+    if let (Some(part), Some(out)) = (part, &output) {
+        let built = build_part(
+            &parsed,
+            part,
+            out,
+            Wanted { g_and_h: !no_g_h },
+            &limits,
+            &|line| eprintln!("{line}"),
+            &|done, total| bar.report(done, total),
+        )
+        .with_context(|| format!("building part {}/{} of {}", part.index, part.count, case.display()))?;
+        bar.finish();
+        eprintln!(
+            "sampled {} contour points in {:.2} s; wrote {}",
+            built.range.len(),
+            built.seconds,
+            out.display()
+        );
+        println!("{}", out.display());
+        return Ok(());
+    }
     let built = build_operators(
         &parsed,
         dest,

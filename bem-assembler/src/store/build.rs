@@ -113,6 +113,59 @@ pub struct Built {
     pub seconds: f64,
 }
 
+/// The operator file `dest` names for store id `id` (a store directory is created and marked).
+pub(super) fn destination_path(dest: Destination<'_>, id: &str) -> Result<std::path::PathBuf> {
+    match dest {
+        Destination::File(p) => {
+            if p.is_dir() {
+                return Err(crate::Error::Case {
+                    key: "-o".into(),
+                    problem: format!(
+                        "{} is a directory; give the operator file's name (or a store directory)",
+                        p.display()
+                    ),
+                });
+            }
+            Ok(p.to_path_buf())
+        }
+        Destination::Store(dir) => {
+            std::fs::create_dir_all(dir).map_err(|source| crate::Error::Io {
+                path: dir.to_path_buf(),
+                what: "creating the store".into(),
+                source,
+            })?;
+            super::catalog::mark_store(dir)?;
+            Ok(dir.join(format!("{id}.h5")))
+        }
+    }
+}
+
+/// Says what is about to be assembled: sizes, N, frequencies, β (and warns when β is small).
+pub(super) fn describe(problem: &BemProblem, coupled: Option<&CoupledProblem>, say: &dyn Fn(&str)) {
+    let c = &problem.contour;
+    say(&format!(
+        "{} nodes, {} elements, N = {} steps of {:e} s, {} frequencies; beta = c_p Δt / element length = {:.3}",
+        problem.mesh.node_count(),
+        problem.mesh.elements.len(),
+        c.steps,
+        c.dt,
+        c.samples_needed(),
+        problem.beta()
+    ));
+    if let Some(cp) = coupled {
+        say(&format!(
+            "coupled: {} interface nodes, {} fixed",
+            cp.particles.len(),
+            cp.condensation.fixed.len()
+        ));
+    }
+    if problem.beta() < 0.1 {
+        say(
+            "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)",
+        );
+    }
+}
+
 /// The one build path of `bem-assembler build` and the Python package: checks the case
 /// against `limits`, reuses a store file when it can (`force` rebuilds), else assembles and
 /// writes through a temporary name. `say` gets what is being done, one line each;
@@ -129,30 +182,7 @@ pub fn build_operators(
     use bemdem_model::limits::{Estimate, Use};
     limits.check(&Estimate::of(case), Use::Build { g_and_h: want.g_and_h })?;
     let (problem, coupled, id) = problem_of(case)?;
-    let io = |path: &Path, what: &str, source| crate::Error::Io {
-        path: path.to_path_buf(),
-        what: what.into(),
-        source,
-    };
-    let path = match dest {
-        Destination::File(p) => {
-            if p.is_dir() {
-                return Err(crate::Error::Case {
-                    key: "-o".into(),
-                    problem: format!(
-                        "{} is a directory; give the operator file's name (or a store directory)",
-                        p.display()
-                    ),
-                });
-            }
-            p.to_path_buf()
-        }
-        Destination::Store(dir) => {
-            std::fs::create_dir_all(dir).map_err(|e| io(dir, "creating the store", e))?;
-            super::catalog::mark_store(dir)?;
-            dir.join(format!("{id}.h5"))
-        }
-    };
+    let path = destination_path(dest, &id)?;
     if matches!(dest, Destination::Store(_)) && path.exists() && !force {
         // Reused only when whole: a damaged or outdated file is rebuilt.
         match reusable(&path, problem.contour.steps) {
@@ -167,28 +197,8 @@ pub fn build_operators(
             Err(why) => say(&format!("notice: rebuilding {}: {why}", path.display())),
         }
     }
+    describe(&problem, coupled.as_ref(), say);
     let c = &problem.contour;
-    say(&format!(
-        "{} nodes, {} elements, N = {} steps of {:e} s, {} frequencies; beta = c_p Δt / element length = {:.3}",
-        problem.mesh.node_count(),
-        problem.mesh.elements.len(),
-        c.steps,
-        c.dt,
-        c.samples_needed(),
-        problem.beta()
-    ));
-    if let Some(cp) = &coupled {
-        say(&format!(
-            "coupled: {} interface nodes, {} fixed",
-            cp.particles.len(),
-            cp.condensation.fixed.len()
-        ));
-    }
-    if problem.beta() < 0.1 {
-        say(
-            "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)",
-        );
-    }
     let total = c.samples_needed();
     let t0 = std::time::Instant::now();
     let built = assemble_problem(problem, coupled, id.clone(), want, &|done| progress(done, total))?;

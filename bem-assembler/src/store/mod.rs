@@ -4,6 +4,7 @@ pub mod build;
 pub mod catalog;
 mod mapped;
 pub mod operator_file;
+pub mod parts;
 mod sigbus;
 pub mod verify;
 

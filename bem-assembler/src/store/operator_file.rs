@@ -83,26 +83,26 @@ fn fingerprint_with(problem: &BemProblem, cond: Option<&Condensation>) -> String
     h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect()
 }
 
-fn h5err(path: &Path, what: &str) -> impl FnOnce(hdf5::Error) -> Error {
+pub(super) fn h5err(path: &Path, what: &str) -> impl FnOnce(hdf5::Error) -> Error {
     let (path, what) = (path.to_path_buf(), what.to_owned());
     move |source| Error::Hdf5 { path, what, source }
 }
 
-fn attr_f64(loc: &hdf5::Location, path: &Path, name: &str, v: f64) -> Result<()> {
+pub(super) fn attr_f64(loc: &hdf5::Location, path: &Path, name: &str, v: f64) -> Result<()> {
     loc.new_attr::<f64>()
         .create(name)
         .and_then(|a| a.write_scalar(&v))
         .map_err(h5err(path, &format!("writing attribute {name}")))
 }
 
-fn attr_u64(loc: &hdf5::Location, path: &Path, name: &str, v: u64) -> Result<()> {
+pub(super) fn attr_u64(loc: &hdf5::Location, path: &Path, name: &str, v: u64) -> Result<()> {
     loc.new_attr::<u64>()
         .create(name)
         .and_then(|a| a.write_scalar(&v))
         .map_err(h5err(path, &format!("writing attribute {name}")))
 }
 
-fn attr_str(loc: &hdf5::Location, path: &Path, name: &str, v: &str) -> Result<()> {
+pub(super) fn attr_str(loc: &hdf5::Location, path: &Path, name: &str, v: &str) -> Result<()> {
     let s: VarLenUnicode = v.parse().map_err(|_| Error::Dataset {
         path: path.to_path_buf(),
         dataset: name.to_owned(),
@@ -122,8 +122,14 @@ pub fn write(
     ops: &Operators,
     case_toml: &str,
 ) -> Result<()> {
+    write_through_temp(path, |tmp| write_inner(tmp, problem, coupling, ops, case_toml))
+}
+
+/// Runs `write` on `PATH.tmp` and renames it to `path` when it succeeds (removes it when it
+/// fails), so that no half-written file ever has the final name.
+pub(super) fn write_through_temp(path: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
     let tmp = PathBuf::from(format!("{}.tmp", path.display()));
-    let result = write_inner(&tmp, problem, coupling, ops, case_toml);
+    let result = write(&tmp);
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
         return result;
@@ -342,13 +348,13 @@ pub fn read_summary(path: &Path) -> Result<Summary> {
     Ok(Summary { meta, case_name, geometry })
 }
 
-fn read_attr_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<f64> {
+pub(super) fn read_attr_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<f64> {
     file.attr(name)
         .and_then(|a| a.read_scalar::<f64>())
         .map_err(h5err(path, &format!("reading attribute {name}")))
 }
 
-fn read_attr_str(loc: &hdf5::Location, path: &Path, name: &str) -> Result<String> {
+pub(super) fn read_attr_str(loc: &hdf5::Location, path: &Path, name: &str) -> Result<String> {
     loc.attr(name)
         .and_then(|a| a.read_scalar::<VarLenUnicode>())
         .map(|s| s.as_str().to_owned())
@@ -425,7 +431,7 @@ fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadat
     })
 }
 
-fn read_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<Vec<f64>> {
+pub(super) fn read_f64(file: &hdf5::File, path: &Path, name: &str) -> Result<Vec<f64>> {
     file.dataset(name).and_then(|d| d.read_raw::<f64>()).map_err(h5err(path, &format!("reading {name}")))
 }
 
