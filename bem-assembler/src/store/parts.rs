@@ -135,6 +135,9 @@ fn interleaved(samples: &[Sample], pick: impl Fn(&Sample) -> &Mat<c64>) -> (Vec<
     (vec![samples.len(), rows, cols, 2], data)
 }
 
+/// One operator of a sample.
+type Pick = dyn Fn(&Sample) -> &Mat<c64>;
+
 fn write_part(path: &Path, head: &PartHead, samples: &[Sample]) -> Result<()> {
     let file = create_aligned(path)?;
     attr_str(&file, path, "format", PART_FORMAT)?;
@@ -150,7 +153,7 @@ fn write_part(path: &Path, head: &PartHead, samples: &[Sample]) -> Result<()> {
     }
     attr_str(&file, path, "fingerprint", &head.id)?;
     attr_str(&file, path, "case_toml", &head.case_toml)?;
-    let mut ops: Vec<(&str, &dyn Fn(&Sample) -> &Mat<c64>)> = vec![("s", &|x| &x.s), ("p", &|x| &x.p)];
+    let mut ops: Vec<(&str, &Pick)> = vec![("s", &|x| &x.s), ("p", &|x| &x.p)];
     if head.g_and_h {
         ops.push(("g", &|x| &x.gh.as_ref().expect("g_and_h samples").0));
         ops.push(("h", &|x| &x.gh.as_ref().expect("g_and_h samples").1));
