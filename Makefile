@@ -6,7 +6,7 @@
 CARGO ?= cargo
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: test demo deps bench pyenv python-test pyextras
+.PHONY: test demo deps bench pyenv python-test pyextras slurm
 
 deps:
 	@if ! command -v pkg-config >/dev/null 2>&1 || ! pkg-config --exists hdf5; then \
@@ -50,7 +50,15 @@ python-test:
 	  VIRTUAL_ENV=$(CURDIR)/$(PYENV) PATH=$(CURDIR)/$(PYENV)/bin:$$PATH $(PYENV)/bin/maturin develop --release --quiet -m python/Cargo.toml && \
 	  $(PYENV)/bin/python -m pytest -q -rs python/tests && $(PYENV)/bin/python -m pytest -q -rs examples/python/tests; fi
 
+# Best effort: a one-node Slurm cluster for the Slurm backends' tests (installs Debian's
+# slurmctld, slurmd, slurm-client and munge; needs root or sudo). Without it those tests say
+# they skipped.
+slurm:
+	@bash data/slurm/single-node.sh && echo "Slurm: a one-node cluster is up (sinfo)" || \
+	  echo "Slurm: no one-node cluster here (data/slurm/single-node.sh failed); the Slurm tests will skip"
+
 test: deps
+	-@$(MAKE) --no-print-directory slurm
 	-@$(MAKE) --no-print-directory pyenv
 	-@$(MAKE) --no-print-directory pyextras
 	$(CARGO) test --workspace --release --exclude bemdem-python

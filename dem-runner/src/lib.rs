@@ -14,5 +14,6 @@ pub mod output_set;
 pub mod plot;
 pub mod probe;
 pub mod run;
+pub mod sweep;
 
 pub use error::{Error, Result};

@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 #[cfg(feature = "server")]
 use commands::remote;
-use commands::{bench, calibrate, demo, packing, run};
+use commands::{bench, calibrate, demo, packing, run, sweep};
 
 #[derive(Parser)]
 #[command(version, about = "Run 2D BEM-DEM cases against cached CQ-BEM operators")]
@@ -31,6 +31,11 @@ enum Command {
     /// error of a probe against the case's analytic solution (golden-section search); the
     /// value is printed last.
     Calibrate(calibrate::Args),
+    /// Run a case over seeds and parameter values (--seeds, --grid, --values) against one
+    /// operator file, on this machine's cores or as a Slurm job array, and gather the ensemble
+    /// (ensemble.csv, ensemble.h5, plots of mean and envelope); `sweep collect | status |
+    /// cancel DIR`.
+    Sweep(sweep::Args),
     /// Serve the gRPC job service over the operator sets of a store directory.
     #[cfg(feature = "server")]
     Serve(remote::ServeArgs),
@@ -55,6 +60,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::BenchDem(args) => bench::run(args),
         Command::BenchFrames(args) => bench::frames(args),
         Command::Calibrate(args) => calibrate::run(args),
+        Command::Sweep(args) => sweep::run(args),
         #[cfg(feature = "server")]
         Command::Serve(args) => remote::serve(args),
         #[cfg(feature = "server")]

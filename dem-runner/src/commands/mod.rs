@@ -8,6 +8,7 @@ pub(crate) mod packing;
 #[cfg(feature = "server")]
 pub(crate) mod remote;
 pub(crate) mod run;
+pub(crate) mod sweep;
 
 use dem_runner::run::{Monitor, ProbeError, RunMonitor};
 

@@ -7,7 +7,7 @@ mod results_h5;
 mod vtk;
 
 pub use frames::{BONDED, BROKEN, FRICTIONAL, frame_files, mode_code};
-pub use results_h5::{Series, read_series};
+pub use results_h5::{Series, read_analytic, read_series};
 
 use crate::run::RunResult;
 use crate::{Error, Result};

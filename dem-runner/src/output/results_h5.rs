@@ -81,6 +81,27 @@ pub fn read_series(path: &Path) -> std::result::Result<Series, String> {
     Ok((times, series))
 }
 
+/// The analytic series of `columns` in a results.h5 (those it has; none for a case without an
+/// analytic solution).
+pub fn read_analytic<'a>(
+    path: &Path,
+    columns: impl Iterator<Item = &'a str>,
+) -> std::result::Result<Vec<(String, Vec<f64>)>, String> {
+    let file = bem_assembler::store::open_read_only(path)
+        .map_err(|e| format!("{}: opening: {e}", path.display()))?;
+    let Ok(group) = file.group("analytic") else { return Ok(vec![]) };
+    columns
+        .filter(|c| group.link_exists(c))
+        .map(|c| {
+            let v = group
+                .dataset(c)
+                .and_then(|d| d.read_raw::<f64>())
+                .map_err(|e| format!("{}: reading /analytic/{c}: {e}", path.display()))?;
+            Ok((c.to_owned(), v))
+        })
+        .collect()
+}
+
 /// Writes results.h5 at `path` through a temporary name.
 pub(crate) fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Result<()> {
     let tmp = temp_name(path);
