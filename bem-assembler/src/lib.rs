@@ -19,6 +19,7 @@ pub mod mesh;
 pub mod operators;
 pub mod problem;
 pub mod quadrature;
+pub mod slurm;
 pub mod store;
 pub mod traction_space;
 

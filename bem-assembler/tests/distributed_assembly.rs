@@ -140,3 +140,45 @@ fn the_command_line_builds_parts_and_merges_them() {
     let (ok, err) = run(&["merge", "p1.h5", "-o", "m.h5"]);
     assert!(!ok && err.contains("part 2/2 missing"), "{err}");
 }
+
+/// Whether a Slurm cluster answers here (started by the project's script when it can be).
+fn slurm() -> bool {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/slurm/single-node.sh");
+    let ok = std::process::Command::new("bash").arg(&script).status().is_ok_and(|s| s.success());
+    if !ok {
+        eprintln!(
+            "skipped: the Slurm assembly test: {} could not start a one-node cluster here",
+            script.display()
+        );
+    }
+    ok
+}
+
+#[test]
+fn a_four_part_assembly_on_slurm_is_the_one_process_file() {
+    if !slurm() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let case_path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/rod-coupled-regular-12.5cm.toml");
+    let one = dir.path().join("one.h5");
+    one_process(
+        &case("rod-coupled-regular-12.5cm.toml", &["time.duration=6e-5"]),
+        Wanted { g_and_h: true },
+        &one,
+    );
+    let out = dir.path().join("slurm.h5");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_bem-assembler"))
+        .args(["build", case_path.to_str().unwrap(), "--set", "time.duration=6e-5", "--backend", "slurm"])
+        .args(["--parts", "4", "--wait", "-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("submitted 4 parts as Slurm job array"), "{err}");
+    assert!(std::fs::read(&one).unwrap() == std::fs::read(&out).unwrap(), "the merged file differs");
+    // The merge removed the part files; the logs stay.
+    let parts = dir.path().join("slurm.h5.parts");
+    assert!(!parts.join("part-1.h5").exists() && parts.join("part-4.log").is_file());
+}

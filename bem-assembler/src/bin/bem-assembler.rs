@@ -103,8 +103,33 @@ struct BuildArgs {
     threads: Option<usize>,
     /// Sample only part I of N of the CQ contour into the file of -o (a part file, for
     /// `bem-assembler merge`); parts can run on different machines.
-    #[arg(long, value_name = "I/N", conflicts_with_all = ["store", "force"], requires = "output")]
+    #[arg(long, value_name = "I/N", conflicts_with_all = ["store", "force", "parts"], requires = "output")]
     part: Option<Part>,
+    /// Where the assembly runs: here, or on Slurm as --parts parts and a merge.
+    #[arg(long, value_enum, default_value = "local")]
+    backend: Backend,
+    /// Slurm: the number of parts (array tasks) of the assembly.
+    #[arg(long, value_name = "N", default_value_t = 4)]
+    parts: usize,
+    /// Slurm: the folder of the part files, scripts and logs (default: OUTPUT.parts, or
+    /// DIR/parts in a store).
+    #[arg(long, value_name = "DIR")]
+    parts_dir: Option<PathBuf>,
+    /// Slurm: wait until the merge has ended.
+    #[arg(long)]
+    wait: bool,
+    /// Slurm: an option for sbatch, e.g. --sbatch-arg=--partition=long (repeatable).
+    #[arg(long = "sbatch-arg", value_name = "OPTION", allow_hyphen_values = true)]
+    sbatch_args: Vec<String>,
+}
+
+/// Where `bem-assembler build` assembles.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Backend {
+    /// In this process, on its threads.
+    Local,
+    /// As a Slurm job array of --parts parts and a dependent merge job.
+    Slurm,
 }
 
 /// Arguments of `bem-assembler merge`.
@@ -147,6 +172,71 @@ fn main() -> std::process::ExitCode {
     }
 }
 
+/// Submits the assembly to Slurm as parts and a merge (`--backend slurm`).
+fn build_on_slurm(args: BuildArgs) -> Result<()> {
+    use bem_assembler::store::parts_on_slurm::SlurmAssembly;
+    // Refuse a bad case here, before anything is queued.
+    let parsed = Case::load(&args.case, &args.set)?;
+    bem_assembler::store::build::problem_of(&parsed)
+        .with_context(|| format!("reading {}", args.case.display()))?;
+    let (destination, parts_dir) = match (&args.output, &args.store) {
+        (Some(o), _) => {
+            let o = std::path::absolute(o)?;
+            let mut dir = o.clone().into_os_string();
+            dir.push(".parts");
+            (vec!["-o".to_owned(), o.display().to_string()], PathBuf::from(dir))
+        }
+        (None, Some(d)) => {
+            let d = std::path::absolute(d)?;
+            (vec!["--store".to_owned(), d.display().to_string()], d.join("parts"))
+        }
+        (None, None) => bail!("give -o FILE or --store DIR"),
+    };
+    let job = SlurmAssembly {
+        exe: std::env::current_exe().context("finding the bem-assembler executable")?,
+        case: args.case.clone(),
+        set: args.set.clone(),
+        no_g_h: args.no_g_h,
+        parts: args.parts,
+        threads: args.threads.filter(|&t| t > 0).unwrap_or(1),
+        parts_dir: args.parts_dir.clone().unwrap_or(parts_dir),
+        destination,
+        sbatch_args: args.sbatch_args.clone(),
+    };
+    let t0 = Instant::now();
+    let s = job.submit(args.wait).context("submitting the assembly to Slurm")?;
+    eprintln!(
+        "submitted {} parts as Slurm job array {} and the merge as job {} (logs in {})",
+        job.parts,
+        s.parts_job,
+        s.merge_job,
+        job.parts_dir.display()
+    );
+    if !args.wait {
+        return Ok(());
+    }
+    let merge_log = job.parts_dir.join("merge.log");
+    let log = std::fs::read_to_string(&merge_log).unwrap_or_default();
+    let written = log.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or_default().to_owned();
+    if !log.contains("merged in") {
+        let failed: Vec<String> = (1..=job.parts)
+            .filter(|&i| !job.part_file(i).exists())
+            .map(|i| job.parts_dir.join(format!("part-{i}.log")).display().to_string())
+            .collect();
+        bail!(
+            "the distributed assembly did not complete: {}",
+            if failed.is_empty() {
+                format!("see {}", merge_log.display())
+            } else {
+                format!("parts failed, see {}", failed.join(", "))
+            }
+        );
+    }
+    eprintln!("parts and merge ended after {:.2} s", t0.elapsed().as_secs_f64());
+    println!("{written}");
+    Ok(())
+}
+
 /// Merges part files into an operator file or the store.
 fn merge(args: MergeArgs) -> Result<()> {
     let MergeArgs { parts, output, store } = args;
@@ -164,7 +254,10 @@ fn merge(args: MergeArgs) -> Result<()> {
 
 /// Assembles the case's operators into a file or the store.
 fn build(args: BuildArgs) -> Result<()> {
-    let BuildArgs { case, output, store, force, set, no_g_h, max_memory, threads, part } = args;
+    if args.backend == Backend::Slurm {
+        return build_on_slurm(args);
+    }
+    let BuildArgs { case, output, store, force, set, no_g_h, max_memory, threads, part, .. } = args;
     bem_assembler::cli::set_threads(threads)?;
     let parsed = Case::load(&case, &set)?;
     if let Some(note) = parsed.time.rounding_note() {

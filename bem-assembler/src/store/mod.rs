@@ -5,6 +5,7 @@ pub mod catalog;
 mod mapped;
 pub mod operator_file;
 pub mod parts;
+pub mod parts_on_slurm;
 mod sigbus;
 pub mod verify;
 

@@ -11,14 +11,10 @@
 
 use super::{Plan, PlannedRun, is_done, run_log};
 use crate::{Error, Result};
+pub use bem_assembler::slurm::shell_quote;
+use bem_assembler::slurm::{command_output, queue, sbatch, wait_for};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-/// A shell word: `s` in single quotes.
-pub fn shell_quote(s: &str) -> String {
-    format!("'{}'", s.replace('\'', "'\\''"))
-}
 
 fn slurm_dir(dir: &Path) -> PathBuf {
     dir.join("slurm")
@@ -32,25 +28,6 @@ fn io(path: &Path, what: &str) -> impl FnOnce(std::io::Error) -> Error {
 /// The index of a run from its name `run-NNNN`.
 fn index_of(r: &PlannedRun) -> usize {
     r.name.trim_start_matches("run-").parse().unwrap_or(0)
-}
-
-/// Runs `program args`, its stdout on success; an error naming the command otherwise.
-pub fn command_output(program: &str, args: &[String]) -> Result<String> {
-    let out = Command::new(program).args(args).output().map_err(|e| {
-        Error::case("--backend", format!("{program}: {e} (is Slurm installed and on PATH here?)"))
-    })?;
-    if !out.status.success() {
-        return Err(Error::case(
-            "--backend",
-            format!(
-                "{program} {}: {}: {}",
-                args.join(" "),
-                out.status,
-                String::from_utf8_lossy(&out.stderr).trim()
-            ),
-        ));
-    }
-    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
 /// Options of a submission.
@@ -104,49 +81,18 @@ pub fn submit(plan: &Plan, dir: &Path, exe: &Path, opts: &SubmitOptions) -> Resu
     );
     std::fs::write(&array, script).map_err(io(&array, "writing"))?;
     let list: Vec<String> = todo.iter().map(|r| index_of(r).to_string()).collect();
-    let mut args = vec!["--parsable".to_owned(), format!("--array={}", list.join(","))];
+    let mut args = vec![format!("--array={}", list.join(","))];
     args.extend(opts.sbatch_args.iter().cloned());
-    args.push(array.display().to_string());
-    let out = command_output("sbatch", &args)?;
-    let job = out.lines().next().unwrap_or_default().trim().split(';').next().unwrap_or_default().to_owned();
-    if job.is_empty() || !job.chars().all(|c| c.is_ascii_digit()) {
-        return Err(Error::case("--backend", format!("sbatch printed no job id: {out:?}")));
-    }
+    let job = sbatch(&args, &array)?;
     let line = format!("{job} {}\n", list.join(","));
     let jobs = sd.join("jobs.txt");
     let mut text = std::fs::read_to_string(&jobs).unwrap_or_default();
     text.push_str(&line);
     std::fs::write(&jobs, text).map_err(io(&jobs, "writing"))?;
     if opts.wait {
-        wait_for(&job)?;
+        wait_for(&[&job])?;
     }
     Ok(Some(Submitted { job, runs: todo.iter().map(|r| r.name.clone()).collect() }))
-}
-
-/// Seconds between two looks at the queue while waiting.
-const POLL: f64 = 0.5;
-
-/// Waits until Slurm holds no task of `job` (ours polls `squeue` every [`POLL`] s:
-/// `sbatch --wait` backs off to far longer intervals).
-pub fn wait_for(job: &str) -> Result<()> {
-    while queue()?.iter().any(|(j, _, _)| j == job) {
-        std::thread::sleep(std::time::Duration::from_secs_f64(POLL));
-    }
-    Ok(())
-}
-
-/// Every array task Slurm holds: (job id, task list as squeue writes it, state). The whole
-/// queue is read: `squeue -j` fails on a job id Slurm has already forgotten.
-fn queue() -> Result<Vec<(String, String, String)>> {
-    let out = command_output("squeue", &["-h".into(), "-r".into(), "-o".into(), "%i %T".into()])?;
-    Ok(out
-        .lines()
-        .filter_map(|line| {
-            let (id, state) = line.split_once(' ')?;
-            let (job, task) = id.split_once('_').unwrap_or((id, ""));
-            Some((job.to_owned(), task.to_owned(), state.trim().to_owned()))
-        })
-        .collect())
 }
 
 /// (job id, run indices) of every submission of the sweep in `dir`.
@@ -255,11 +201,5 @@ mod tests {
         assert_eq!(expand_tasks("4"), vec![4]);
         assert_eq!(expand_tasks("[1-3,7]"), vec![1, 2, 3, 7]);
         assert_eq!(expand_tasks("[0-2%1]"), vec![0, 1, 2]);
-    }
-
-    #[test]
-    fn shell_words_survive_quotes() {
-        assert_eq!(shell_quote("a b"), "'a b'");
-        assert_eq!(shell_quote("it's"), "'it'\\''s'");
     }
 }
