@@ -7,6 +7,7 @@
 use crate::run::{RunOptions, packing_of, run_on_packing};
 use crate::{Error, Result};
 use bemdem_model::case::Case;
+use bemdem_model::packing::Packing;
 use std::path::Path;
 use std::time::Instant;
 
@@ -38,13 +39,8 @@ pub struct Evaluation {
     pub max: f64,
 }
 
-/// Golden-section minimisation of the probe's RMS error. `report` sees each evaluation.
-/// Returns the evaluations in order; the best is the one with the least `rms`.
-pub fn calibrate(
-    c: &Calibration<'_>,
-    opts: &RunOptions,
-    report: &mut dyn FnMut(&Evaluation),
-) -> Result<Vec<Evaluation>> {
+/// The checks of `c` and its case at `lo`, before any run.
+fn checked_case(c: &Calibration<'_>, set: &[String]) -> Result<Case> {
     let (lo, hi) = c.range;
     if !(lo.is_finite() && hi.is_finite() && lo < hi) {
         return Err(Error::case("--range", format!("needs LO < HI, got {lo}, {hi}")));
@@ -55,12 +51,7 @@ pub fn calibrate(
             "calibrate a contact or material parameter; the packing stays fixed",
         ));
     }
-    let load = |v: f64| -> Result<Case> {
-        let mut o = c.overrides.to_vec();
-        o.push(format!("{}={v}", c.param));
-        Case::load(c.case, &o).map_err(|e| Error::case(c.param, e.to_string()))
-    };
-    let first = load(lo)?;
+    let first = load(c, set, lo)?;
     if !first.probes.iter().any(|p| p.name == c.probe) {
         let names: Vec<&str> = first.probes.iter().map(|p| p.name.as_str()).collect();
         return Err(Error::case(
@@ -68,55 +59,207 @@ pub fn calibrate(
             format!("no probe \"{}\"; the case has {}", c.probe, names.join(", ")),
         ));
     }
-    let packing = packing_of(&first)?;
-    let mut evals = vec![];
-    let mut eval = |v: f64| -> Result<f64> {
-        let case = load(v)?;
-        let r = match run_on_packing(&case, &packing, opts, Instant::now()) {
-            Ok(r) => r,
-            // A value that makes the run diverge is as bad as can be: the search moves away.
-            Err(Error::Diverged { .. }) => {
-                let e = Evaluation { value: v, rms: f64::INFINITY, max: f64::INFINITY };
-                report(&e);
-                evals.push(e);
-                return Ok(f64::INFINITY);
-            }
-            Err(e) => return Err(e),
-        };
-        let prefix = format!("{}.", c.probe);
-        let errs: Vec<_> = r.errors.iter().filter(|e| e.column.starts_with(&prefix)).collect();
-        if errs.is_empty() {
-            return Err(Error::case(
-                "--probe",
-                format!("probe \"{}\" has no analytic solution in this case", c.probe),
-            ));
+    Ok(first)
+}
+
+/// The case of `c` with the overrides `set` and the parameter at `v`.
+fn load(c: &Calibration<'_>, set: &[String], v: f64) -> Result<Case> {
+    let mut o = set.to_vec();
+    o.push(format!("{}={v}", c.param));
+    Case::load(c.case, &o).map_err(|e| Error::case(c.param, e.to_string()))
+}
+
+/// The probe's RMS and max errors of one run at `v` on `packing`; infinite when the run
+/// diverges (as bad as can be: the search moves away).
+fn evaluate(
+    c: &Calibration<'_>,
+    set: &[String],
+    packing: &Packing,
+    opts: &RunOptions,
+    v: f64,
+) -> Result<Evaluation> {
+    let case = load(c, set, v)?;
+    let r = match run_on_packing(&case, packing, opts, Instant::now()) {
+        Ok(r) => r,
+        Err(Error::Diverged { .. }) => {
+            return Ok(Evaluation { value: v, rms: f64::INFINITY, max: f64::INFINITY });
         }
-        let rms = (errs.iter().map(|e| e.rms * e.rms).sum::<f64>() / errs.len() as f64).sqrt();
-        let max = errs.iter().map(|e| e.max).fold(0.0, f64::max);
-        let e = Evaluation { value: v, rms, max };
-        report(&e);
-        evals.push(e);
-        Ok(rms)
+        Err(e) => return Err(e),
     };
+    let prefix = format!("{}.", c.probe);
+    let errs: Vec<_> = r.errors.iter().filter(|e| e.column.starts_with(&prefix)).collect();
+    if errs.is_empty() {
+        return Err(Error::case(
+            "--probe",
+            format!("probe \"{}\" has no analytic solution in this case", c.probe),
+        ));
+    }
+    let rms = (errs.iter().map(|e| e.rms * e.rms).sum::<f64>() / errs.len() as f64).sqrt();
+    let max = errs.iter().map(|e| e.max).fold(0.0, f64::max);
+    Ok(Evaluation { value: v, rms, max })
+}
+
+/// Golden-section minimisation of `f` over [lo, hi] to a bracket of relative width `tol`.
+fn golden_section(lo: f64, hi: f64, tol: f64, mut f: impl FnMut(f64) -> Result<f64>) -> Result<()> {
     let ratio = (5f64.sqrt() - 1.0) / 2.0;
     let (mut a, mut b) = (lo, hi);
     let mut x1 = b - ratio * (b - a);
     let mut x2 = a + ratio * (b - a);
-    let (mut f1, mut f2) = (eval(x1)?, eval(x2)?);
-    while (b - a) > c.tolerance * a.abs().max(b.abs()) {
+    let (mut f1, mut f2) = (f(x1)?, f(x2)?);
+    while (b - a) > tol * a.abs().max(b.abs()) {
         if f1 <= f2 {
             b = x2;
             x2 = x1;
             f2 = f1;
             x1 = b - ratio * (b - a);
-            f1 = eval(x1)?;
+            f1 = f(x1)?;
         } else {
             a = x1;
             x1 = x2;
             f1 = f2;
             x2 = a + ratio * (b - a);
-            f2 = eval(x2)?;
+            f2 = f(x2)?;
         }
     }
+    Ok(())
+}
+
+/// Golden-section minimisation of the probe's RMS error. `report` sees each evaluation.
+/// Returns the evaluations in order; the best is the one with the least `rms`.
+pub fn calibrate(
+    c: &Calibration<'_>,
+    opts: &RunOptions,
+    report: &mut dyn FnMut(&Evaluation),
+) -> Result<Vec<Evaluation>> {
+    let first = checked_case(c, c.overrides)?;
+    let packing = packing_of(&first)?;
+    let mut evals = vec![];
+    golden_section(c.range.0, c.range.1, c.tolerance, |v| {
+        let e = evaluate(c, c.overrides, &packing, opts, v)?;
+        report(&e);
+        evals.push(e);
+        Ok(e.rms)
+    })?;
     Ok(evals)
+}
+
+/// One seed of an ensemble calibration.
+#[derive(Debug, Clone, Copy, serde::Serialize)]
+pub struct SeedOptimum {
+    /// The packing seed.
+    pub seed: u64,
+    /// The value that is best for this seed alone.
+    pub best: Evaluation,
+    /// This seed's errors at the ensemble's value.
+    pub at_ensemble: Evaluation,
+}
+
+/// What [`calibrate_ensemble`] found.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct EnsembleCalibration {
+    /// The value that minimises the mean RMS error over the seeds.
+    pub value: f64,
+    /// That mean RMS error.
+    pub mean_rms: f64,
+    /// The largest max error over the seeds at that value.
+    pub worst_max: f64,
+    /// Per seed: its own optimum and its errors at the ensemble's value.
+    pub seeds: Vec<SeedOptimum>,
+    /// Mean and standard deviation (n - 1) of the per-seed optima.
+    pub optimum_mean: f64,
+    /// Standard deviation of the per-seed optima (0 for one seed).
+    pub optimum_spread: f64,
+    /// (value, mean RMS) of every ensemble evaluation, in order.
+    pub evaluations: Vec<(f64, f64)>,
+}
+
+/// Progress of an ensemble calibration, for the terminal.
+#[derive(Debug, Clone, Copy)]
+pub enum EnsembleEvent {
+    /// The mean RMS error over the seeds at `value`.
+    Ensemble {
+        /// Parameter value.
+        value: f64,
+        /// Mean RMS over the seeds.
+        mean_rms: f64,
+    },
+    /// One seed's own optimum, found.
+    Seed(SeedOptimum),
+}
+
+/// Ensemble calibration (issue 18): the value in [lo, hi] that minimises the mean of the
+/// probe's RMS error over the packings of `seeds` (golden section, the seeds' runs of one value
+/// in parallel), then each seed's own optimum, so that the spread of the optima says how far
+/// a value calibrated on one pack carries over to another. Errors are relative to the static
+/// displacement, as for [`calibrate`].
+pub fn calibrate_ensemble(
+    c: &Calibration<'_>,
+    seeds: &[u64],
+    opts: &RunOptions,
+    report: &mut dyn FnMut(&EnsembleEvent),
+) -> Result<EnsembleCalibration> {
+    use rayon::prelude::*;
+    if seeds.is_empty() {
+        return Err(Error::case("--seeds", "no seeds"));
+    }
+    let sets: Vec<Vec<String>> = seeds
+        .iter()
+        .map(|s| {
+            let mut o = c.overrides.to_vec();
+            o.push(format!("packing.seed={s}"));
+            o
+        })
+        .collect();
+    let packings: Vec<Packing> = sets
+        .iter()
+        .map(|set| checked_case(c, set).and_then(|case| packing_of(&case)))
+        .collect::<Result<_>>()?;
+    let at = |v: f64| -> Result<Vec<Evaluation>> {
+        sets.par_iter().zip(&packings).map(|(set, p)| evaluate(c, set, p, opts, v)).collect()
+    };
+    let mean = |e: &[Evaluation]| e.iter().map(|x| x.rms).sum::<f64>() / e.len() as f64;
+    let mut evaluations = vec![];
+    golden_section(c.range.0, c.range.1, c.tolerance, |v| {
+        let m = mean(&at(v)?);
+        report(&EnsembleEvent::Ensemble { value: v, mean_rms: m });
+        evaluations.push((v, m));
+        Ok(m)
+    })?;
+    let &(value, mean_rms) =
+        evaluations.iter().min_by(|a, b| a.1.total_cmp(&b.1)).expect("two evaluations at least");
+    let at_best = at(value)?;
+    let per_seed: Vec<SeedOptimum> = (0..seeds.len())
+        .into_par_iter()
+        .map(|k| {
+            let mut best: Option<Evaluation> = None;
+            golden_section(c.range.0, c.range.1, c.tolerance, |v| {
+                let e = evaluate(c, &sets[k], &packings[k], opts, v)?;
+                if best.is_none_or(|b| e.rms < b.rms) {
+                    best = Some(e);
+                }
+                Ok(e.rms)
+            })?;
+            Ok(SeedOptimum { seed: seeds[k], best: best.expect("evaluated"), at_ensemble: at_best[k] })
+        })
+        .collect::<Result<_>>()?;
+    for s in &per_seed {
+        report(&EnsembleEvent::Seed(*s));
+    }
+    let n = per_seed.len() as f64;
+    let optimum_mean = per_seed.iter().map(|s| s.best.value).sum::<f64>() / n;
+    let optimum_spread = if per_seed.len() > 1 {
+        (per_seed.iter().map(|s| (s.best.value - optimum_mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
+    let worst_max = at_best.iter().map(|e| e.max).fold(0.0, f64::max);
+    Ok(EnsembleCalibration {
+        value,
+        mean_rms,
+        worst_max,
+        seeds: per_seed,
+        optimum_mean,
+        optimum_spread,
+        evaluations,
+    })
 }

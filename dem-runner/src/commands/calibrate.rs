@@ -1,8 +1,8 @@
 //! `dem-runner calibrate`: golden-section search of one case parameter against the analytic solution.
 use anyhow::{Context, Result};
-use dem_runner::calibrate::{Calibration, calibrate};
+use dem_runner::calibrate::{Calibration, EnsembleEvent, calibrate, calibrate_ensemble};
 use dem_runner::run::RunOptions;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `dem-runner calibrate`.
 #[derive(clap::Args)]
@@ -30,11 +30,22 @@ pub(crate) struct Args {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub(crate) threads: Option<usize>,
+    /// Calibrate over the packings of these seeds (FIRST..LAST inclusive, FIRST-LAST or
+    /// A,B,C): minimise the mean RMS error, and report each seed's own optimum and their spread.
+    #[arg(long, value_parser = |s: &str| dem_runner::sweep::parse_seeds(s).map(Seeds))]
+    pub(crate) seeds: Option<Seeds>,
+    /// Write what the calibration found (JSON) to this file.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) report: Option<PathBuf>,
 }
+
+/// The seeds of `--seeds` (one argument, a list).
+#[derive(Debug, Clone)]
+pub(crate) struct Seeds(Vec<u64>);
 
 /// Runs the search and prints the best value last.
 pub(crate) fn run(args: Args) -> Result<()> {
-    let Args { case, operators, param, range, probe, tolerance, set, threads } = args;
+    let Args { case, operators, param, range, probe, tolerance, set, threads, seeds, report } = args;
     bem_assembler::cli::set_threads(threads)?;
     // Each evaluation is assembled in memory without a file: say what it costs.
     if operators.is_none() {
@@ -42,6 +53,9 @@ pub(crate) fn run(args: Args) -> Result<()> {
     }
     let c = Calibration { case: &case, overrides: &set, param: &param, range, probe: &probe, tolerance };
     let opts = RunOptions { operators, ..Default::default() };
+    if let Some(Seeds(seeds)) = seeds {
+        return ensemble(&c, &seeds, &opts, report.as_deref());
+    }
     let evals = calibrate(&c, &opts, &mut |e| {
         eprintln!("{param} = {:.6}: {probe} RMS {:.3} %, max {:.3} %", e.value, 100.0 * e.rms, 100.0 * e.max)
     })
@@ -54,7 +68,50 @@ pub(crate) fn run(args: Args) -> Result<()> {
         100.0 * best.rms,
         100.0 * best.max
     );
+    if let Some(path) = report {
+        write_report(&path, &serde_json::json!({ "evaluations": evals, "best": best }))?;
+    }
     println!("{}", best.value);
+    Ok(())
+}
+
+fn write_report(path: &Path, value: &serde_json::Value) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).expect("a report serialises");
+    bemdem_model::files::write_atomic(path, text.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// `calibrate --seeds`: the ensemble's value, each seed's own optimum and their spread.
+fn ensemble(c: &Calibration<'_>, seeds: &[u64], opts: &RunOptions, report: Option<&Path>) -> Result<()> {
+    let (param, probe) = (c.param, c.probe);
+    let found = calibrate_ensemble(c, seeds, opts, &mut |e| match e {
+        EnsembleEvent::Ensemble { value, mean_rms } => {
+            eprintln!("{param} = {value:.6}: {probe} mean RMS over {} seeds {:.3} %", seeds.len(), 100.0 * mean_rms)
+        }
+        EnsembleEvent::Seed(s) => eprintln!(
+            "seed {}: best {param} = {:.6} ({probe} RMS {:.3} %, max {:.3} %); at the ensemble's value RMS {:.3} %, max {:.3} %",
+            s.seed,
+            s.best.value,
+            100.0 * s.best.rms,
+            100.0 * s.best.max,
+            100.0 * s.at_ensemble.rms,
+            100.0 * s.at_ensemble.max
+        ),
+    })
+    .with_context(|| format!("calibrating {} over seeds", c.case.display()))?;
+    eprintln!(
+        "ensemble of {} seeds: {param} = {:.6} ({probe} mean RMS {:.3} %, worst max {:.3} %); the seeds' own optima {:.4} ± {:.4} (mean ± standard deviation)",
+        seeds.len(),
+        found.value,
+        100.0 * found.mean_rms,
+        100.0 * found.worst_max,
+        found.optimum_mean,
+        found.optimum_spread
+    );
+    if let Some(path) = report {
+        write_report(path, &serde_json::to_value(&found).expect("a report serialises"))?;
+    }
+    println!("{}", found.value);
     Ok(())
 }
 
