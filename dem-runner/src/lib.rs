@@ -9,6 +9,8 @@ pub mod demo;
 pub mod error;
 #[cfg(feature = "server")]
 pub mod job;
+#[cfg(feature = "server")]
+pub mod job_on_slurm;
 pub mod output;
 pub mod output_set;
 pub mod plot;

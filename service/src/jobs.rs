@@ -318,8 +318,9 @@ impl Jobs {
             last: AtomicU64::new(0),
         });
         let out = dir.join("out");
+        // Not removed first: the executor replaces a complete earlier `out.tmp` (an attempt
+        // that ended while the server was down) or, on Slurm, takes it as the result.
         let tmp = dir.join("out.tmp");
-        let _ = std::fs::remove_dir_all(&tmp);
         if let Err(e) = self.executor.run(&text, &record.overrides, &ops, &tmp, monitor) {
             let _ = std::fs::remove_dir_all(&tmp);
             return Err(e);

@@ -30,11 +30,32 @@ pub(crate) struct ServeArgs {
     /// memory available at start-up divided by the workers.
     #[arg(long, value_name = "SIZE", value_parser = bemdem_model::limits::parse_bytes)]
     pub(crate) max_memory_per_job: Option<f64>,
+    /// Where jobs run: in this process (local), or each as a Slurm batch job (slurm; --workers
+    /// is then the number of Slurm jobs in flight at once).
+    #[arg(long, value_enum, default_value = "local")]
+    pub(crate) backend: super::sweep::Backend,
+    /// Slurm: threads (and CPUs) of each batch job.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) job_threads: usize,
+    /// Slurm: an option for sbatch, e.g. --sbatch-arg=--partition=long (repeatable).
+    #[arg(long = "sbatch-arg", value_name = "OPTION", allow_hyphen_values = true)]
+    pub(crate) sbatch_args: Vec<String>,
 }
 
 /// Serves until SIGINT or SIGTERM.
 pub(crate) fn serve(args: ServeArgs) -> Result<()> {
-    let ServeArgs { store, listen, workers, queue, token_file, insecure, max_memory_per_job } = args;
+    let ServeArgs {
+        store,
+        listen,
+        workers,
+        queue,
+        token_file,
+        insecure,
+        max_memory_per_job,
+        backend,
+        job_threads,
+        sbatch_args,
+    } = args;
     // The service reports skipped files and the like through `tracing`.
     tracing_subscriber::fmt().with_writer(std::io::stderr).with_target(false).init();
     let token = token_file.as_deref().map(bemdem_service::client::read_token).transpose()?;
@@ -52,7 +73,19 @@ pub(crate) fn serve(args: ServeArgs) -> Result<()> {
     let per_job = max_memory_per_job.unwrap_or(machine.max_memory / workers.max(1) as f64);
     eprintln!("each job may use {} of memory", bemdem_model::limits::bytes(per_job));
     let limits = bemdem_model::limits::Limits { max_memory: per_job, ..machine };
-    let executor = std::sync::Arc::new(dem_runner::job::CaseExecutor { limits });
+    let local = dem_runner::job::CaseExecutor { limits };
+    let executor: std::sync::Arc<dyn bemdem_service::Executor> = match backend {
+        super::sweep::Backend::Local => std::sync::Arc::new(local),
+        super::sweep::Backend::Slurm => {
+            eprintln!("jobs run as Slurm batch jobs ({workers} at once)");
+            std::sync::Arc::new(dem_runner::job_on_slurm::SlurmExecutor {
+                local,
+                exe: std::env::current_exe()?,
+                threads: job_threads.max(1),
+                sbatch_args,
+            })
+        }
+    };
     bemdem_service::serve_until_signalled(config, executor, &listen, |addr| {
         use std::io::Write;
         println!("listening on {addr}");
