@@ -288,3 +288,58 @@ fn a_slurm_sweep_with_cancelled_tasks_resumes_with_every_run_once() {
         lost.iter().map(|l| l.split_whitespace().next().unwrap().to_owned()).collect();
     assert_eq!(resubmitted, lost_names);
 }
+
+#[test]
+fn a_sweep_over_d_ref_builds_one_operator_file_per_size_in_its_store() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (store, dir) = (tmp.path().join("store"), tmp.path().join("sweep"));
+    let case = root().join("data/cases/cavity-coupled-35cm.toml");
+    let (ok, err) = dem_runner(&[
+        "sweep",
+        case.to_str().unwrap(),
+        "--store",
+        store.to_str().unwrap(),
+        "--set",
+        "time.duration=0.05",
+        "--seeds",
+        "1..2",
+        "--values",
+        "packing.d_ref=0.3,0.35",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let files = std::fs::read_dir(&store)
+        .unwrap()
+        .filter(|e| e.as_ref().unwrap().path().extension().is_some_and(|x| x == "h5"))
+        .count();
+    assert_eq!(files, 2, "one operator file per D_ref");
+    assert_eq!(done_runs(&dir).len(), 4);
+    assert!(dir.join("plots/error-vs-d_ref.png").is_file());
+    // Each run used its size's file: the same as a single run against it.
+    let plan: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("sweep.json")).unwrap()).unwrap();
+    let ops: Vec<&str> =
+        plan["runs"].as_array().unwrap().iter().map(|r| r["operators"].as_str().unwrap()).collect();
+    assert!(ops[0] == ops[1] && ops[2] == ops[3] && ops[0] != ops[2], "{ops:?}");
+    let single = tmp.path().join("single");
+    let (ok, err) = dem_runner(&[
+        "run",
+        case.to_str().unwrap(),
+        "--operators",
+        ops[3],
+        "--out",
+        single.to_str().unwrap(),
+        "--set",
+        "time.duration=0.05",
+        "--set",
+        "packing.d_ref=0.35",
+        "--set",
+        "packing.seed=2",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        std::fs::read(single.join("probes.csv")).unwrap()
+            == std::fs::read(dir.join("runs/run-0003/probes.csv")).unwrap()
+    );
+}

@@ -34,9 +34,13 @@ pub(crate) struct Args {
     /// Continue the sweep of this folder: runs that finished are not repeated.
     #[arg(long, value_name = "DIR")]
     resume: Option<PathBuf>,
-    /// The operator file every run reads (none: each run assembles its own).
-    #[arg(long, conflicts_with = "resume")]
+    /// The operator file every run reads (none: each run assembles its own, or --store).
+    #[arg(long, conflicts_with_all = ["resume", "store"])]
     operators: Option<PathBuf>,
+    /// An operator store: each run reads the file of its geometry, built there first when it
+    /// is missing (a sweep over packing.d_ref needs one per size).
+    #[arg(long, value_name = "DIR", conflicts_with = "resume")]
+    store: Option<PathBuf>,
     /// Packing seeds: FIRST..LAST (inclusive), FIRST-LAST or A,B,C.
     #[arg(long, value_parser = |s: &str| parse_seeds(s).map(Seeds), conflicts_with = "resume")]
     seeds: Option<Seeds>,
@@ -104,14 +108,19 @@ pub(crate) fn run(args: Args) -> Result<()> {
         (None, Some(case), Some(out)) => {
             let axes: Vec<Axis> = args.grid.iter().chain(&args.values).cloned().collect();
             let seeds = args.seeds.clone().map(|s| s.0).unwrap_or_default();
-            let plan = Plan::new(case, &args.set, args.operators.as_deref(), axes, seeds)
+            let mut plan = Plan::new(case, &args.set, args.operators.as_deref(), axes, seeds)
                 .with_context(|| format!("planning the sweep of {}", case.display()))?;
+            if let Some(store) = &args.store {
+                plan.use_store(store, &|line| eprintln!("{line}"))
+                    .context("building the sweep's operators")?;
+            }
             plan.create(out)?;
             (plan, out.clone())
         }
         _ => bail!("give CASE and --out DIR, or --resume DIR"),
     };
-    if plan.operators.is_none() && plan.case_of(&plan.runs[0])?.has_bem() {
+    if plan.operators.is_none() && plan.runs[0].operators.is_none() && plan.case_of(&plan.runs[0])?.has_bem()
+    {
         eprintln!("notice: no --operators: every run assembles its own BEM operators");
     }
     let exe = std::env::current_exe().context("finding the dem-runner executable")?;

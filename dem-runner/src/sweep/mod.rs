@@ -41,6 +41,9 @@ pub struct PlannedRun {
     pub seed: Option<u64>,
     /// (key, value) of each axis.
     pub params: Vec<(String, String)>,
+    /// Its own operator file (a sweep over a store: runs of other geometries need others).
+    #[serde(default)]
+    pub operators: Option<PathBuf>,
 }
 
 impl PlannedRun {
@@ -173,7 +176,7 @@ impl Plan {
         for params in &combos {
             for &seed in &seed_list {
                 let name = format!("run-{:04}", runs.len());
-                runs.push(PlannedRun { name, seed, params: params.clone() });
+                runs.push(PlannedRun { name, seed, params: params.clone(), operators: None });
             }
         }
         let plan = Self { format: PLAN_FORMAT.into(), case, set: set.to_vec(), operators, axes, seeds, runs };
@@ -195,7 +198,7 @@ impl Plan {
     pub fn command(&self, dir: &Path, r: &PlannedRun, threads: usize) -> Vec<String> {
         let mut args = vec!["run".to_owned(), self.case.display().to_string()];
         args.extend(["--out".to_owned(), run_dir(dir, r).display().to_string()]);
-        if let Some(o) = &self.operators {
+        if let Some(o) = r.operators.as_ref().or(self.operators.as_ref()) {
             args.extend(["--operators".to_owned(), o.display().to_string()]);
         }
         for s in self.set.iter().cloned().chain(r.overrides()) {
@@ -203,6 +206,44 @@ impl Plan {
         }
         args.extend(["--threads".to_owned(), threads.to_string()]);
         args
+    }
+
+    /// Gives every run with a BEM region the operator file of its geometry from the store
+    /// `store`, built there when it is missing (once per geometry: a sweep over `packing.d_ref`
+    /// needs one file per size). `say` gets what is built.
+    pub fn use_store(&mut self, store: &Path, say: &dyn Fn(&str)) -> Result<()> {
+        use bem_assembler::store::build::{Destination, build_operators, problem_of};
+        let store = std::path::absolute(store)
+            .map_err(|e| Error::case("--store", format!("{}: {e}", store.display())))?;
+        let mut built: std::collections::BTreeMap<String, PathBuf> = Default::default();
+        for k in 0..self.runs.len() {
+            let case = self.case_of(&self.runs[k])?;
+            if !case.has_bem() {
+                continue;
+            }
+            let (_, _, id) = problem_of(&case)?;
+            let path = match built.get(&id) {
+                Some(p) => p.clone(),
+                None => {
+                    say(&format!("{}: operators {id}", self.runs[k].name));
+                    let limits = bemdem_model::limits::Limits::for_this_machine();
+                    let want = bem_assembler::operators::Wanted { g_and_h: false };
+                    let b = build_operators(
+                        &case,
+                        Destination::Store(&store),
+                        false,
+                        want,
+                        &limits,
+                        say,
+                        &|_, _| {},
+                    )?;
+                    built.insert(id, b.path.clone());
+                    b.path
+                }
+            };
+            self.runs[k].operators = Some(path);
+        }
+        Ok(())
     }
 
     /// Writes the plan into a new sweep folder `dir`; a folder that holds a sweep already
