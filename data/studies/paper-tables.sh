@@ -9,11 +9,16 @@
 #   data/studies/paper-tables.sh cavity        # about 50 minutes on 2 cores
 #   data/studies/paper-tables.sh rod [SIZES]   # SIZES default "12.5 5 2.5 1.25"; the 1.25 cm
 #                                              # rod alone takes hours (1e4 steps per run)
-# Run from the repository root after `cargo build --release`.
+# Run from the repository root after `cargo build --release`. A small instance (what the
+# test runs): SIZES="35" SEEDS=1..2 SET="time.duration=0.1" OUT=DIR data/studies/paper-tables.sh cavity
 set -eu
 store=${STORE:-out/operator-cache}
-bin=target/release
-mkdir -p out/studies
+bin=${BIN:-target/release}
+outdir=${OUT:-out/studies}
+mkdir -p "$outdir"
+# Extra overrides of every run (SET="key=value ..."), as --set arguments.
+sets=""
+for kv in ${SET:-}; do sets="$sets --set $kv"; done
 
 # One line of a table from the calibrate --seeds output on stdin: D_ref, per-pack f_e, mean ±
 # spread, ensemble f_e, mean RMS, worst max.
@@ -34,24 +39,28 @@ header='| D_ref | f_e per pack (seeds 1..n) | mean ± spread | ensemble f_e | me
 
 case "${1:-}" in
   cavity)
-    out=out/studies/table-2-cavity.md
+    out=$outdir/table-2-cavity.md
     printf '# Table 2 layout: coupled cavity, 3 packs per size, A over 0-0.6 s (errors of the static displacement)\n\n%s\n' "$header" > "$out"
-    for d in 35 30 25 20 15 10; do
+    for d in ${SIZES:-35 30 25 20 15 10}; do
       c=data/cases/cavity-coupled-${d}cm.toml
-      id=$($bin/bem-assembler build "$c" --store "$store" --no-g-h 2>/dev/null | tail -n 1)
+      # shellcheck disable=SC2086 # $sets is a list of words
+      id=$($bin/bem-assembler build "$c" --store "$store" --no-g-h $sets 2>/dev/null | tail -n 1)
+      # shellcheck disable=SC2086
       $bin/dem-runner calibrate "$c" --operators "$store/$id.h5" --range 3,50 --probe A \
-        --tolerance 3e-3 --seeds 1..3 2>&1 | row "$d" >> "$out"
+        --tolerance 3e-3 --seeds "${SEEDS:-1..3}" $sets 2>&1 | row "$d" >> "$out"
     done
     ;;
   rod)
-    out=out/studies/table-1-rod.md
+    out=$outdir/table-1-rod.md
     printf '# Table 1 layout: coupled irregular rod, 5 packs per size, tip over 0-5 ms (errors of the static end displacement)\n\n%s\n' "$header" > "$out"
-    for d in ${2:-12.5 5 2.5 1.25}; do
+    for d in ${2:-${SIZES:-12.5 5 2.5 1.25}}; do
       c=data/cases/rod-coupled-irregular-${d}cm.toml
       regular=$(awk -v d="$d" 'BEGIN { print 2 / (d / 100) }')
       hi=2; [ "$d" = 1.25 ] && hi=0.875
-      id=$($bin/bem-assembler build "$c" --store "$store" --no-g-h 2>/dev/null | tail -n 1)
-      $bin/dem-runner calibrate "$c" --operators "$store/$id.h5" --probe tip --tolerance 3e-3 --seeds 1..5 \
+      # shellcheck disable=SC2086
+      id=$($bin/bem-assembler build "$c" --store "$store" --no-g-h $sets 2>/dev/null | tail -n 1)
+      # shellcheck disable=SC2086
+      $bin/dem-runner calibrate "$c" --operators "$store/$id.h5" --probe tip --tolerance 3e-3 --seeds "${SEEDS:-1..5}" $sets \
         --range "$(awk -v r="$regular" -v h="$hi" 'BEGIN { print 0.3 * r "," h * r }')" 2>&1 | row "$d" >> "$out"
     done
     ;;
