@@ -77,7 +77,8 @@ if id munge >/dev/null 2>&1; then
 fi
 if ! pgrep -x munged >/dev/null; then
   if id munge >/dev/null 2>&1; then
-    $SUDO -u munge /usr/sbin/munged 2>/dev/null || $SUDO su -s /bin/sh munge -c /usr/sbin/munged || { say "munged did not start"; exit 1; }
+    if [ -z "$SUDO" ]; then runuser -u munge -- /usr/sbin/munged || su -s /bin/sh munge -c /usr/sbin/munged
+    else sudo -u munge /usr/sbin/munged; fi || { say "munged did not start"; exit 1; }
   else
     $SUDO /usr/sbin/munged --force || { say "munged did not start"; exit 1; }
   fi
