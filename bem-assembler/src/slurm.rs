@@ -63,7 +63,7 @@ pub fn queue() -> Result<Vec<(String, String, String)>> {
 /// Seconds between two looks at the queue while waiting.
 const POLL: f64 = 0.5;
 
-/// Waits until Slurm holds no task of `jobs` (polling `squeue` every [`POLL`] s: `sbatch
+/// Waits until Slurm holds no task of `jobs` (polling `squeue` every `POLL` s: `sbatch
 /// --wait` backs off to far longer intervals).
 pub fn wait_for(jobs: &[&str]) -> Result<()> {
     while queue()?.iter().any(|(j, _, _)| jobs.contains(&j.as_str())) {

@@ -60,7 +60,7 @@ impl PlannedRun {
 /// What a sweep runs, as stored in its folder's [`PLAN_FILE`].
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Plan {
-    /// Always [`PLAN_FORMAT`].
+    /// Always "bemdem-sweep".
     pub format: String,
     /// The case file (absolute).
     pub case: PathBuf,
