@@ -404,3 +404,56 @@ fn write_error_against_d_ref(plots: &Path, outcomes: &[RunOutcome]) -> Result<()
     let (x, y) = (Quantity { name: "D_ref", unit: "m" }, Quantity { name: "RMS error", unit: "%" });
     line_plot("RMS error against D_ref", x, y, &series)?.save(&plots.join("error-vs-d_ref.png"))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(name: &str, seed: u64, f_e: &str, u: Vec<f64>) -> RunOutcome {
+        let time: Vec<f64> = (0..u.len()).map(|k| k as f64 * 1e-3).collect();
+        RunOutcome {
+            run: PlannedRun {
+                name: name.into(),
+                seed: Some(seed),
+                params: vec![("contact.f_e".into(), f_e.into())],
+                operators: None,
+            },
+            time,
+            probes: vec![("A.ur".into(), u)],
+            analytic: vec![],
+            errors: vec![],
+            broken_bonds: 0,
+            run_seconds: 0.0,
+        }
+    }
+
+    #[test]
+    fn the_ppv_of_a_sine_is_its_amplitude_times_its_angular_frequency() {
+        let (a, w, dt) = (2e-3, 40.0, 1e-4);
+        let t: Vec<f64> = (0..=2000).map(|k| k as f64 * dt).collect();
+        let u: Vec<f64> = t.iter().map(|&t| a * (w * t).sin()).collect();
+        let (peak, ppv) = peak_and_ppv(&t, &u);
+        assert!((peak / a - 1.0).abs() < 1e-6, "{peak}");
+        // Differences over one step see the derivative to O((w dt)^2).
+        assert!((ppv / (a * w) - 1.0).abs() < (w * dt).powi(2), "{ppv}");
+    }
+
+    #[test]
+    fn groups_are_the_runs_of_one_value_and_their_envelope_is_over_the_seeds() {
+        let runs = vec![
+            outcome("run-0000", 1, "9", vec![0.0, 1.0, 4.0]),
+            outcome("run-0001", 2, "9", vec![0.0, 3.0, 2.0]),
+            outcome("run-0002", 1, "11", vec![0.0, 5.0, 5.0]),
+        ];
+        let g = groups(&runs);
+        assert_eq!(g.len(), 2);
+        assert_eq!((g[0].members.clone(), g[1].members.clone()), (vec![0, 1], vec![2]));
+        assert_eq!(g[0].label(), "contact.f_e=9");
+        let (mean, min, max) = envelope(&runs, &g[0], "A.ur").unwrap();
+        assert_eq!((mean, min, max), (vec![0.0, 2.0, 3.0], vec![0.0, 1.0, 2.0], vec![0.0, 3.0, 4.0]));
+        // Runs of other lengths share no envelope.
+        let mut other = runs.clone();
+        other[1] = outcome("run-0001", 2, "9", vec![0.0, 3.0]);
+        assert!(envelope(&other, &g[0], "A.ur").is_none());
+    }
+}
