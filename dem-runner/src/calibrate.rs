@@ -132,15 +132,31 @@ pub fn calibrate(
     report: &mut dyn FnMut(&Evaluation),
 ) -> Result<Vec<Evaluation>> {
     let first = checked_case(c, c.overrides)?;
-    let packing = packing_of(&first)?;
+    search(c, c.overrides, &packing_of(&first)?, opts, report)
+}
+
+/// The golden-section search of `c` on `packing` with the overrides `set`: its evaluations
+/// in order, each given to `report`.
+fn search(
+    c: &Calibration<'_>,
+    set: &[String],
+    packing: &Packing,
+    opts: &RunOptions,
+    report: &mut dyn FnMut(&Evaluation),
+) -> Result<Vec<Evaluation>> {
     let mut evals = vec![];
     golden_section(c.range.0, c.range.1, c.tolerance, |v| {
-        let e = evaluate(c, c.overrides, &packing, opts, v)?;
+        let e = evaluate(c, set, packing, opts, v)?;
         report(&e);
         evals.push(e);
         Ok(e.rms)
     })?;
     Ok(evals)
+}
+
+/// The evaluation of least RMS error (the first of equals).
+pub fn best_of(evals: &[Evaluation]) -> Option<&Evaluation> {
+    evals.iter().min_by(|a, b| a.rms.total_cmp(&b.rms))
 }
 
 /// One seed of an ensemble calibration.
@@ -231,15 +247,9 @@ pub fn calibrate_ensemble(
     let per_seed: Vec<SeedOptimum> = (0..seeds.len())
         .into_par_iter()
         .map(|k| {
-            let mut best: Option<Evaluation> = None;
-            golden_section(c.range.0, c.range.1, c.tolerance, |v| {
-                let e = evaluate(c, &sets[k], &packings[k], opts, v)?;
-                if best.is_none_or(|b| e.rms < b.rms) {
-                    best = Some(e);
-                }
-                Ok(e.rms)
-            })?;
-            Ok(SeedOptimum { seed: seeds[k], best: best.expect("evaluated"), at_ensemble: at_best[k] })
+            let evals = search(c, &sets[k], &packings[k], opts, &mut |_| {})?;
+            let best = *best_of(&evals).expect("two evaluations at least");
+            Ok(SeedOptimum { seed: seeds[k], best, at_ensemble: at_best[k] })
         })
         .collect::<Result<_>>()?;
     for s in &per_seed {

@@ -154,15 +154,14 @@ impl Executor for SlurmExecutor {
         // follow it rather than start another.
         let earlier = std::fs::read_to_string(dir.join("job")).ok().map(|s| s.trim().to_owned());
         let live = queue().map_err(|e| failed(format!("reading the Slurm queue: {e}")))?;
-        let done = out.join(crate::output_set::MARKER).is_file();
-        if earlier.is_some() && done && !earlier.as_ref().is_some_and(|j| live.iter().any(|(x, _, _)| x == j))
-        {
+        let still_live = earlier.as_ref().filter(|j| live.iter().any(|(x, _, _)| x == *j)).cloned();
+        if earlier.is_some() && still_live.is_none() && out.join(crate::output_set::MARKER).is_file() {
             // It ended while the server was away: its outputs are the result.
             let _ = std::fs::remove_file(&ckpt);
             return Ok(());
         }
         let mut resumed = ckpt.is_file();
-        let mut job = match earlier.filter(|j| live.iter().any(|(x, _, _)| x == j)) {
+        let mut job = match still_live {
             Some(j) => j,
             None => self.submit(&case, &case_file, overrides, operators, out, resumed)?,
         };

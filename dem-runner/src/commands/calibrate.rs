@@ -1,6 +1,6 @@
 //! `dem-runner calibrate`: golden-section search of one case parameter against the analytic solution.
 use anyhow::{Context, Result};
-use dem_runner::calibrate::{Calibration, EnsembleEvent, calibrate, calibrate_ensemble};
+use dem_runner::calibrate::{Calibration, EnsembleEvent, best_of, calibrate, calibrate_ensemble};
 use dem_runner::run::RunOptions;
 use std::path::{Path, PathBuf};
 
@@ -60,7 +60,7 @@ pub(crate) fn run(args: Args) -> Result<()> {
         eprintln!("{param} = {:.6}: {probe} RMS {:.3} %, max {:.3} %", e.value, 100.0 * e.rms, 100.0 * e.max)
     })
     .with_context(|| format!("calibrating {}", case.display()))?;
-    let best = evals.iter().min_by(|a, b| a.rms.total_cmp(&b.rms)).expect("at least two evaluations");
+    let best = best_of(&evals).expect("at least two evaluations");
     eprintln!(
         "best after {} runs: {param} = {:.6} ({probe} RMS {:.3} %, max {:.3} %)",
         evals.len(),

@@ -295,6 +295,11 @@ fn write_h5(plan: &Plan, dir: &Path, outcomes: &[RunOutcome]) -> Result<()> {
     })
 }
 
+/// `colour` a third as strong, for the min and max curves beside a mean.
+fn lighter(colour: crate::plot::Rgb) -> crate::plot::Rgb {
+    colour.map(|x| (255.0 - (255.0 - f64::from(x)) * 0.35) as u8)
+}
+
 /// A file-name form of a group label.
 fn file_stem(label: &str) -> String {
     label.chars().map(|c| if c.is_ascii_alphanumeric() || c == '.' || c == '-' { c } else { '_' }).collect()
@@ -314,7 +319,7 @@ fn write_plots(plan: &Plan, dir: &Path, outcomes: &[RunOutcome]) -> Result<()> {
         for (c, _) in &first.probes {
             let Some((mean, min, max)) = envelope(outcomes, grp, c) else { continue };
             let colour = PALETTE[0];
-            let light = colour.map(|x| (255.0 - (255.0 - f64::from(x)) * 0.35) as u8);
+            let light = lighter(colour);
             let n = grp.members.len();
             let mut series = vec![
                 Series { name: format!("mean of {n} runs"), x: &first.time, y: mean, colour, dashed: false },
@@ -378,7 +383,7 @@ fn write_error_against_d_ref(plots: &Path, outcomes: &[RunOutcome]) -> Result<()
             })
             .collect();
         let colour = PALETTE[k % PALETTE.len()];
-        let light = colour.map(|x| (255.0 - (255.0 - f64::from(x)) * 0.35) as u8);
+        let light = lighter(colour);
         series.push(Series {
             name: format!("{c} mean"),
             x: &sizes,
