@@ -2,6 +2,10 @@
 //! h_D^(n+1) = f_D^(n) + K_D (2 u^(n) - u^(n-1)) on the interface DOFs (eq. 44), solve
 //! K u^(n+1) = h_B^(n+1) + h_D^(n+1) (eq. 49) and advance the BEM history.
 //!
+//! The BEM force in the DEM's update is `bem.interface_force` ([`ForceRule`]): the paper's
+//! f_B^(n+1) (K = S^(0) + K_D, eq. 49), or by default (f_B^(n+1) + f_B^(n-1)) / 2
+//! (K = S^(0) / 2 + K_D; docs/multirate.md).
+//!
 //! Two steppers that are the same method in exact arithmetic:
 //! - [`FastCoupling`]: h_B^(n+1) = -sum_{k<=n} S^(n+1-k) u^(k) with the interface-condensed
 //!   sequence S^(k) and K = S^(0) + K_D;
@@ -17,6 +21,7 @@ use crate::history::{History, Levels, SavedHistory, StackView, Term};
 use crate::linalg::DenseLu;
 use crate::operators::Condensation;
 use crate::{Error, Result};
+use bemdem_model::case::InterfaceForce;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
@@ -39,6 +44,76 @@ pub struct SavedStepper {
     pub history: SavedHistory,
     /// The interface levels u_I^(0..=n) (the paper path keeps them beside its history).
     pub interface: Levels,
+    /// The [`ForceRule`]'s last forces f_B^(n), f_B^(n-1) (none for "end").
+    pub forces: Levels,
+}
+
+/// The BEM force that the DEM's update of level n sees, m (u^(n+1) - 2 u^(n) + u^(n-1)) /
+/// Δt^2 = f_D^(n) - f_B, for f_B^(n+1) = K_c u^(n+1) + r (K_c = S^(0), r the history):
+/// "end" f_B = f_B^(n+1) (eq. 43), so K = K_c + K_D and the right-hand side h_D - r;
+/// "average" f_B = (f_B^(n+1) + f_B^(n-1)) / 2, so K = K_c / 2 + K_D and
+/// h_D - r / 2 - f_B^(n-1) / 2. The rule keeps f_B^(n) and f_B^(n-1) for it.
+#[derive(Debug, Clone)]
+pub struct ForceRule {
+    force: InterfaceForce,
+    /// f_B^(n), f_B^(n-1) ("average" only).
+    last: Vec<f64>,
+    before: Vec<f64>,
+}
+
+impl ForceRule {
+    /// At rest, for `dofs` interface DOFs.
+    pub fn new(force: InterfaceForce, dofs: usize) -> Self {
+        let zeros = || if force == InterfaceForce::End { vec![] } else { vec![0.0; dofs] };
+        Self { force, last: zeros(), before: zeros() }
+    }
+
+    /// The right-hand side of K u^(n+1) = h_D - w r - (1 - w) f_B^(n-1).
+    pub fn rhs(&self, h_d: &[f64], r: &[f64]) -> Vec<f64> {
+        match self.force {
+            InterfaceForce::End => h_d.iter().zip(r).map(|(d, b)| d - b).collect(),
+            InterfaceForce::Average => {
+                h_d.iter().zip(r).zip(&self.before).map(|((d, b), f)| d - 0.5 * b - 0.5 * f).collect()
+            }
+        }
+    }
+
+    /// Whether [`Self::record`] wants f_B^(n+1).
+    pub fn wants_forces(&self) -> bool {
+        self.force != InterfaceForce::End
+    }
+
+    /// Records f_B^(n+1) (only when [`Self::wants_forces`]).
+    pub fn record(&mut self, next: Vec<f64>) {
+        self.before = std::mem::replace(&mut self.last, next);
+    }
+
+    /// What a checkpoint keeps: f_B^(n), f_B^(n-1).
+    pub fn saved(&self) -> Levels {
+        if self.wants_forces() { vec![self.last.clone(), self.before.clone()] } else { vec![] }
+    }
+
+    /// Continues from [`Self::saved`].
+    pub fn resume(&mut self, saved: Levels) -> Result<()> {
+        match (self.wants_forces(), <[Vec<f64>; 2]>::try_from(saved)) {
+            (false, Err(rest)) if rest.is_empty() => Ok(()),
+            (true, Ok([last, before]))
+                if last.len() == self.last.len() && before.len() == self.last.len() =>
+            {
+                (self.last, self.before) = (last, before);
+                Ok(())
+            }
+            _ => Err(Error::Case {
+                key: "(checkpoint)".into(),
+                problem: "its interface forces are not of this case's bem.interface_force".into(),
+            }),
+        }
+    }
+}
+
+/// K_c x for a row-major square `k` (2m square): f_B^(n+1) = K_c u^(n+1) + r.
+fn force_of(k: MatRef<'_, f64>, u: &[f64], r: &[f64]) -> Vec<f64> {
+    (0..k.nrows()).map(|i| r[i] + (0..k.ncols()).map(|j| k[(i, j)] * u[j]).sum::<f64>()).collect()
 }
 
 fn resumed(history: &mut History<'_>, saved: SavedHistory) -> Result<()> {
@@ -48,6 +123,9 @@ fn resumed(history: &mut History<'_>, saved: SavedHistory) -> Result<()> {
 /// The fast path: interface-sized S^(k).
 pub struct FastCoupling<'a> {
     k: DenseLu<f64>,
+    /// S^(0), for f_B^(n+1) under "average".
+    s0: MatRef<'a, f64>,
+    rule: ForceRule,
     /// sum_{k<=n} S^(n+1-k) u^(k), with the levels u^(k) as its input.
     history: History<'a>,
     /// 0..rows of S, the rows every history sum covers.
@@ -55,8 +133,9 @@ pub struct FastCoupling<'a> {
 }
 
 impl<'a> FastCoupling<'a> {
-    /// Starts at rest (u^(0) = 0) with the condensed sequence `s` and the factors of K.
-    pub fn new(s: StackView<'a>, k: DenseLu<f64>) -> Result<Self> {
+    /// Starts at rest (u^(0) = 0) with the condensed sequence `s` and the factors of K
+    /// ([`crate::coupled_problem::coupled_matrix`] for the same `force`).
+    pub fn new(s: StackView<'a>, k: DenseLu<f64>, force: InterfaceForce) -> Result<Self> {
         if s.rows != s.cols || k.dim() != s.rows {
             return Err(Error::Shape {
                 what: "condensed interface sequence",
@@ -70,15 +149,18 @@ impl<'a> FastCoupling<'a> {
         }
         let mut history = History::new(vec![Term { weights: s, sign: 1.0 }], s.len());
         history.push(vec![vec![0.0; s.rows]]);
-        Ok(Self { k, history, rows: (0..s.rows).collect() })
+        let s0 = MatRef::from_row_major_slice(s.matrix(0), s.rows, s.cols);
+        Ok(Self { k, s0, rule: ForceRule::new(force, s.rows), history, rows: (0..s.rows).collect() })
     }
 }
 
 impl InterfaceStepper for FastCoupling<'_> {
     fn step(&mut self, h_d: &[f64]) -> Vec<f64> {
         let hist = self.history.sum(&self.rows);
-        let rhs: Vec<f64> = h_d.iter().zip(&hist).map(|(d, b)| d - b).collect();
-        let next = self.k.solve_vec(&rhs);
+        let next = self.k.solve_vec(&self.rule.rhs(h_d, &hist));
+        if self.rule.wants_forces() {
+            self.rule.record(force_of(self.s0, &next, &hist));
+        }
         self.history.push(vec![next.clone()]);
         next
     }
@@ -88,10 +170,11 @@ impl InterfaceStepper for FastCoupling<'_> {
     }
 
     fn saved(&self) -> SavedStepper {
-        SavedStepper { history: self.history.saved(), interface: vec![] }
+        SavedStepper { history: self.history.saved(), interface: vec![], forces: self.rule.saved() }
     }
 
     fn resume(&mut self, saved: SavedStepper) -> Result<()> {
+        self.rule.resume(saved.forces)?;
         resumed(&mut self.history, saved.history)
     }
 }
@@ -107,8 +190,11 @@ pub struct PaperCoupling<'a> {
     idof: Vec<usize>,
     fdof: Vec<usize>,
     kff: Option<DenseLu<f64>>,
-    /// K_c + K_D, K_c = K_II - K_IF K_FF^-1 K_FI.
+    /// w K_c + K_D, K_c = K_II - K_IF K_FF^-1 K_FI ([`ForceRule`]).
     k: DenseLu<f64>,
+    /// K_c, for f_B^(n+1) under "average".
+    kc: Mat<f64>,
+    rule: ForceRule,
     /// sum_{k<n} (H^(n-k) u^(k) - G^(n-k) t^(k)): inputs u (term 0) and t (term 1).
     history: History<'a>,
     ui: Levels,
@@ -129,6 +215,7 @@ impl<'a> PaperCoupling<'a> {
         cond: &Condensation,
         masses: &[f64],
         dt: f64,
+        force: InterfaceForce,
     ) -> Result<Self> {
         let (mt, m) = (g.rows, h.cols);
         if g.cols != mt || h.rows != mt || n_mat.len() != m * mt || masses.len() != cond.interface.len() {
@@ -160,10 +247,13 @@ impl<'a> PaperCoupling<'a> {
             kc = &kc - pick(&idof, &fdof) * &x;
             Some(lu)
         };
+        let mut k = kc.clone();
+        k *= faer::Scale(force.weight_of_next()); // exact for "end" (w = 1)
         for (i, kd) in dem_inertia_diagonal(masses, dt).into_iter().enumerate() {
-            kc[(i, i)] += kd;
+            k[(i, i)] += kd;
         }
-        let k = DenseLu::factor(kc.as_ref())?;
+        let k = DenseLu::factor(k.as_ref())?;
+        let rule = ForceRule::new(force, idof.len());
         let n_mat = n_ref.to_owned();
         let mut history =
             History::new(vec![Term { weights: h, sign: 1.0 }, Term { weights: g, sign: -1.0 }], g.len());
@@ -177,6 +267,8 @@ impl<'a> PaperCoupling<'a> {
             fdof,
             kff,
             k,
+            kc,
+            rule,
             history,
             ui: vec![vec![0.0; idof.len()]],
             rows: (0..mt).collect(),
@@ -201,15 +293,14 @@ impl InterfaceStepper for PaperCoupling<'_> {
             Some(lu) => lu.solve_vec(&r_f),
             None => vec![],
         };
-        let rhs: Vec<f64> = idof
+        let rc: Vec<f64> = idof
             .iter()
-            .zip(h_d)
-            .map(|(&i, d)| {
-                let rc = r[(i, 0)] - fdof.iter().zip(&y_f).map(|(&f, y)| self.kb[(i, f)] * y).sum::<f64>();
-                d - rc
-            })
+            .map(|&i| r[(i, 0)] - fdof.iter().zip(&y_f).map(|(&f, y)| self.kb[(i, f)] * y).sum::<f64>())
             .collect();
-        let ui = self.k.solve_vec(&rhs);
+        let ui = self.k.solve_vec(&self.rule.rhs(h_d, &rc));
+        if self.rule.wants_forces() {
+            self.rule.record(force_of(self.kc.as_ref(), &ui, &rc));
+        }
         let mut un = vec![0.0; m];
         for (&i, &v) in idof.iter().zip(&ui) {
             un[i] = v;
@@ -236,7 +327,7 @@ impl InterfaceStepper for PaperCoupling<'_> {
     }
 
     fn saved(&self) -> SavedStepper {
-        SavedStepper { history: self.history.saved(), interface: self.ui.clone() }
+        SavedStepper { history: self.history.saved(), interface: self.ui.clone(), forces: self.rule.saved() }
     }
 
     fn resume(&mut self, saved: SavedStepper) -> Result<()> {
@@ -246,8 +337,59 @@ impl InterfaceStepper for PaperCoupling<'_> {
                 problem: "interface levels and history disagree".into(),
             });
         }
+        self.rule.resume(saved.forces)?;
         resumed(&mut self.history, saved.history)?;
         self.ui = saved.interface;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::coupled_problem::coupled_matrix;
+
+    /// A free particle of mass m held by a BEM that is a spring, S^(0) = κ I, S^(k>0) = 0,
+    /// kicked once: under "average", m (u+ - 2u + u-) / Δt^2 = -κ (u+ + u-) / 2 conserves
+    /// E = m ((u+ - u) / Δt)^2 + κ (u+^2 + u^2) / 2 exactly; under "end" (-κ u+) it loses it.
+    fn energies(force: InterfaceForce) -> Vec<f64> {
+        let (m, kappa, dt, steps) = (2.0, 5.0e3, 1e-3, 2000);
+        let mut data = vec![0.0; 4 * (steps + 1)];
+        (data[0], data[3]) = (kappa, kappa);
+        let s = StackView { rows: 2, cols: 2, data: &data };
+        let k = coupled_matrix(s.matrix(0), &[m], dt, force).unwrap();
+        let mut stepper = FastCoupling::new(s, k, force).unwrap();
+        let kd = m / (dt * dt);
+        let (mut prev, mut cur) = ([0.0; 2], [0.0; 2]);
+        let mut out = vec![];
+        for n in 0..steps {
+            let kick = if n == 0 { 1.0 } else { 0.0 };
+            let h_d: Vec<f64> =
+                (0..2).map(|d| kick * (d + 1) as f64 + kd * (2.0 * cur[d] - prev[d])).collect();
+            let next = stepper.step(&h_d);
+            if n > 0 {
+                let e = (0..2)
+                    .map(|d| {
+                        m * ((next[d] - cur[d]) / dt).powi(2)
+                            + kappa * (next[d].powi(2) + cur[d].powi(2)) / 2.0
+                    })
+                    .sum::<f64>();
+                out.push(e);
+            }
+            (prev, cur) = (cur, [next[0], next[1]]);
+        }
+        out
+    }
+
+    #[test]
+    fn the_average_force_conserves_the_energy_of_a_mass_on_a_bem_spring_and_end_loses_it() {
+        let avg = energies(InterfaceForce::Average);
+        let drift = avg.iter().map(|e| (e - avg[0]).abs()).fold(0.0, f64::max) / avg[0];
+        assert!(drift < 1e-12, "average: relative energy drift {drift:e}");
+        let end = energies(InterfaceForce::End);
+        // ω Δt = 0.05: "end" damps like backward Euler on the spring's force, about
+        // exp(-ω^2 Δt t) = exp(-5) of the energy over 2 s.
+        let lost = 1.0 - end[end.len() - 1] / end[0];
+        assert!(lost > 0.5, "end: lost only {lost} of the energy");
     }
 }

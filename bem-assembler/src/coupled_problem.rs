@@ -13,7 +13,7 @@ use crate::mesh::{BoundaryMesh, P2};
 use crate::operators::{Condensation, Operators, Target, Wanted};
 use crate::problem::{BemProblem, contour_of, point_probe_inside};
 use crate::{Error, Result};
-use bemdem_model::case::{At, Case, Geometry, ProbeKind};
+use bemdem_model::case::{At, Case, Geometry, InterfaceForce, ProbeKind};
 use bemdem_model::packing::{Packing, generate};
 use faer::Mat;
 
@@ -107,12 +107,15 @@ pub fn dem_inertia_diagonal(masses: &[f64], dt: f64) -> Vec<f64> {
     masses.iter().flat_map(|&m| [m / (dt * dt); 2]).collect()
 }
 
-/// The LU factors of K = S^(0) + K_D (eq. 49); `s0` is S^(0), 2m x 2m row-major, `masses` one
-/// per interface node.
-pub fn coupled_matrix(s0: &[f64], masses: &[f64], dt: f64) -> Result<DenseLu<f64>> {
+/// The LU factors of K = w S^(0) + K_D: eq. (49) for the paper's `InterfaceForce::End`
+/// (w = 1), w = 1/2 for `Average` ([`InterfaceForce::weight_of_next`]); `s0` is S^(0),
+/// 2m x 2m row-major, `masses` one per interface node.
+pub fn coupled_matrix(s0: &[f64], masses: &[f64], dt: f64, force: InterfaceForce) -> Result<DenseLu<f64>> {
     let n = 2 * masses.len();
     let kd = dem_inertia_diagonal(masses, dt);
-    let k = Mat::<f64>::from_fn(n, n, |i, j| s0[i * n + j] + if i == j { kd[i] } else { 0.0 });
+    // w = 1 multiplies exactly: "end" factorises the paper's K bit for bit.
+    let w = force.weight_of_next();
+    let k = Mat::<f64>::from_fn(n, n, |i, j| w * s0[i * n + j] + if i == j { kd[i] } else { 0.0 });
     DenseLu::factor(k.as_ref())
 }
 
@@ -173,13 +176,14 @@ impl CoupledProblem {
         })
     }
 
-    /// K = S^(0) + K_D at Δt_B, the matrix of the paper's step when the DEM steps with the
-    /// BEM (k = 1, BDF). With stages, K_D repeats over the stage blocks; runs that sub-step or
+    /// K = S^(0) + K_D at Δt_B, the matrix of the paper's step (eq. 49, `interface_force =
+    /// "end"`) when the DEM steps with the BEM (k = 1, BDF); a run with "average" factorises
+    /// S^(0) / 2 + K_D itself (2m square, cheap), so one file serves both. With stages, K_D repeats over the stage blocks; runs that sub-step or
     /// use stages build their own system ([`Self::step`]), so this is stored for k = 1 runs.
     fn k1_matrix(&self, s0: &[f64]) -> Result<DenseLu<f64>> {
         let st = self.method().stages();
         let masses: Vec<f64> = (0..st).flat_map(|_| self.masses.iter().copied()).collect();
-        coupled_matrix(s0, &masses, self.bem.contour.dt)
+        coupled_matrix(s0, &masses, self.bem.contour.dt, InterfaceForce::End)
     }
 
     /// What its assembly samples: the BEM region condensed onto the interface.

@@ -40,6 +40,9 @@ fn same_files(a: &Path, b: &Path) {
     }
 }
 
+/// The case's own "end" keeps no forces; "average" (the default) keeps f_B^(n), f_B^(n-1).
+const AVERAGE: [&str; 2] = ["--set", "bem.interface_force=\"average\""];
+
 #[test]
 fn a_coupled_run_killed_after_a_checkpoint_resumes_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
@@ -55,6 +58,7 @@ fn a_coupled_run_killed_after_a_checkpoint_resumes_bit_for_bit() {
                 "--out",
                 out.to_str().unwrap(),
             ])
+            .args(AVERAGE)
             .args(extra)
             .output()
             .unwrap();
@@ -74,6 +78,7 @@ fn a_coupled_run_killed_after_a_checkpoint_resumes_bit_for_bit() {
             "--out",
             out.to_str().unwrap(),
         ])
+        .args(AVERAGE)
         .args(["--checkpoint-every", "10", "--checkpoint", ckpt.to_str().unwrap()])
         .stderr(std::process::Stdio::null())
         .spawn()

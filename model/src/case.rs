@@ -365,11 +365,47 @@ pub struct BemSection {
     /// BEM-only cases step at `time.dt`.
     #[serde(default)]
     pub dt: BemStep,
+    /// Which BEM force the DEM's central-difference update at level n sees (coupled cases):
+    /// "average" (default), (f_B^(n+1) + f_B^(n-1)) / 2, or "end", f_B^(n+1) as in the paper's
+    /// eq. (43). docs/multirate.md says why the default is not the paper's.
+    #[serde(default)]
+    pub interface_force: InterfaceForce,
 }
 
 impl Default for BemSection {
     fn default() -> Self {
-        Self { cq: CqMethod::default(), cq_eps: default_cq_eps(), cq_points: None, dt: BemStep::Auto }
+        Self {
+            cq: CqMethod::default(),
+            cq_eps: default_cq_eps(),
+            cq_points: None,
+            dt: BemStep::Auto,
+            interface_force: InterfaceForce::default(),
+        }
+    }
+}
+
+/// `bem.interface_force`: the BEM force in the DEM's update of the interface particles,
+/// m (u^(n+1) - 2 u^(n) + u^(n-1)) / Δt^2 = f_D^(n) - f_B.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum InterfaceForce {
+    /// f_B = (f_B^(n+1) + f_B^(n-1)) / 2: second order, and no energy drawn from a BEM region
+    /// that stores it (the bounded BEM region of the rod grows modes under "end").
+    #[default]
+    Average,
+    /// f_B = f_B^(n+1), the paper's eq. (43): first order in the coupling (the force one step
+    /// ahead of the update it enters).
+    End,
+}
+
+impl InterfaceForce {
+    /// The share w of f_B^(n+1) in the update (the rest, 1 - w, is f_B^(n-1)): the factor of
+    /// S^(0) in K = w S^(0) + K_D.
+    pub fn weight_of_next(self) -> f64 {
+        match self {
+            Self::Average => 0.5,
+            Self::End => 1.0,
+        }
     }
 }
 

@@ -88,7 +88,9 @@ fn auto_picks_the_smallest_k_whose_beta_reaches_the_schemes_floor() {
 fn a_sub_stepped_run_resumes_from_its_checkpoint_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
     let ckpt = dir.path().join("ck.h5");
-    let c = case(&["time.duration=0.2", "bem.dt=4e-3", "output.frames=20"]);
+    // "average" keeps the last step's interpolated force at t_N - Δt_D as well.
+    let c =
+        case(&["time.duration=0.2", "bem.dt=4e-3", "output.frames=20", "bem.interface_force=\"average\""]);
     let plan = dem_runner::run::checkpoint::CheckpointPlan { every: 90, path: ckpt.clone() };
     let whole = run_case(&c, &RunOptions { checkpoint: Some(plan), ..Default::default() }).unwrap();
     // The last checkpoint due was passed at DEM step 180 (BEM level 45 ends at 180).
@@ -110,6 +112,7 @@ fn wrong_bem_steps_and_operator_files_of_another_step_are_refused_by_name() {
         ("bem.dt=1.5e-3", "bem.dt", "whole multiple of time.dt"),
         ("bem.dt=\"often\"", "bem.dt", "\"auto\" or \"dem\""),
         ("bem.cq=\"radau4\"", "bem.cq", "radau4"),
+        ("bem.interface_force=\"middle\"", "bem.interface_force", "middle"),
     ] {
         let e = Case::load(&path, &[set.to_string()]).unwrap_err().to_string();
         assert!(e.contains(key) && e.contains(says), "{set}: {e}");

@@ -362,7 +362,8 @@ pub fn write_checkpoint(path: &Path, ck: &Snapshot<'_>) -> Result<()> {
                 for (t, input) in h.inputs.iter().enumerate() {
                     put_levels(&g, &format!("input{t}"), input)?;
                 }
-                put_levels(&g, "interface", &m.stepper.interface)
+                put_levels(&g, "interface", &m.stepper.interface)?;
+                put_levels(&g, "forces", &m.stepper.forces)
             })()
             .map_err(e("writing /march"))?;
         }
@@ -453,7 +454,11 @@ pub fn read_checkpoint(path: &Path, case_fingerprint: &str) -> Result<Checkpoint
                     block_computed: flag(&g, "block_computed")?,
                 };
                 Ok(MarchState {
-                    stepper: SavedStepper { history, interface: get_levels(&g, "interface")? },
+                    stepper: SavedStepper {
+                        history,
+                        interface: get_levels(&g, "interface")?,
+                        forces: get_levels(&g, "forces")?,
+                    },
                     u_prev: get(&g, "u_prev")?,
                     into_bem: g.attr("into_bem")?.read_scalar()?,
                 })

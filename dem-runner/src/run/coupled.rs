@@ -3,7 +3,9 @@
 //! `particles.force`) and advances all the others; then the BEM stepper of
 //! [`bem_assembler::coupled_march`] solves (S^(0) + K_D) u^(n+1) = h_B + h_D (eq. 49),
 //! h_D = f_D^(n) + K_D (2 u^(n) - u^(n-1)) (eq. 44), K_D = diag(m_p / Δt^2) (eq. 43), and the
-//! interface particles move to u^(n+1) with the velocity of eq. (5).
+//! interface particles move to u^(n+1) with the velocity of eq. (5). That is
+//! `bem.interface_force = "end"`; the default "average" solves (S^(0) / 2 + K_D) u^(n+1) =
+//! h_B / 2 + h_D - f_B^(n-1) / 2 ([`bem_assembler::coupled_march::ForceRule`]).
 //!
 //! The operators come from an operator file (memory-mapped, checked against the case) or
 //! are assembled in memory when no file is given.
@@ -26,7 +28,7 @@ use bem_assembler::operators::{Operators, Wanted};
 use bem_assembler::store::operator_file::OperatorFile;
 use bemdem_dem::setup::build_system;
 use bemdem_dem::{DemSystem, V2};
-use bemdem_model::case::Case;
+use bemdem_model::case::{Case, InterfaceForce};
 use bemdem_model::packing::Packing;
 use std::time::Instant;
 
@@ -67,6 +69,7 @@ impl Source {
 /// with the factors of K for the case's interface masses; notices go to `notices`.
 fn operators(
     cp: &CoupledProblem,
+    force: InterfaceForce,
     opts: &RunOptions,
     notices: &mut Vec<String>,
 ) -> Result<(Source, Option<DenseLu<f64>>)> {
@@ -87,6 +90,9 @@ fn operators(
                 .fold(0.0, f64::max);
             let k = if !paper_step {
                 None
+            } else if force != InterfaceForce::End {
+                // The file's K is eq. 49's (w = 1): factorise w S^(0) + K_D here.
+                Some(coupled_matrix(file.stiffness_view().matrix(0), &cp.masses, dt, force)?)
             } else if worst == 0.0 {
                 Some(stored.k_lu.clone())
             } else {
@@ -94,7 +100,7 @@ fn operators(
                     "the interface masses differ from those of {} (largest relative difference {worst:.2e}): refactorising K = S^(0) + K_D",
                     path.display()
                 ));
-                Some(coupled_matrix(file.stiffness_view().matrix(0), &cp.masses, dt)?)
+                Some(coupled_matrix(file.stiffness_view().matrix(0), &cp.masses, dt, force)?)
             };
             if opts.coupling == CouplingPath::Paper && file.g_and_h.is_none() {
                 return Err(Error::case(
@@ -108,7 +114,7 @@ fn operators(
             let want = Wanted { g_and_h: opts.coupling == CouplingPath::Paper };
             let ops = cp.operators(want, &|_| {})?;
             let k = paper_step
-                .then(|| coupled_matrix(ops.stiffness.view().matrix(0), &cp.masses, dt))
+                .then(|| coupled_matrix(ops.stiffness.view().matrix(0), &cp.masses, dt, force))
                 .transpose()?;
             Ok((Source::Memory(Box::new(ops)), k))
         }
@@ -226,7 +232,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let (probes, columns) = coupled_probes(case, &sys, &cp)?;
     let t_ops = Instant::now();
     let mut notices = vec![];
-    let (source, k) = operators(&cp, opts, &mut notices)?;
+    let (source, k) = operators(&cp, case.bem.interface_force, opts, &mut notices)?;
     let views = source.views();
     let mut timings = CoupledTimings { operators: t_ops.elapsed().as_secs_f64(), ..Default::default() };
     let steps = case.time.steps();
@@ -254,7 +260,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     );
     let fingerprint = crate::output::fingerprint(&case.to_toml());
     if sub_stepped(&cp) {
-        let sub = Substeps { k: cp.step.substeps, nodes: cp.method().butcher().1 };
+        let sub =
+            Substeps { k: cp.step.substeps, nodes: cp.method().butcher().1, force: case.bem.interface_force };
         let steps = cp.bem.contour.steps * sub.k;
         if opts.coupling == CouplingPath::Paper {
             return Err(Error::case(
@@ -309,10 +316,16 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     }
     let k = k.expect("the paper's step has its K");
     let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
-        (CouplingPath::Fast, _) => Box::new(FastCoupling::new(views.s, k)?),
-        (CouplingPath::Paper, Some((g, h))) => {
-            Box::new(PaperCoupling::new(g, h, views.n_mat, &cp.condensation, &cp.masses, dt)?)
-        }
+        (CouplingPath::Fast, _) => Box::new(FastCoupling::new(views.s, k, case.bem.interface_force)?),
+        (CouplingPath::Paper, Some((g, h))) => Box::new(PaperCoupling::new(
+            g,
+            h,
+            views.n_mat,
+            &cp.condensation,
+            &cp.masses,
+            dt,
+            case.bem.interface_force,
+        )?),
         (CouplingPath::Paper, None) => unreachable!("checked when the operators were loaded"),
     };
     let mut frames = vec![];

@@ -24,6 +24,7 @@ use crate::{Error, Result};
 use bem_assembler::history::{History, Levels, StackView, Term};
 use bem_assembler::linalg::DenseLu;
 use bemdem_dem::{DemSystem, V2};
+use bemdem_model::case::InterfaceForce;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 use std::time::Instant;
@@ -42,6 +43,17 @@ pub(crate) struct Substeps {
     pub(crate) k: usize,
     /// Stage times c_j in (0, 1], the last 1.
     pub(crate) nodes: Vec<f64>,
+    /// Which force the update of a sub-step sees (`bem.interface_force`).
+    pub(crate) force: InterfaceForce,
+}
+
+/// The weights of one sub-step's force on the previous step's f(t_N - Δt_D) (`lag`), on F^N
+/// (`end`) and on the stage forces F_j (`stages`).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct SubForce {
+    pub(crate) lag: f64,
+    pub(crate) end: f64,
+    pub(crate) stages: Vec<f64>,
 }
 
 impl Substeps {
@@ -50,40 +62,63 @@ impl Substeps {
         self.nodes.len()
     }
 
-    /// Weights of sub-step i = 1..=k's force, f(t_N + i Δt_D) = a F^N + sum_j b_j F_j:
-    /// (a, b) per sub-step, from the piecewise-linear interpolant through (0, F^N) and
-    /// (c_j, F_j).
-    pub(crate) fn force_weights(&self) -> Vec<(f64, Vec<f64>)> {
+    /// f(t_N + th Δt_B) = a F^N + sum_j b_j F_j for th in [0, 1]: (a, b) of the
+    /// piecewise-linear interpolant through (0, F^N) and (c_j, F_j).
+    fn weights_at(&self, th: f64) -> (f64, Vec<f64>) {
         let st = self.stages();
+        let mut b = vec![0.0; st];
+        let j = self.nodes.iter().position(|&c| th <= c + 1e-12).unwrap_or(st - 1);
+        let (lo, hi) = (if j == 0 { 0.0 } else { self.nodes[j - 1] }, self.nodes[j]);
+        let w = ((th - lo) / (hi - lo)).clamp(0.0, 1.0);
+        b[j] = w;
+        let a = if j == 0 { 1.0 - w } else { 0.0 };
+        if j > 0 {
+            b[j - 1] = 1.0 - w;
+        }
+        (a, b)
+    }
+
+    /// Weights of the force of sub-step i = 1..=k (the update from level i - 1 to i):
+    /// "end" f(t_i), the paper's f_B^(n+1); "average" (f(t_i) + f(t_(i-2))) / 2, t_j =
+    /// t_N + j Δt_D, where f(t_(-1)) is the previous step's value there (`lag`).
+    pub(crate) fn force_weights(&self) -> Vec<SubForce> {
+        let at = |i: usize| self.weights_at(i as f64 / self.k as f64);
         (1..=self.k)
             .map(|i| {
-                let th = i as f64 / self.k as f64;
-                let mut b = vec![0.0; st];
-                let j = self.nodes.iter().position(|&c| th <= c + 1e-12).unwrap_or(st - 1);
-                let (lo, hi) = (if j == 0 { 0.0 } else { self.nodes[j - 1] }, self.nodes[j]);
-                let w = ((th - lo) / (hi - lo)).clamp(0.0, 1.0);
-                b[j] = w;
-                let a = if j == 0 { 1.0 - w } else { 0.0 };
-                if j > 0 {
-                    b[j - 1] = 1.0 - w;
+                let (a, b) = at(i);
+                match self.force {
+                    InterfaceForce::End => SubForce { lag: 0.0, end: a, stages: b },
+                    InterfaceForce::Average => {
+                        let (lag, (a0, b0)) =
+                            if i == 1 { (0.5, (0.0, vec![0.0; b.len()])) } else { (0.0, at(i - 2)) };
+                        let stages = b.iter().zip(&b0).map(|(x, y)| 0.5 * (x + y)).collect();
+                        SubForce { lag, end: 0.5 * (a + a0), stages }
+                    }
                 }
-                (a, b)
             })
             .collect()
     }
 
-    /// The forces of the k sub-steps (`m` DOFs each) from F^N `f_end` and the stage forces
-    /// `f` (stages x m).
-    fn sub_forces(&self, f_end: &[f64], f: &[f64]) -> Vec<Vec<f64>> {
-        let m = f_end.len();
+    /// The forces of the k sub-steps (`m` DOFs each) from f(t_N - Δt_D) `f_lag`, F^N `f_end`
+    /// and the stage forces `f` (stages x m).
+    fn sub_forces(&self, f_lag: &[f64], f_end: &[f64], f: &[f64]) -> Vec<Vec<f64>> {
         self.force_weights()
             .into_iter()
-            .map(|(a, b)| {
-                (0..m)
-                    .map(|d| a * f_end[d] + b.iter().enumerate().map(|(j, w)| w * f[j * m + d]).sum::<f64>())
-                    .collect()
+            .map(|SubForce { lag, end, stages }| {
+                let mut v = combine(end, &stages, f_end, f);
+                if lag != 0.0 {
+                    v.iter_mut().zip(f_lag).for_each(|(x, l)| *x += lag * l);
+                }
+                v
             })
             .collect()
+    }
+
+    /// f(t_N + (k - 1) Δt_D) of a step with F^N `f_end` and stage forces `f`: the next step's
+    /// `f_lag`.
+    fn lag_after(&self, f_end: &[f64], f: &[f64]) -> Vec<f64> {
+        let (a, b) = self.weights_at((self.k - 1) as f64 / self.k as f64);
+        combine(a, &b, f_end, f)
     }
 
     /// The stage values (stages x m) from the sub-step positions u_0..=u_k.
@@ -108,6 +143,12 @@ impl Substeps {
             })
             .collect()
     }
+}
+
+/// a F^N + sum_j b_j F_j per DOF, for F^N `f_end` (m DOFs) and the stage forces `f` (stages x m).
+fn combine(a: f64, b: &[f64], f_end: &[f64], f: &[f64]) -> Vec<f64> {
+    let m = f_end.len();
+    (0..m).map(|d| a * f_end[d] + b.iter().enumerate().map(|(j, w)| w * f[j * m + d]).sum::<f64>()).collect()
 }
 
 /// The interface displacements of the DEM before and at the current step, u_(i-1) and u_i.
@@ -179,6 +220,8 @@ pub(crate) struct MultirateCoupling<'a> {
     /// F^N and F^(N-1): the BEM's force at the last two step ends.
     f_end: Vec<f64>,
     f_before: Vec<f64>,
+    /// f(t_N - Δt_D) of the last step ("average").
+    f_lag: Vec<f64>,
     /// Largest |F| so far: the scale of the agreement test.
     scale: f64,
     /// What the run reports.
@@ -216,6 +259,7 @@ impl<'a> MultirateCoupling<'a> {
             rows: (0..n).collect(),
             f_end: vec![0.0; m],
             f_before: vec![0.0; m],
+            f_lag: vec![0.0; m],
             scale: 0.0,
             stats,
             total_seconds: 0.0,
@@ -254,7 +298,8 @@ impl<'a> MultirateCoupling<'a> {
             }
             passes += 1;
             let t_dem = Instant::now();
-            let u = run_substeps(sys, iface, kd, motion, &self.sub.sub_forces(&self.f_end, &f), each);
+            let forces = self.sub.sub_forces(&self.f_lag, &self.f_end, &f);
+            let u = run_substeps(sys, iface, kd, motion, &forces, each);
             self.dem_seconds += t_dem.elapsed().as_secs_f64();
             let u_act = self.sub.stage_values(&u);
             // What the BEM says the stage forces are for these positions.
@@ -281,6 +326,9 @@ impl<'a> MultirateCoupling<'a> {
         };
         self.stats.passes += passes;
         self.total_seconds += t.elapsed().as_secs_f64();
+        if self.sub.force == InterfaceForce::Average {
+            self.f_lag = self.sub.lag_after(&self.f_end, &f);
+        }
         self.f_before = std::mem::replace(&mut self.f_end, f[(st - 1) * m..].to_vec());
         self.history.push(vec![u_stage]);
         Ok(())
@@ -293,9 +341,11 @@ impl<'a> MultirateCoupling<'a> {
 
     /// What a checkpoint keeps: the history, and as the stepper's extra levels F^N, F^(N-1)
     /// (each followed by the largest force so far) and the interface's u_i (followed by 0: it
-    /// is not x - x0 of the particles to the last bit).
+    /// is not x - x0 of the particles to the last bit); as its forces f(t_N - Δt_D)
+    /// ("average").
     pub(crate) fn saved(&self, motion: &InterfaceMotion) -> bem_assembler::coupled_march::SavedStepper {
         let level = |f: &[f64], last: f64| f.iter().copied().chain([last]).collect();
+        let average = self.sub.force == InterfaceForce::Average;
         bem_assembler::coupled_march::SavedStepper {
             history: self.history.saved(),
             interface: vec![
@@ -303,6 +353,7 @@ impl<'a> MultirateCoupling<'a> {
                 level(&self.f_before, self.scale),
                 level(&motion.cur, 0.0),
             ],
+            forces: if average { vec![self.f_lag.clone()] } else { vec![] },
         }
     }
 
@@ -322,6 +373,17 @@ impl<'a> MultirateCoupling<'a> {
                 ));
             }
         };
+        let average = self.sub.force == InterfaceForce::Average;
+        match (average, saved.forces.as_slice()) {
+            (true, [lag]) if lag.len() == m => self.f_lag = lag.clone(),
+            (false, []) => {}
+            _ => {
+                return Err(crate::Error::case(
+                    "--resume",
+                    "the checkpoint's interface forces are not of this case's bem.interface_force",
+                ));
+            }
+        }
         self.history.resume(saved.history).map_err(|problem| crate::Error::case("--resume", problem))?;
         Ok(cur)
     }
@@ -347,7 +409,7 @@ pub(crate) fn sensitivity(
             f[c] = eps;
         }
         let mut motion = InterfaceMotion { prev: rest.clone(), cur: rest.clone() };
-        let forces = sub.sub_forces(&rest, &f);
+        let forces = sub.sub_forces(&rest, &rest, &f);
         Ok(sub.stage_values(&run_substeps(sys, iface, kd, &mut motion, &forces, &mut Blind)))
     };
     let base = run(sys, None)?;
@@ -493,17 +555,25 @@ impl March<'_> {
 mod tests {
     use super::*;
 
+    fn end(k: usize, nodes: Vec<f64>) -> Substeps {
+        Substeps { k, nodes, force: InterfaceForce::End }
+    }
+
     #[test]
     fn with_k_1_and_bdf_the_sub_step_is_the_papers_step() {
-        let s = Substeps { k: 1, nodes: vec![1.0] };
-        assert_eq!(s.force_weights(), vec![(0.0, vec![1.0])]);
+        let s = end(1, vec![1.0]);
+        assert_eq!(s.force_weights(), vec![SubForce { lag: 0.0, end: 0.0, stages: vec![1.0] }]);
         assert_eq!(s.stage_weights(), vec![[(0, 0.0), (1, 1.0)]]);
+        // "average": (F^(N+1) + F^(N-1)) / 2, F^(N-1) being the last step's lag at k = 1.
+        let a = Substeps { force: InterfaceForce::Average, ..s };
+        assert_eq!(a.force_weights(), vec![SubForce { lag: 0.5, end: 0.0, stages: vec![0.5] }]);
+        assert_eq!(a.lag_after(&[3.0], &[7.0]), vec![3.0]);
     }
 
     #[test]
     fn radau2_stage_times_fall_on_sub_steps_when_k_is_a_multiple_of_3() {
-        let s = Substeps { k: 3, nodes: vec![1.0 / 3.0, 1.0] };
-        let f = s.force_weights();
+        let s = end(3, vec![1.0 / 3.0, 1.0]);
+        let f: Vec<(f64, Vec<f64>)> = s.force_weights().into_iter().map(|w| (w.end, w.stages)).collect();
         assert_eq!(f[0], (0.0, vec![1.0, 0.0]));
         assert!((f[1].1[0] - 0.5).abs() < 1e-15 && (f[1].1[1] - 0.5).abs() < 1e-15 && f[1].0 == 0.0);
         assert_eq!(f[2], (0.0, vec![0.0, 1.0]));
@@ -516,15 +586,31 @@ mod tests {
     fn both_interpolations_reproduce_linear_functions_of_time() {
         let r6 = 6f64.sqrt();
         for nodes in [vec![1.0], vec![1.0 / 3.0, 1.0], vec![(4.0 - r6) / 10.0, (4.0 + r6) / 10.0, 1.0]] {
-            for k in [1, 2, 3, 5, 8] {
-                let s = Substeps { k, nodes: nodes.clone() };
+            for (k, force) in [1, 2, 3, 5, 8]
+                .into_iter()
+                .flat_map(|k| [(k, InterfaceForce::End), (k, InterfaceForce::Average)])
+            {
+                let s = Substeps { k, nodes: nodes.clone(), force };
                 let (a0, b0) = (0.7, -1.9);
                 let lin = |th: f64| a0 + b0 * th;
-                for (i, (a, b)) in s.force_weights().into_iter().enumerate() {
-                    let v = a * lin(0.0) + b.iter().zip(&nodes).map(|(w, &c)| w * lin(c)).sum::<f64>();
-                    let th = (i + 1) as f64 / k as f64;
-                    assert!((v - lin(th)).abs() < 1e-13, "force, k = {k}, nodes {nodes:?}, sub-step {i}");
+                for (i, w) in s.force_weights().into_iter().enumerate() {
+                    let v = w.lag * lin(-1.0 / k as f64)
+                        + w.end * lin(0.0)
+                        + w.stages.iter().zip(&nodes).map(|(w, &c)| w * lin(c)).sum::<f64>();
+                    // "end" sees the force at the new level i + 1, "average" at the level i it updates.
+                    let level = if force == InterfaceForce::End { i + 1 } else { i };
+                    let th = level as f64 / k as f64;
+                    assert!(
+                        (v - lin(th)).abs() < 1e-13,
+                        "force, k = {k}, {force:?}, nodes {nodes:?}, sub-step {i}"
+                    );
                 }
+                let f: Vec<f64> = nodes.iter().map(|&c| lin(c)).collect();
+                let lag = s.lag_after(&[lin(0.0)], &f)[0];
+                assert!(
+                    (lag - lin((k - 1) as f64 / k as f64)).abs() < 1e-13,
+                    "lag, k = {k}, nodes {nodes:?}"
+                );
                 for (j, [(i0, w0), (i1, w1)]) in s.stage_weights().into_iter().enumerate() {
                     let v = w0 * lin(i0 as f64 / k as f64) + w1 * lin(i1 as f64 / k as f64);
                     assert!((v - lin(nodes[j])).abs() < 1e-13, "stage, k = {k}, nodes {nodes:?}, stage {j}");
