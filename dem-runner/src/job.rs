@@ -55,6 +55,21 @@ impl Executor for CaseExecutor {
         let case =
             Case::from_toml(case_toml, overrides).map_err(|e| CheckError::Invalid(format!("case: {e}")))?;
         let invalid = |e: &dyn std::error::Error| CheckError::Invalid(error_chain(e));
+        // A remote case must not make the server read its files.
+        for (key, named, instead) in [
+            ("load.file", case.load.file.is_some(), "give the table as load.points"),
+            (
+                "packing.file",
+                case.packing.as_ref().is_some_and(|p| p.file.is_some()),
+                "use a generated packing",
+            ),
+        ] {
+            if named {
+                return Err(CheckError::Invalid(format!(
+                    "{key}: a case sent to the service cannot name a file on the server; {instead}"
+                )));
+            }
+        }
         if !case.has_bem() {
             return Err(CheckError::Invalid(
                 "geometry: this case is DEM-only (no BEM region): it needs no operator set; run it with dem-runner run".into(),

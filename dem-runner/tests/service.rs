@@ -453,6 +453,13 @@ async fn hostile_submits_are_refused_at_once_or_stopped_and_other_jobs_run_on() 
         assert!(e.starts_with("InvalidArgument") && e.contains(key), "{set}: {e}");
         assert!(t0.elapsed() < Duration::from_secs(5), "{set}: {:?}", t0.elapsed());
     }
+    // A case that names a file on the server is refused before anything reads it.
+    let sets = vec!["load.history=\"table\"".to_string(), "load.file=\"/etc/passwd\"".to_string()];
+    let e = c.submit(text.clone(), id.clone(), sets).await.unwrap_err().to_string();
+    assert!(e.starts_with("InvalidArgument") && e.contains("load.file") && !e.contains("root"), "{e}");
+    let sets = vec!["packing.kind=\"file\"".to_string(), "packing.file=\"/etc/passwd\"".to_string()];
+    let e = c.submit(text.clone(), id.clone(), sets).await.unwrap_err().to_string();
+    assert!(e.starts_with("InvalidArgument") && e.contains("packing.file") && !e.contains("root"), "{e}");
     // d_ref = 4 mm is within the limits (about a million disks): accepted at once, its fill
     // runs in the job, and a cancel stops it there.
     let t0 = Instant::now();

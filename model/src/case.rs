@@ -533,6 +533,10 @@ pub struct LoadSection {
     /// Table points [[t, factor], ...] ("table").
     #[serde(default)]
     pub points: Option<Vec<[f64; 2]>>,
+    /// The table's points from a file instead ("table"): `t, factor` per line
+    /// ([`crate::table_file`]), relative to the case file's folder.
+    #[serde(default)]
+    pub file: Option<String>,
 }
 
 /// Load kinds.
@@ -568,13 +572,15 @@ impl LoadSection {
                     .ok_or_else(|| Error::invalid("load.duration", "a pulse needs a duration"))?;
                 History::pulse(d, "load.duration")
             }
-            HistoryName::Table => {
-                let p = self
-                    .points
-                    .as_ref()
-                    .ok_or_else(|| Error::invalid("load.points", "a table needs points"))?;
-                History::table(p.iter().map(|&[t, g]| (t, g)).collect(), "load.points")
-            }
+            HistoryName::Table => match (&self.points, &self.file) {
+                (Some(p), None) => History::table(p.iter().map(|&[t, g]| (t, g)).collect(), "load.points"),
+                (None, Some(f)) => History::table(crate::table_file::read_table(Path::new(f))?, "load.file"),
+                (Some(_), Some(_)) => Err(Error::invalid(
+                    "load.file",
+                    "give the table as load.points or as load.file, not both",
+                )),
+                (None, None) => Err(Error::invalid("load.points", "a table needs points (or load.file)")),
+            },
         }
     }
 }
@@ -669,13 +675,18 @@ impl Case {
             .map_err(|e| wrap(Error::invalid("(file)", e)))?;
         let mut case = Self::from_toml(&text, overrides).map_err(wrap)?;
         case.resolve_paths(path.parent().unwrap_or(Path::new("")));
+        if case.load.file.is_some() {
+            case.load.history().map_err(wrap)?; // read once here, relative to the case file
+        }
         Ok(case)
     }
 
-    /// Makes the files a case names (`packing.file`) absolute, relative to `dir` (the case
+    /// Makes the files a case names (`packing.file`, `load.file`) absolute, relative to `dir` (the case
     /// file's folder), so that the resolved case in the outputs says which file was read.
     pub fn resolve_paths(&mut self, dir: &Path) {
-        if let Some(file) = self.packing.as_mut().and_then(|p| p.file.as_mut()) {
+        let files =
+            self.packing.as_mut().and_then(|p| p.file.as_mut()).into_iter().chain(self.load.file.as_mut());
+        for file in files {
             let p = Path::new(file.as_str());
             if p.is_relative() {
                 let joined = dir.join(p);
@@ -820,7 +831,10 @@ impl Case {
                 format!("at most 100000, got {}", self.output.frames),
             ));
         }
-        self.load.history()?;
+        if self.load.file.is_none() || self.load.points.is_some() {
+            // A table file is read by `Case::load`, once its path is resolved.
+            self.load.history()?;
+        }
         self.validate_probes()
     }
 
@@ -1189,6 +1203,38 @@ mod tests {
         assert_eq!(case.packing.unwrap().kind, PackingKindName::Irregular);
         assert_eq!(case.probes[0].at, Some(At::X(1.5)));
         assert_eq!(case.load.history().unwrap(), History::Pulse { duration: 1e-3 });
+    }
+
+    #[test]
+    fn a_load_table_from_a_file_beside_the_case_is_the_inline_table() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::create_dir(dir.path().join("loads")).unwrap();
+        std::fs::write(dir.path().join("loads/blast.csv"), "t,factor\n0,0\n1e-3,1\n4e-3,0\n").unwrap();
+        let case_path = dir.path().join("rod.toml");
+        std::fs::write(&case_path, ROD).unwrap();
+        let table = ["load.history=\"table\""].map(String::from);
+        let from_file = [table[0].clone(), "load.file=\"loads/blast.csv\"".into()];
+        let inline = [table[0].clone(), "load.points=[[0.0, 0.0], [1e-3, 1.0], [4e-3, 0.0]]".into()];
+        let a = Case::load(&case_path, &from_file).unwrap();
+        let b = Case::load(&case_path, &inline).unwrap();
+        assert_eq!(a.load.history().unwrap(), b.load.history().unwrap());
+        // The resolved case names the file by its absolute path, and reads back anywhere.
+        let f = a.load.file.clone().unwrap();
+        assert!(Path::new(&f).is_absolute() && f.ends_with("loads/blast.csv"), "{f}");
+        assert_eq!(
+            Case::from_toml(&a.to_toml(), &[]).unwrap().load.history().unwrap(),
+            b.load.history().unwrap()
+        );
+        // Refused, naming the case file, the key and the table file.
+        std::fs::write(dir.path().join("loads/bad.csv"), "0,0\n2e-3,1\n1e-3,0\n").unwrap();
+        for (file, says) in [("loads/none.csv", "cannot read"), ("loads/bad.csv", "times must increase")] {
+            let o = [table[0].clone(), format!("load.file=\"{file}\"")];
+            let e = Case::load(&case_path, &o).unwrap_err().to_string();
+            assert!(e.contains("rod.toml") && e.contains("load.file") && e.contains(says), "{e}");
+        }
+        let both = [from_file[0].clone(), from_file[1].clone(), inline[1].clone()];
+        let e = Case::load(&case_path, &both).unwrap_err().to_string();
+        assert!(e.contains("load.file") && e.contains("not both"), "{e}");
     }
 
     #[test]

@@ -14,5 +14,6 @@ pub mod limits;
 pub mod packing;
 pub mod packing_file;
 pub mod rng;
+pub mod table_file;
 
 pub use error::{Error, Result};

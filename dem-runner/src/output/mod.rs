@@ -3,10 +3,12 @@
 //! run never leaves a file that looks finished.
 
 mod frames;
+mod peaks;
 mod results_h5;
 mod vtk;
 
 pub use frames::{BONDED, BROKEN, FRICTIONAL, frame_files, mode_code};
+pub use peaks::{ProbePeak, peak_and_ppv, probe_peaks};
 pub use results_h5::{Series, read_analytic, read_series};
 
 use crate::run::RunResult;
@@ -151,7 +153,8 @@ pub fn write_outputs(dir: &Path, case: &Case, result: &RunResult) -> Result<()> 
 }
 
 /// What summary.json holds: the case, the version, the fingerprint of the resolved case, the
-/// run's figures and its errors against the analytic solution.
+/// run's figures, its errors against the analytic solution and each probe's peak displacement
+/// and PPV with their times.
 pub fn summary(case: &Case, result: &RunResult) -> serde_json::Value {
     let resolved = case.to_toml();
     serde_json::json!({
@@ -165,6 +168,7 @@ pub fn summary(case: &Case, result: &RunResult) -> serde_json::Value {
             "shear": result.breaks.iter().filter(|b| b.mode == bemdem_dem::BreakMode::Shear).count(),
         },
         "errors_vs_analytic": result.errors,
+        "probe_peaks": probe_peaks(&result.columns, &result.times, &result.rows),
         "energy_balance": energy_balance(result),
         "resolved_case": resolved,
     })

@@ -73,16 +73,6 @@ pub fn read_outcome(dir: &Path, r: &PlannedRun) -> Result<RunOutcome> {
     })
 }
 
-/// Peak |u| and PPV (peak |Δu / Δt|) of a series.
-fn peak_and_ppv(time: &[f64], u: &[f64]) -> (f64, f64) {
-    let peak = u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let ppv = time.windows(2).zip(u.windows(2)).fold(0.0f64, |m, (t, v)| {
-        let dt = t[1] - t[0];
-        if dt > 0.0 { m.max(((v[1] - v[0]) / dt).abs()) } else { m }
-    });
-    (peak, ppv)
-}
-
 /// The runs of one group: same swept values but the seed.
 #[derive(Debug, Clone)]
 pub struct Group {
@@ -199,7 +189,8 @@ fn write_csv(plan: &Plan, dir: &Path, outcomes: &[RunOutcome], missing: &[String
         for c in &probe_cols {
             match o.probes.iter().find(|p| &p.0 == c) {
                 Some((_, u)) => {
-                    let (peak, ppv) = peak_and_ppv(&o.time, u);
+                    let p = crate::output::peak_and_ppv(&o.time, &[u]);
+                    let (peak, ppv) = (p.peak, p.ppv);
                     let _ = write!(s, ",{peak:?},{ppv:?}");
                 }
                 None => s.push_str(",,"),
@@ -430,17 +421,6 @@ mod tests {
             broken_bonds: 0,
             run_seconds: 0.0,
         }
-    }
-
-    #[test]
-    fn the_ppv_of_a_sine_is_its_amplitude_times_its_angular_frequency() {
-        let (a, w, dt) = (2e-3, 40.0, 1e-4);
-        let t: Vec<f64> = (0..=2000).map(|k| k as f64 * dt).collect();
-        let u: Vec<f64> = t.iter().map(|&t| a * (w * t).sin()).collect();
-        let (peak, ppv) = peak_and_ppv(&t, &u);
-        assert!((peak / a - 1.0).abs() < 1e-6, "{peak}");
-        // Differences over one step see the derivative to O((w dt)^2).
-        assert!((ppv / (a * w) - 1.0).abs() < (w * dt).powi(2), "{ppv}");
     }
 
     #[test]
