@@ -33,6 +33,7 @@ fn same_files(a: &Path, b: &Path) {
     names.sort();
     assert!(names.len() > 10);
     names.push("probes.csv".into());
+    names.push("probe_velocity.csv".into());
     names.push("broken_bonds.csv".into());
     names.push("energy.csv".into());
     for n in names {

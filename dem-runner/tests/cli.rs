@@ -70,6 +70,53 @@ fn run_writes_every_output_file() {
     );
 }
 
+/// probe_velocity.csv against 1D rod theory: a step force F on the free end of a rod fixed
+/// at the other sends v0 = F / (ρ c A) down it, so the tip moves at +v0 until the reflection
+/// returns at 2L/c, then at -v0 until 4L/c. The DEM's lattice rings at the jumps, so the test
+/// takes means over the middle of each plateau. summary.json's PPV is the largest |v| of the
+/// same series.
+#[test]
+fn the_tip_velocity_of_the_dem_rod_is_the_impedance_velocity_of_its_step_force() {
+    let out = tempfile::tempdir().unwrap();
+    let dir = out.path().to_str().unwrap();
+    let status = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+        .args(["run", rod_case().to_str().unwrap(), "--out", dir, "--set", "time.duration=1.5e-3"])
+        .args(["--set", "output.frames=0"])
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let csv = std::fs::read_to_string(out.path().join("probe_velocity.csv")).unwrap();
+    assert!(csv.starts_with("t,tip.vx\n"), "{}", &csv[..40]);
+    let rows: Vec<(f64, f64)> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split_once(',').map(|(t, v)| (t.parse().unwrap(), v.parse().unwrap())).unwrap())
+        .collect();
+    assert_eq!(rows.len(), 1501);
+    let (young, density, area, force, length) = (210e9f64, 7850.0, 0.25, 21e3, 2.0);
+    let c = (young / density).sqrt();
+    let (v0, back) = (force / (density * c * area), 2.0 * length / c);
+    let mean = |a: f64, b: f64| {
+        let inside: Vec<f64> =
+            rows.iter().filter(|(t, _)| *t >= a * back && *t <= b * back).map(|r| r.1).collect();
+        inside.iter().sum::<f64>() / inside.len() as f64
+    };
+    let (first, second) = (mean(0.2, 0.8), mean(1.2, 1.8));
+    assert!((first / v0 - 1.0).abs() < 5e-3, "first plateau {first:e}, v0 {v0:e}");
+    assert!((second / v0 + 1.0).abs() < 5e-3, "second plateau {second:e}, -v0 {:e}", -v0);
+    // The PPV of summary.json is the largest |v| of probe_velocity.csv, at its time.
+    let summary: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.path().join("summary.json")).unwrap()).unwrap();
+    let peak = &summary["probe_peaks"][0];
+    let (ppv, at) =
+        rows.iter().fold((0.0f64, 0.0), |m, &(t, v)| if v.abs() > m.0 { (v.abs(), t) } else { m });
+    assert_eq!((peak["ppv"].as_f64().unwrap(), peak["ppv_time"].as_f64().unwrap()), (ppv, at));
+    let h5 = hdf5::File::open(out.path().join("results.h5")).unwrap();
+    let v: Vec<f64> = h5.dataset("probe_velocity/tip.ux").unwrap().read_raw().unwrap();
+    assert_eq!(v.len(), 1501);
+    assert!(v.iter().zip(&rows).all(|(a, b)| (a - b.1).abs() <= 1e-15 * v0.max(a.abs())));
+}
+
 #[test]
 fn bad_case_values_fail_with_file_and_key_and_no_panic() {
     let out = tempfile::tempdir().unwrap();

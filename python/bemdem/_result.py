@@ -60,6 +60,9 @@ class Result:
     """Probe column names in the order of probes.csv, e.g. ["A.ur", "C.ux", "C.uy"]."""
     probes: Dict[str, np.ndarray]
     """Each probe column's history, m (bitwise the values probes.csv prints)."""
+    velocity: Dict[str, np.ndarray]
+    """Each probe column's velocity, m/s, keyed by the displacement column (probe_velocity.csv
+    names it C.vx for C.ux): the second-order derivative of the series, the one PPV is taken from."""
     analytic: Optional[Dict[str, np.ndarray]]
     """The analytic solution at the same times, where the case has one."""
     errors: Dict[str, ProbeError]
@@ -106,6 +109,7 @@ class Result:
             t=raw["t"],
             columns=list(raw["columns"]),
             probes=dict(raw["probes"]),
+            velocity=dict(raw["velocity"]),
             analytic=None if raw["analytic"] is None else dict(raw["analytic"]),
             errors={k: ProbeError(float(v["rms"]), float(v["max"]), float(v["scale"])) for k, v in errors.items()},
             frames=frames,

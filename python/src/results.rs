@@ -20,6 +20,11 @@ fn series_dict<'py>(py: Python<'py>, series: Vec<(String, Vec<f64>)>) -> PyResul
     Ok(d)
 }
 
+/// The datasets `columns` of group `g`, named.
+fn named_series(g: &hdf5::Group, columns: &[String]) -> hdf5::Result<Vec<(String, Vec<f64>)>> {
+    columns.iter().map(|c| g.dataset(c).and_then(|x| x.read_raw::<f64>()).map(|v| (c.clone(), v))).collect()
+}
+
 /// Reads results.h5 (or the run directory holding it); see `bemdem.read_results`.
 #[pyfunction]
 pub(crate) fn read_results<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Bound<'py, PyDict>> {
@@ -30,16 +35,23 @@ pub(crate) fn read_results<'py>(py: Python<'py>, path: PathBuf) -> PyResult<Boun
     // The probes in the run's column order, as the job service reads them.
     let (time, probes) = dem_runner::output::read_series(p).map_err(RunError::new_err)?;
     let columns: Vec<String> = probes.iter().map(|(c, _)| c.clone()).collect();
+    // Files from before probe velocities were written: computed from the probes, as the runner does.
+    let velocity = match file.group("probe_velocity") {
+        Ok(g) => named_series(&g, &columns).map_err(h5(p, "reading /probe_velocity"))?,
+        Err(_) => {
+            let rows: Vec<Vec<f64>> =
+                (0..time.len()).map(|i| probes.iter().map(|(_, v)| v[i]).collect()).collect();
+            let v = dem_runner::output::velocity_rows(&time, &rows);
+            columns.iter().enumerate().map(|(k, c)| (c.clone(), v.iter().map(|r| r[k]).collect())).collect()
+        }
+    };
     d.set_item("t", array1(py, time))?;
     d.set_item("columns", columns.clone())?;
     d.set_item("probes", series_dict(py, probes)?)?;
+    d.set_item("velocity", series_dict(py, velocity)?)?;
     match file.group("analytic") {
         Ok(g) => {
-            let exact = columns
-                .iter()
-                .map(|c| g.dataset(c).and_then(|x| x.read_raw::<f64>()).map(|v| (c.clone(), v)))
-                .collect::<hdf5::Result<Vec<_>>>()
-                .map_err(h5(p, "reading /analytic"))?;
+            let exact = named_series(&g, &columns).map_err(h5(p, "reading /analytic"))?;
             d.set_item("analytic", series_dict(py, exact)?)?;
         }
         Err(_) => d.set_item("analytic", py.None())?,

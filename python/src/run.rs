@@ -99,6 +99,8 @@ fn result_dict<'py>(py: Python<'py>, r: &RunResult, summary_json: &str) -> PyRes
     d.set_item("t", array1(py, r.times.clone()))?;
     d.set_item("columns", r.columns.clone())?;
     d.set_item("probes", columns_dict(py, &r.columns, &r.rows)?)?;
+    let velocity = dem_runner::output::velocity_rows(&r.times, &r.rows);
+    d.set_item("velocity", columns_dict(py, &r.columns, &velocity)?)?;
     match &r.analytic {
         Some(a) => d.set_item("analytic", columns_dict(py, &r.columns, a)?)?,
         None => d.set_item("analytic", py.None())?,

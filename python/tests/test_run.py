@@ -21,6 +21,11 @@ def assert_same_as_binary(result, out_dir):
     assert same_bits(result.t, t)
     for c in columns:
         assert same_bits(result.probes[c], probes[c]), c
+    # probe_velocity.csv: the velocity of each column, C.ux -> C.vx, the same bits as result.velocity.
+    v_columns, _, velocity = read_probes_csv(out_dir / "probe_velocity.csv")
+    assert v_columns == [c[: c.rindex(".") + 1] + "v" + c[c.rindex(".") + 2 :] for c in columns]
+    for c, v in zip(columns, v_columns):
+        assert same_bits(result.velocity[c], velocity[v]), c
 
 
 def test_the_dem_only_rod_gives_the_binarys_probes_bitwise(tmp_path):
@@ -58,6 +63,7 @@ def test_out_writes_the_binarys_folder_and_read_results_reads_it_back(tmp_path):
     assert back.columns == result.columns
     assert same_bits(back.t, result.t)
     assert same_bits(back.probes["tip.ux"], result.probes["tip.ux"])
+    assert same_bits(back.velocity["tip.ux"], result.velocity["tip.ux"])
     assert same_bits(back.frames.velocity, result.frames.velocity)
     assert list(back.frames.step) == list(result.frames.step)
     assert back.errors == result.errors

@@ -5,11 +5,13 @@
 mod frames;
 mod peaks;
 mod results_h5;
+mod velocity;
 mod vtk;
 
 pub use frames::{BONDED, BROKEN, FRICTIONAL, frame_files, mode_code};
 pub use peaks::{ProbePeak, peak_and_ppv, probe_peaks};
 pub use results_h5::{Series, read_analytic, read_series};
+pub use velocity::{derivative, velocity_column, velocity_rows};
 
 use crate::run::RunResult;
 use crate::{Error, Result};
@@ -39,13 +41,24 @@ pub fn fingerprint(text: &str) -> String {
 /// probes.csv: header `t,COL,...`, one row per step, shortest round-trip decimal floats
 /// ([`csv_number`]).
 pub fn probes_csv(result: &RunResult) -> String {
+    series_csv(&result.columns, &result.times, &result.rows)
+}
+
+/// probe_velocity.csv: the velocity of every probe column ([`velocity_column`] names it,
+/// [`derivative`] computes it), in the layout of probes.csv, m/s.
+pub fn probe_velocity_csv(result: &RunResult) -> String {
+    let columns: Vec<String> = result.columns.iter().map(|c| velocity_column(c)).collect();
+    series_csv(&columns, &result.times, &velocity_rows(&result.times, &result.rows))
+}
+
+fn series_csv(columns: &[String], times: &[f64], rows: &[Vec<f64>]) -> String {
     let mut s = String::from("t");
-    for c in &result.columns {
+    for c in columns {
         s.push(',');
         s.push_str(c);
     }
     s.push('\n');
-    for (t, row) in result.times.iter().zip(&result.rows) {
+    for (t, row) in times.iter().zip(rows) {
         let _ = write!(s, "{}", csv_number(*t));
         for v in row {
             let _ = write!(s, ",{}", csv_number(*v));
@@ -178,6 +191,7 @@ pub fn summary(case: &Case, result: &RunResult) -> serde_json::Value {
 pub fn write_outputs_into(dir: &Path, case: &Case, result: &RunResult) -> Result<()> {
     let resolved = case.to_toml();
     write_atomic(&dir.join("probes.csv"), probes_csv(result).as_bytes())?;
+    write_atomic(&dir.join("probe_velocity.csv"), probe_velocity_csv(result).as_bytes())?;
     let text = serde_json::to_string_pretty(&summary(case, result)).unwrap_or_default();
     write_atomic(&dir.join("summary.json"), text.as_bytes())?;
     results_h5::write_results_h5(&dir.join("results.h5"), &resolved, result)?;

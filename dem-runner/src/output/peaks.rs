@@ -1,8 +1,8 @@
 //! What blasting engineers report of a probe (issue 14, item 4): its peak displacement and
 //! its peak particle velocity (PPV), each with its time, in summary.json. The velocity is the
-//! difference of consecutive rows, (u_(i+1) - u_i) / (t_(i+1) - t_i), taken at the midpoint
-//! time, where it is second order for a smooth series. A probe with both an `.ux` and a `.uy`
-//! column also gets its vector peaks, of |u| and of |v| (the peak vector sum, PVS).
+//! series of probe_velocity.csv ([`super::velocity::derivative`]: second order, at the rows'
+//! times). A probe with both an `.ux` and a `.uy` column also gets its vector peaks, of |u|
+//! and of |v| (the peak vector sum, PVS).
 
 use serde::Serialize;
 
@@ -15,28 +15,25 @@ pub struct ProbePeak {
     pub peak: f64,
     /// Its time, s.
     pub peak_time: f64,
-    /// Largest |Δu / Δt|, m/s.
+    /// Largest |du/dt|, m/s.
     pub ppv: f64,
-    /// Its time (the midpoint of the two rows), s.
+    /// Its time, s.
     pub ppv_time: f64,
 }
 
 /// Peak |u| and PPV with their times for the components `u` (one series each, the magnitude
 /// of the vector when more than one) sampled at `time`.
 pub fn peak_and_ppv(time: &[f64], u: &[&[f64]]) -> ProbePeak {
-    let norm = |f: &dyn Fn(&[f64]) -> f64| u.iter().map(|c| f(c).powi(2)).sum::<f64>().sqrt();
+    let v: Vec<Vec<f64>> = u.iter().map(|c| super::velocity::derivative(time, c)).collect();
+    let norm = |s: &[Vec<f64>], i: usize| s.iter().map(|c| c[i].powi(2)).sum::<f64>().sqrt();
+    let u: Vec<Vec<f64>> = u.iter().map(|c| c.to_vec()).collect();
     let mut p = ProbePeak { column: String::new(), peak: 0.0, peak_time: 0.0, ppv: 0.0, ppv_time: 0.0 };
-    for i in 0..time.len() {
-        let here = norm(&|c: &[f64]| c[i]);
-        if here > p.peak {
-            (p.peak, p.peak_time) = (here, time[i]);
+    for (i, &t) in time.iter().enumerate().take(u.iter().map(Vec::len).min().unwrap_or(0)) {
+        if norm(&u, i) > p.peak {
+            (p.peak, p.peak_time) = (norm(&u, i), t);
         }
-        if i + 1 < time.len() && time[i + 1] > time[i] {
-            let dt = time[i + 1] - time[i];
-            let v = norm(&|c: &[f64]| (c[i + 1] - c[i]) / dt);
-            if v > p.ppv {
-                (p.ppv, p.ppv_time) = (v, 0.5 * (time[i] + time[i + 1]));
-            }
+        if norm(&v, i) > p.ppv {
+            (p.ppv, p.ppv_time) = (norm(&v, i), t);
         }
     }
     p
@@ -72,7 +69,7 @@ mod tests {
         let u: Vec<f64> = t.iter().map(|&t| a * (w * t).sin()).collect();
         let p = peak_and_ppv(&t, &[&u]);
         assert!((p.peak / a - 1.0).abs() < 1e-6, "{p:?}");
-        // Differences over one step see the derivative to O((w dt)^2), at the midpoint.
+        // The velocity series is second order: O((w dt)^2).
         assert!((p.ppv / (a * w) - 1.0).abs() < (w * dt).powi(2), "{p:?}");
         // |sin| peaks at odd multiples of π / 2w, its slope at multiples of π / w.
         let half = std::f64::consts::FRAC_PI_2 / w;
@@ -96,8 +93,8 @@ mod tests {
         assert_eq!(names, ["C.ux", "C.uy", "A.ur", "C.vector"]);
         let v = &peaks[3];
         assert!((v.peak - 3.0).abs() < 1e-9 && (v.ppv - 6.0).abs() < 1e-6, "{v:?}");
-        // A.ur = t: its peak is at the end, its velocity 1 everywhere (the first row keeps it).
-        assert_eq!((peaks[2].peak_time, peaks[2].ppv_time), (4.0, 0.5 * dt));
+        // A.ur = t: its peak is at the end, its velocity 1 at every row (ends included).
+        assert_eq!(peaks[2].peak_time, 4.0);
         assert!((peaks[2].ppv - 1.0).abs() < 1e-9);
     }
 }

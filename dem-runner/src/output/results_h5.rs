@@ -1,7 +1,8 @@
 //! results.h5: the run's series and frames for h5py, every dataset with `unit` and
 //! `description` attributes.
 //!
-//! Layout: `/time` (N+1), `/probes/COL`, `/analytic/COL` (N+1 each), `/radius` (P);
+//! Layout: `/time` (N+1), `/probes/COL`, `/probe_velocity/COL` (the velocity of probe
+//! column COL, m/s, [`super::velocity`]), `/analytic/COL` (N+1 each), `/radius` (P);
 //! `/frames/{time (F), step (F, uint64), position, displacement, velocity, force (F, P, 2),
 //! rotation, angular_velocity, damage (F, P), stress (F, P, 4: σxx, σxy, σyx, σyy)}`;
 //! `/broken_bonds/{time, step, i, j, mode (1 tension, 2 shear), x, y, normal_force,
@@ -142,6 +143,18 @@ pub(crate) fn write_results_h5(path: &Path, resolved: &str, r: &RunResult) -> Re
                 &column(&r.rows, k),
             )
             .map_err(h5("writing a probe series"))?;
+        }
+        let velocity = file.create_group("probe_velocity").map_err(h5("creating /probe_velocity"))?;
+        let v = super::velocity_rows(&r.times, &r.rows);
+        for (k, col) in r.columns.iter().enumerate() {
+            let what = format!("velocity ({}) of {}", super::velocity_column(col), probe_description(col));
+            put_f64(
+                &velocity,
+                Described { name: col, unit: "m/s", description: &what },
+                &[r.times.len()],
+                &column(&v, k),
+            )
+            .map_err(h5("writing a probe velocity"))?;
         }
         if let Some(exact) = &r.analytic {
             let g = file.create_group("analytic").map_err(h5("creating /analytic"))?;
