@@ -130,6 +130,14 @@ impl BoundaryMesh {
         Self::from_loops(vec![(pts, vec![name.to_owned(); n])], true)
     }
 
+    /// The mesh moved by `d` (a cavity off the origin).
+    pub fn translated(mut self, d: P2) -> Self {
+        for p in &mut self.nodes {
+            *p += d;
+        }
+        self
+    }
+
     /// A rectangle [x0, x1] x [0, h], counter-clockwise from (x0, 0), each side cut into
     /// round(length / element_length) elements, sides named bottom, right, top, left.
     pub fn rectangle(x0: f64, x1: f64, h: f64, element_length: f64, names: [&str; 4]) -> Result<Self> {

@@ -36,7 +36,7 @@ impl BemProblem {
             Geometry::Cavity { inner_radius, element_length, .. } => {
                 let h = element_length
                     .ok_or_else(|| invalid("geometry.element_length", "a BEM cavity needs element_length"))?;
-                BoundaryMesh::circle_exterior(*inner_radius, h, "inner")?
+                BoundaryMesh::circle_exterior(*inner_radius, h, "inner")?.translated(case.geometry.centre())
             }
             Geometry::Rod { length, height, element_length, .. } => {
                 let h = element_length

@@ -64,6 +64,8 @@ pub fn case_solution(case: &Case, times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)>
                         }
                     }
                     (ProbeKind::Point, Some(At::Point([x, y])), _) => {
+                        let o = case.geometry.centre();
+                        let (x, y) = (x - o.x, y - o.y);
                         let r = x.hypot(y);
                         for (row, &t) in rows.iter_mut().zip(times) {
                             let ur = with_pulse(

@@ -13,8 +13,8 @@ use bemdem_model::case::{At, Case, ProbeKind};
 enum Select {
     /// Mean x-displacement of these particles.
     MeanX(Vec<usize>),
-    /// Mean radial displacement (about the origin) of these particles.
-    MeanRadial(Vec<usize>),
+    /// Mean radial displacement of these particles about a centre (the cavity's).
+    MeanRadial(Vec<usize>, nalgebra::Vector2<f64>),
     /// Both components of one particle.
     Particle(usize),
 }
@@ -32,7 +32,7 @@ impl Probe {
     pub fn columns(&self) -> Vec<String> {
         match self.select {
             Select::MeanX(_) => vec![format!("{}.ux", self.name)],
-            Select::MeanRadial(_) => vec![format!("{}.ur", self.name)],
+            Select::MeanRadial(..) => vec![format!("{}.ur", self.name)],
             Select::Particle(_) => vec![format!("{}.ux", self.name), format!("{}.uy", self.name)],
         }
     }
@@ -43,8 +43,8 @@ impl Probe {
             Select::MeanX(ids) => {
                 out.push(ids.iter().map(|&q| p.displacement(q).x).sum::<f64>() / ids.len() as f64)
             }
-            Select::MeanRadial(ids) => out.push(
-                ids.iter().map(|&q| p.displacement(q).dot(&p.x0[q].normalize())).sum::<f64>()
+            Select::MeanRadial(ids, o) => out.push(
+                ids.iter().map(|&q| p.displacement(q).dot(&(p.x0[q] - o).normalize())).sum::<f64>()
                     / ids.len() as f64,
             ),
             Select::Particle(q) => {
@@ -58,7 +58,7 @@ impl Probe {
     /// The particles the probe reads.
     pub fn particles(&self) -> &[usize] {
         match &self.select {
-            Select::MeanX(ids) | Select::MeanRadial(ids) => ids,
+            Select::MeanX(ids) | Select::MeanRadial(ids, _) => ids,
             Select::Particle(q) => std::slice::from_ref(q),
         }
     }
@@ -85,15 +85,17 @@ pub fn particle_probes(case: &Case, p: &Particles, elsewhere: &[usize]) -> Resul
                     Select::MeanX(ids)
                 }
                 (ProbeKind::Ring, _, Some(r)) => {
-                    let ids: Vec<usize> =
-                        (0..p.len()).filter(|&q| (p.x0[q].norm() - r).abs() < 0.5 * p.radius[q]).collect();
+                    let o = case.geometry.centre();
+                    let ids: Vec<usize> = (0..p.len())
+                        .filter(|&q| ((p.x0[q] - o).norm() - r).abs() < 0.5 * p.radius[q])
+                        .collect();
                     if ids.is_empty() {
                         return Err(Error::case(
                             format!("probe[{i}].radius"),
                             format!("no particle is centred near r = {r}"),
                         ));
                     }
-                    Select::MeanRadial(ids)
+                    Select::MeanRadial(ids, o)
                 }
                 (ProbeKind::Point, Some(At::Point([x, y])), _) => {
                     let at = nalgebra::Vector2::new(x, y);

@@ -121,6 +121,10 @@ pub enum Geometry {
         /// Target BEM element length, m.
         #[serde(default)]
         element_length: Option<f64>,
+        /// Centre of the cavity [x, y], m. Default the origin. Ring probes are centred here;
+        /// point probes are where they say.
+        #[serde(default, skip_serializing_if = "is_origin")]
+        centre: [f64; 2],
     },
     /// A polygon with polygonal holes (DEM only): boundaries are named `outer` and `hole1`,
     /// `hole2`, ... for loads and fixities.
@@ -134,6 +138,17 @@ pub enum Geometry {
         #[serde(default)]
         fixed: Vec<String>,
     },
+}
+
+impl Geometry {
+    /// The point ring probes are centred on and the cavity's analytic solution is about: the
+    /// cavity's centre, else the origin.
+    pub fn centre(&self) -> P2 {
+        match self {
+            Self::Cavity { centre: [x, y], .. } => P2::new(*x, *y),
+            _ => P2::zeros(),
+        }
+    }
 }
 
 /// `[packing]`.
@@ -857,8 +872,14 @@ impl Case {
                     within("geometry.element_length", *e, LENGTH, "m")?;
                 }
             }
-            Geometry::Cavity { inner_radius, outer_radius, element_length } => {
+            Geometry::Cavity { inner_radius, outer_radius, element_length, centre } => {
                 within("geometry.inner_radius", *inner_radius, LENGTH, "m")?;
+                if centre.iter().any(|&x| !bounded(x, LENGTH.1)) {
+                    return Err(Error::invalid(
+                        "geometry.centre",
+                        format!("must be finite and within ±{:e} m, got {centre:?}", LENGTH.1),
+                    ));
+                }
                 if let Some(r2) = outer_radius {
                     within("geometry.outer_radius", *r2, LENGTH, "m")?;
                 }
@@ -1010,8 +1031,8 @@ impl Case {
                 let names = ["bottom", "end", "top", start].map(String::from).to_vec();
                 Some(Region { outer: Curve::polygon(v, names, "geometry")?, holes: vec![] })
             }
-            Geometry::Cavity { inner_radius, outer_radius: Some(r2), .. } => {
-                let o = P2::zeros();
+            Geometry::Cavity { inner_radius, outer_radius: Some(r2), centre, .. } => {
+                let o = P2::new(centre[0], centre[1]);
                 Some(Region {
                     outer: Curve::circle(o, *r2, crate::geometry::INTERFACE, "geometry.outer_radius")?,
                     holes: vec![Curve::circle(o, *inner_radius, "inner", "geometry.inner_radius")?],
@@ -1077,6 +1098,10 @@ const LENGTH: (f64, f64) = (1e-6, 1e6);
 pub const MAX_STEPS: f64 = 1e9;
 
 /// `x` finite and in `[lo, hi]` (unit for the message).
+fn is_origin(p: &[f64; 2]) -> bool {
+    *p == [0.0, 0.0]
+}
+
 fn within(key: &str, x: f64, (lo, hi): (f64, f64), unit: &str) -> Result<()> {
     if x >= lo && x <= hi {
         Ok(())

@@ -164,6 +164,30 @@ pub struct Region {
 }
 
 impl Region {
+    /// The point a packing of the region is generated about ([`crate::packing::generate`]):
+    /// the centre of a circular outer curve (a cavity's annulus), else the origin. A region
+    /// moved by d has its anchor moved by d exactly, so its packing is the same bits, moved.
+    pub fn anchor(&self) -> P2 {
+        match &self.outer {
+            Curve::Circle { centre, .. } => *centre,
+            Curve::Polygon { .. } => P2::zeros(),
+        }
+    }
+
+    /// The region moved by `d`.
+    pub fn translated(&self, d: P2) -> Self {
+        let moved = |c: &Curve| match c {
+            Curve::Polygon { vertices, edge_names } => Curve::Polygon {
+                vertices: vertices.iter().map(|v| v + d).collect(),
+                edge_names: edge_names.clone(),
+            },
+            Curve::Circle { centre, radius, name } => {
+                Curve::Circle { centre: centre + d, radius: *radius, name: name.clone() }
+            }
+        };
+        Self { outer: moved(&self.outer), holes: self.holes.iter().map(moved).collect() }
+    }
+
     /// Every boundary curve, outer first.
     pub fn curves(&self) -> impl Iterator<Item = &Curve> {
         std::iter::once(&self.outer).chain(&self.holes)

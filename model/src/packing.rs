@@ -160,6 +160,16 @@ pub fn generate(region: &Region, spec: &PackingSpec) -> Result<Packing> {
 /// [`generate`], giving up with [`Error::Stopped`] soon after `stop`
 /// turns true (a cancelled job: a large fill takes minutes).
 pub fn generate_until(region: &Region, spec: &PackingSpec, stop: &dyn Fn() -> bool) -> Result<Packing> {
+    // Filled about the region's anchor and moved back, so that a moved cavity gets the same
+    // packing, moved (a file's disks are where the file puts them).
+    let anchor = region.anchor();
+    if anchor != P2::zeros() && spec.kind != PackingKind::File {
+        let mut packing = generate_until(&region.translated(-anchor), spec, stop)?;
+        for c in &mut packing.centre {
+            *c += anchor;
+        }
+        return Ok(packing);
+    }
     if !(spec.d_ref.is_finite() && spec.d_ref > 0.0) {
         return Err(Error::invalid("packing.d_ref", format!("must be > 0, got {}", spec.d_ref)));
     }

@@ -19,8 +19,8 @@ use std::time::Instant;
 enum BemProbe {
     /// Mean u_x of these nodes.
     SectionNodes(Vec<usize>),
-    /// Mean radial displacement of these nodes.
-    RingNodes(Vec<usize>),
+    /// Mean radial displacement of these nodes about a centre (the cavity's).
+    RingNodes(Vec<usize>, bemdem_model::geometry::P2),
     /// Internal point number k.
     Point(usize),
 }
@@ -93,8 +93,10 @@ fn probes(case: &Case, mesh: &BoundaryMesh) -> Result<(Vec<String>, Vec<BemProbe
                 out.push(BemProbe::SectionNodes(ids));
             }
             (ProbeKind::Ring, _, Some(r)) => {
-                let ids: Vec<usize> =
-                    (0..mesh.node_count()).filter(|&n| (mesh.nodes[n].norm() - r).abs() < tol).collect();
+                let o = case.geometry.centre();
+                let ids: Vec<usize> = (0..mesh.node_count())
+                    .filter(|&n| ((mesh.nodes[n] - o).norm() - r).abs() < tol)
+                    .collect();
                 if ids.is_empty() {
                     return Err(Error::case(
                         format!("probe[{i}].radius"),
@@ -102,7 +104,7 @@ fn probes(case: &Case, mesh: &BoundaryMesh) -> Result<(Vec<String>, Vec<BemProbe
                     ));
                 }
                 cols.push(format!("{}.ur", p.name));
-                out.push(BemProbe::RingNodes(ids));
+                out.push(BemProbe::RingNodes(ids, o));
             }
             (ProbeKind::Point, Some(At::Point(_)), _) => {
                 cols.push(format!("{}.ux", p.name));
@@ -276,10 +278,10 @@ pub fn run_bem_with(
                     BemProbe::SectionNodes(ids) => {
                         row.push(ids.iter().map(|&k| u[n][2 * k]).sum::<f64>() / ids.len() as f64)
                     }
-                    BemProbe::RingNodes(ids) => row.push(
+                    BemProbe::RingNodes(ids, o) => row.push(
                         ids.iter()
                             .map(|&k| {
-                                let d = mesh.nodes[k].normalize();
+                                let d = (mesh.nodes[k] - o).normalize();
                                 u[n][2 * k] * d.x + u[n][2 * k + 1] * d.y
                             })
                             .sum::<f64>()
