@@ -89,6 +89,24 @@ impl TractionSpace {
         self.collocation.is_empty()
     }
 
+    /// The boundary's unit normal at traction node k (pointing out of the BEM domain, as
+    /// [`BoundaryMesh::normal`]): at a smooth node the length-weighted mean of its two
+    /// elements' normals, normalised (on a mesh inscribed in a circle, the radius there); at a
+    /// corner its own element's. A load given as a traction times the normal takes its nodal
+    /// values from here: one element's normal at a smooth node would tilt every nodal value
+    /// the same way round the boundary, a spurious shear (on the paper's cavity it set the
+    /// wall turning, with u_y at (4, 0) 1 % of u_x).
+    pub fn normal(&self, mesh: &BoundaryMesh, k: usize) -> P2 {
+        let sum: P2 = match self.collocation[k] {
+            Collocation::InElement { element, .. } => mesh.normal(element),
+            Collocation::Node(_) => (0..mesh.elements.len())
+                .filter(|&e| self.element_nodes[e].contains(&k))
+                .map(|e| mesh.normal(e) * mesh.length(e))
+                .sum(),
+        };
+        sum.normalize()
+    }
+
     /// Position of collocation point i.
     pub fn point(&self, mesh: &BoundaryMesh, i: usize) -> P2 {
         match self.collocation[i] {
@@ -115,6 +133,22 @@ mod tests {
         // Every element has two distinct traction nodes, and neighbours share theirs except
         // at corners.
         assert!(ts.element_nodes.iter().all(|t| t[0] != t[1] && t[0] != usize::MAX && t[1] != usize::MAX));
+    }
+
+    #[test]
+    fn traction_node_normals_are_radial_on_a_circle_and_the_elements_own_at_corners() {
+        let m = BoundaryMesh::circle_exterior(1.0, 0.1, "inner").unwrap();
+        let ts = TractionSpace::new(&m);
+        for k in 0..ts.len() {
+            let Collocation::Node(j) = ts.collocation[k] else { panic!("a corner on a circle") };
+            // Exterior of the circle: the normal out of the BEM domain points to the centre.
+            assert!((ts.normal(&m, k) + m.nodes[j].normalize()).norm() < 1e-14, "node {j}");
+        }
+        let r = BoundaryMesh::rectangle(0.0, 2.0, 0.5, 0.25, ["bottom", "end", "top", "fixed"]).unwrap();
+        let ts = TractionSpace::new(&r);
+        for k in 0..ts.len() {
+            assert!((ts.normal(&r, k) - r.normal(ts.owner[k])).norm() < 1e-15, "traction node {k}");
+        }
     }
 
     #[test]

@@ -63,7 +63,7 @@ fn unit_forces(case: &Case, mesh: &BoundaryMesh, n_mat: &[f64]) -> Result<Vec<f6
         if mesh.element_names[e] != name {
             continue;
         }
-        let n = mesh.normal(e);
+        let n = ts.normal(mesh, k);
         let v = match case.load.kind {
             LoadKind::Pressure => -n,
             LoadKind::Force => n / (total * case.model.thickness),
