@@ -245,7 +245,7 @@ fn interface_mesh(case: &Case, packing: &Packing) -> Result<(BoundaryMesh, Vec<u
             let fixed: Vec<usize> = (first_fixed..mesh.node_count()).chain(std::iter::once(0)).collect();
             Ok((mesh, iface, Condensation { interface, fixed }))
         }
-        Geometry::Cavity { .. } => {
+        Geometry::Cavity { .. } | Geometry::Domain { .. } => {
             // The exterior of the interface ring, clockwise: reverse the lining's order.
             iface.reverse();
             let pts: Vec<P2> = iface.iter().map(|&p| packing.centre[p]).collect();
@@ -255,7 +255,7 @@ fn interface_mesh(case: &Case, packing: &Packing) -> Result<(BoundaryMesh, Vec<u
         }
         _ => Err(invalid(
             "geometry",
-            "coupled runs need a rod with dem_length < length or a cavity with outer_radius",
+            "coupled runs need a rod with dem_length < length, a cavity with outer_radius or a domain with outer",
         )),
     }
 }

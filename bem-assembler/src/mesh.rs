@@ -130,6 +130,32 @@ impl BoundaryMesh {
         Self::from_loops(vec![(pts, vec![name.to_owned(); n])], true)
     }
 
+    /// The exterior of polygonal holes (curves of [`bemdem_model::geometry::Curve::polygon`],
+    /// counter-clockwise), each edge cut into round(length / element_length) elements that
+    /// keep its name; the loops run clockwise, as an exterior domain needs.
+    pub fn holes_exterior(holes: &[bemdem_model::geometry::Curve], element_length: f64) -> Result<Self> {
+        let mut loops = vec![];
+        for hole in holes {
+            let bemdem_model::geometry::Curve::Polygon { vertices, edge_names } = hole else {
+                return Err(Error::Mesh { problem: "a domain's holes are polygons".into() });
+            };
+            let (mut pts, mut names) = (vec![], vec![]);
+            let n = vertices.len();
+            // Clockwise: vertices in reverse, edge k of the reversed loop is edge n - 1 - k.
+            for k in 0..n {
+                let (a, b) = (vertices[(n - k) % n], vertices[(2 * n - k - 1) % n]);
+                let name = &edge_names[(2 * n - k - 1) % n];
+                let m = (((b - a).norm() / element_length).round() as usize).max(1);
+                for j in 0..m {
+                    pts.push(a + (b - a) * (j as f64 / m as f64));
+                    names.push(name.clone());
+                }
+            }
+            loops.push((pts, names));
+        }
+        Self::from_loops(loops, true)
+    }
+
     /// The mesh moved by `d` (a cavity off the origin).
     pub fn translated(mut self, d: P2) -> Self {
         for p in &mut self.nodes {

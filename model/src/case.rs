@@ -126,6 +126,24 @@ pub enum Geometry {
         #[serde(default, skip_serializing_if = "is_origin")]
         centre: [f64; 2],
     },
+    /// Polygonal cavities in an infinite plane (issue 14). BEM only (no `[packing]`): the BEM
+    /// region is the exterior of the holes. With `[packing]` and `outer`: the DEM fills the
+    /// region inside `outer` and outside the holes, and the infinite BEM region lies beyond
+    /// `outer` (the interface, lined by particles). Holes are named `hole1`, `hole2`, ... or
+    /// by `hole_names` (for loads).
+    Domain {
+        /// The DEM region's outer loop [[x, y], ...] (coupled cases only).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        outer: Option<Vec<[f64; 2]>>,
+        /// The holes, each a loop of vertices (either orientation).
+        holes: Vec<Vec<[f64; 2]>>,
+        /// The holes' boundary names, one per hole. Default `hole1`, `hole2`, ...
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        hole_names: Vec<String>,
+        /// Target BEM element length on the holes, m (BEM-only cases).
+        #[serde(default)]
+        element_length: Option<f64>,
+    },
     /// A polygon with polygonal holes (DEM only): boundaries are named `outer` and `hole1`,
     /// `hole2`, ... for loads and fixities.
     Polygon {
@@ -734,7 +752,7 @@ impl Case {
     pub fn has_bem(&self) -> bool {
         match &self.geometry {
             Geometry::Rod { length, dem_length, .. } => dem_length.is_none_or(|d| d < length * (1.0 - 1e-12)),
-            Geometry::Cavity { .. } => true,
+            Geometry::Cavity { .. } | Geometry::Domain { .. } => true,
             Geometry::Polygon { .. } => false,
         }
     }
@@ -895,6 +913,62 @@ impl Case {
                     within("geometry.element_length", *e, LENGTH, "m")?;
                 }
             }
+            Geometry::Domain { outer, holes, hole_names, element_length } => {
+                if holes.is_empty() {
+                    return Err(Error::invalid("geometry.holes", "a domain needs at least one hole"));
+                }
+                let loops = outer
+                    .iter()
+                    .map(|o| ("geometry.outer".to_owned(), o))
+                    .chain(holes.iter().enumerate().map(|(k, h)| (format!("geometry.holes[{k}]"), h)));
+                for (key, v) in loops {
+                    if v.iter().flatten().any(|&x| !bounded(x, LENGTH.1)) {
+                        return Err(Error::invalid(
+                            key,
+                            format!("coordinates must be finite and at most {:e} m", LENGTH.1),
+                        ));
+                    }
+                }
+                if !hole_names.is_empty() && hole_names.len() != holes.len() {
+                    return Err(Error::invalid(
+                        "geometry.hole_names",
+                        format!("{} names for {} holes", hole_names.len(), holes.len()),
+                    ));
+                }
+                let names = self.hole_names();
+                for (k, n) in names.iter().enumerate() {
+                    let reserved = n.is_empty() || n == crate::geometry::INTERFACE || n == "fixed";
+                    if reserved || names[..k].contains(n) {
+                        return Err(Error::invalid(
+                            "geometry.hole_names",
+                            format!("\"{n}\" is empty, reserved or used twice"),
+                        ));
+                    }
+                }
+                match (outer.is_some(), self.packing.is_some()) {
+                    (true, false) => {
+                        return Err(Error::invalid(
+                            "geometry.outer",
+                            "an outer loop bounds a DEM region: give [packing], or leave outer out for a BEM-only case",
+                        ));
+                    }
+                    (false, true) => {
+                        return Err(Error::invalid(
+                            "geometry.outer",
+                            "a domain with [packing] needs the DEM region's outer loop",
+                        ));
+                    }
+                    _ => {}
+                }
+                if let Some(e) = element_length {
+                    within("geometry.element_length", *e, LENGTH, "m")?;
+                }
+                if outer.is_some() {
+                    self.region()?;
+                } else {
+                    self.hole_curves()?;
+                }
+            }
             Geometry::Polygon { outer, holes, .. } => {
                 for (k, v) in std::iter::once(outer).chain(holes).enumerate() {
                     if v.iter().flatten().any(|&x| !bounded(x, LENGTH.1)) {
@@ -1038,30 +1112,18 @@ impl Case {
                     holes: vec![Curve::circle(o, *inner_radius, "inner", "geometry.inner_radius")?],
                 })
             }
-            Geometry::Polygon { outer, holes, .. } => {
-                let pts = |v: &[[f64; 2]]| v.iter().map(|&[x, y]| P2::new(x, y)).collect::<Vec<_>>();
-                let outer = Curve::polygon(pts(outer), vec!["outer".into(); outer.len()], "geometry.outer")?;
-                let holes = holes
-                    .iter()
-                    .enumerate()
-                    .map(|(k, h)| {
-                        Curve::polygon(
-                            pts(h),
-                            vec![format!("hole{}", k + 1); h.len()],
-                            &format!("geometry.holes[{k}]"),
-                        )
-                    })
-                    .collect::<Result<Vec<_>>>()?;
-                for (k, h) in holes.iter().enumerate() {
-                    let Curve::Polygon { vertices, .. } = h else { unreachable!() };
-                    if !vertices.iter().all(|&v| outer.contains(v)) {
-                        return Err(Error::invalid(
-                            format!("geometry.holes[{k}]"),
-                            "hole is not inside the outer polygon",
-                        ));
-                    }
-                }
-                Some(Region { outer, holes })
+            Geometry::Domain { outer: Some(outer), .. } => {
+                let outer = Curve::polygon(
+                    points(outer),
+                    vec![crate::geometry::INTERFACE.into(); outer.len()],
+                    "geometry.outer",
+                )?;
+                Some(polygon_region(outer, self.hole_curves()?)?)
+            }
+            Geometry::Polygon { outer, .. } => {
+                let outer =
+                    Curve::polygon(points(outer), vec!["outer".into(); outer.len()], "geometry.outer")?;
+                Some(polygon_region(outer, self.hole_curves()?)?)
             }
             _ => None,
         })
@@ -1073,9 +1135,69 @@ impl Case {
         match &self.geometry {
             Geometry::Polygon { fixed, .. } => fixed.clone(),
             Geometry::Rod { .. } => vec!["fixed".into()],
-            Geometry::Cavity { .. } => vec![],
+            Geometry::Cavity { .. } | Geometry::Domain { .. } => vec![],
         }
     }
+
+    /// The boundary names of a domain's or a polygon's holes, in order: `hole_names`, or
+    /// `hole1`, `hole2`, ...
+    pub fn hole_names(&self) -> Vec<String> {
+        match &self.geometry {
+            Geometry::Domain { hole_names, .. } if !hole_names.is_empty() => hole_names.clone(),
+            Geometry::Domain { holes, .. } | Geometry::Polygon { holes, .. } => {
+                (1..=holes.len()).map(|k| format!("hole{k}")).collect()
+            }
+            _ => vec![],
+        }
+    }
+
+    /// The holes of a domain or polygon as checked curves (simple polygons, counter-clockwise),
+    /// each edge named after its hole, and apart from one another.
+    pub fn hole_curves(&self) -> Result<Vec<Curve>> {
+        let (Geometry::Domain { holes, .. } | Geometry::Polygon { holes, .. }) = &self.geometry else {
+            return Ok(vec![]);
+        };
+        let names = self.hole_names();
+        let curves = holes
+            .iter()
+            .zip(&names)
+            .enumerate()
+            .map(|(k, (h, n))| {
+                Curve::polygon(points(h), vec![n.clone(); h.len()], &format!("geometry.holes[{k}]"))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        for (k, a) in curves.iter().enumerate() {
+            for (j, b) in curves.iter().enumerate().skip(k + 1) {
+                if crate::geometry::curves_meet(a, b) {
+                    return Err(Error::invalid(
+                        format!("geometry.holes[{j}]"),
+                        format!("hole {} overlaps or touches hole {}", j + 1, k + 1),
+                    ));
+                }
+            }
+        }
+        Ok(curves)
+    }
+}
+
+/// Vertices [[x, y], ...] as points.
+fn points(v: &[[f64; 2]]) -> Vec<P2> {
+    v.iter().map(|&[x, y]| P2::new(x, y)).collect()
+}
+
+/// The region inside `outer` and outside `holes`, each hole checked to lie inside `outer`
+/// without touching it.
+fn polygon_region(outer: Curve, holes: Vec<Curve>) -> Result<Region> {
+    for (k, h) in holes.iter().enumerate() {
+        let Curve::Polygon { vertices, .. } = h else { unreachable!() };
+        if !vertices.iter().all(|&v| outer.contains(v)) || crate::geometry::curves_cross(&outer, h) {
+            return Err(Error::invalid(
+                format!("geometry.holes[{k}]"),
+                "hole is not inside the outer polygon",
+            ));
+        }
+    }
+    Ok(Region { outer, holes })
 }
 
 /// A serde error as `key: problem`; toml words the place as a trailing "in `a.b`" line.
@@ -1211,6 +1333,93 @@ mod tests {
         assert_eq!(case.fixed_boundaries(), vec!["fixed".to_string()]);
         // The resolved text reads back to the same case.
         assert_eq!(Case::from_toml(&case.to_toml(), &[]).unwrap(), case);
+    }
+
+    /// A square hole in an infinite plane (BEM only), for the domain's errors below.
+    const DOMAIN: &str = r#"
+[model]
+name = "square"
+[material]
+young = 1e5
+poisson = 0.0
+density = 1000
+[geometry]
+kind = "domain"
+holes = [[[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]]]
+element_length = 0.2
+[time]
+dt = 1e-3
+duration = 0.1
+[load]
+kind = "pressure"
+boundary = "hole1"
+magnitude = 1e3
+history = "step"
+"#;
+
+    #[test]
+    fn a_domain_reads_back_and_bad_loops_are_refused_by_key() {
+        let case = Case::from_toml(DOMAIN, &[]).unwrap();
+        assert_eq!(case.hole_names(), ["hole1"]);
+        assert!(case.has_bem() && !case.has_dem());
+        assert_eq!(Case::from_toml(&case.to_toml(), &[]).unwrap(), case);
+        let second = |hole: &str| {
+            format!("geometry.holes=[[[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]], {hole}]")
+        };
+        let packing = "packing={kind=\"regular\", d_ref=0.1}";
+        let outer = "geometry.outer=[[-3.0, -3.0], [3.0, -3.0], [3.0, 3.0], [-3.0, 3.0]]";
+        for (set, key, says) in [
+            (vec![second("[[3.0, 0.0], [4.0, 0.0], [4.0, 1.0]]")], "", ""),
+            (vec![second("[[0.5, 0.0], [4.0, 0.0], [4.0, 1.0]]")], "geometry.holes[1]", "overlaps"),
+            (vec![second("[[-0.5, -0.5], [0.5, -0.5], [0.0, 0.5]]")], "geometry.holes[1]", "overlaps"),
+            (
+                vec!["geometry.holes=[[[0.0, 0.0], [1.0, 1.0], [1.0, 0.0], [0.0, 1.0]]]".into()],
+                "geometry.holes[0]",
+                "intersects itself",
+            ),
+            (vec!["geometry.holes=[]".into()], "geometry.holes", "at least one hole"),
+            (
+                vec!["geometry.holes=[[[0.0, 0.0], [1.0, nan], [1.0, 1.0]]]".into()],
+                "geometry.holes[0]",
+                "finite",
+            ),
+            (vec![outer.into()], "geometry.outer", "give [packing]"),
+            (vec![packing.into()], "geometry.outer", "needs the DEM region's outer loop"),
+            (
+                vec![packing.into(), "geometry.outer=[[2.0, -3.0], [3.0, -3.0], [3.0, 3.0]]".into()],
+                "geometry.holes[0]",
+                "not inside",
+            ),
+            (
+                vec![
+                    packing.into(),
+                    "geometry.outer=[[0.0, -3.0], [3.0, -3.0], [3.0, 3.0], [0.0, 3.0]]".into(),
+                ],
+                "geometry.holes[0]",
+                "not inside",
+            ),
+            (vec!["geometry.hole_names=[\"a\", \"b\"]".into()], "geometry.hole_names", "2 names for 1 holes"),
+            (vec!["geometry.hole_names=[\"interface\"]".into()], "geometry.hole_names", "reserved"),
+        ] {
+            let o: Vec<String> = set.clone();
+            match Case::from_toml(DOMAIN, &o) {
+                Ok(_) => assert!(key.is_empty(), "{set:?} was accepted"),
+                Err(e) => {
+                    let e = e.to_string();
+                    assert!(!key.is_empty() && e.starts_with(key) && e.contains(says), "{set:?}: {e}");
+                }
+            }
+        }
+        // A coupled domain: the outer loop is the interface, the hole keeps its name.
+        let o = [packing.to_string(), outer.to_string(), "contact={f_e=20.0, eta=1.0, normal_cohesion=\"inf\", shear_cohesion=\"inf\", friction_angle=30.0}".into()];
+        let coupled = Case::from_toml(DOMAIN, &o).unwrap();
+        let region = coupled.region().unwrap().unwrap();
+        assert!((region.area() - 32.0).abs() < 1e-12);
+        assert!(
+            region.curves().count() == 2
+                && region.contains(P2::new(2.0, 0.0))
+                && !region.contains(P2::zeros())
+        );
     }
 
     #[test]

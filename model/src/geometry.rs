@@ -242,6 +242,26 @@ fn nearest_on_segment(p: P2, a: P2, b: P2) -> P2 {
     a + ab * t
 }
 
+/// Whether an edge of polygon `a` crosses or touches an edge of polygon `b` (false for
+/// circles, which are never checked against).
+pub fn curves_cross(a: &Curve, b: &Curve) -> bool {
+    let (Curve::Polygon { vertices: va, .. }, Curve::Polygon { vertices: vb, .. }) = (a, b) else {
+        return false;
+    };
+    let edges = |v: &[P2]| (0..v.len()).map(|k| (v[k], v[(k + 1) % v.len()])).collect::<Vec<_>>();
+    let (ea, eb) = (edges(va), edges(vb));
+    ea.iter().any(|&(p, q)| eb.iter().any(|&(r, s)| segments_intersect(p, q, r, s)))
+}
+
+/// Whether two polygon curves meet: their edges cross or touch, or one lies inside the other.
+pub fn curves_meet(a: &Curve, b: &Curve) -> bool {
+    let first = |c: &Curve| match c {
+        Curve::Polygon { vertices, .. } => vertices[0],
+        Curve::Circle { centre, .. } => *centre,
+    };
+    curves_cross(a, b) || a.contains(first(b)) || b.contains(first(a))
+}
+
 fn segments_intersect(p: P2, q: P2, r: P2, s: P2) -> bool {
     let d1 = cross(q - p, r - p);
     let d2 = cross(q - p, s - p);

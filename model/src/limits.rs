@@ -296,14 +296,10 @@ fn dem_size(case: &Case) -> (f64, f64) {
             (height * d, if *d < *length * (1.0 - 1e-12) { *height } else { 0.0 })
         }
         Geometry::Polygon { outer, holes, .. } => {
-            let area = |v: &[[f64; 2]]| {
-                let n = v.len();
-                0.5 * (0..n)
-                    .map(|i| v[i][0] * v[(i + 1) % n][1] - v[(i + 1) % n][0] * v[i][1])
-                    .sum::<f64>()
-                    .abs()
-            };
-            (area(outer) - holes.iter().map(|h| area(h)).sum::<f64>(), 0.0)
+            (loop_area(outer) - holes.iter().map(|h| loop_area(h)).sum::<f64>(), 0.0)
+        }
+        Geometry::Domain { outer: Some(outer), holes, .. } => {
+            (loop_area(outer) - holes.iter().map(|h| loop_area(h)).sum::<f64>(), perimeter(outer))
         }
         _ => (0.0, 0.0),
     };
@@ -329,6 +325,18 @@ fn dem_size(case: &Case) -> (f64, f64) {
     (particles.max(1.0), lining)
 }
 
+/// The area enclosed by a loop of vertices.
+fn loop_area(v: &[[f64; 2]]) -> f64 {
+    let n = v.len();
+    0.5 * (0..n).map(|i| v[i][0] * v[(i + 1) % n][1] - v[(i + 1) % n][0] * v[i][1]).sum::<f64>().abs()
+}
+
+/// The length of a closed loop of vertices.
+fn perimeter(v: &[[f64; 2]]) -> f64 {
+    let n = v.len();
+    (0..n).map(|i| (v[(i + 1) % n][0] - v[i][0]).hypot(v[(i + 1) % n][1] - v[i][1])).sum()
+}
+
 /// BEM nodes: the lined interface plus the boundaries meshed at `element_length`.
 fn bem_nodes(case: &Case, lined: f64) -> f64 {
     let d_ref = case.packing.as_ref().map(|p| p.d_ref);
@@ -336,7 +344,10 @@ fn bem_nodes(case: &Case, lined: f64) -> f64 {
         (Geometry::Cavity { inner_radius, element_length, .. }, None) => {
             element_length.map_or(0.0, |h| (2.0 * PI * inner_radius / h).max(8.0))
         }
-        (Geometry::Cavity { .. }, Some(_)) => lined,
+        (Geometry::Cavity { .. } | Geometry::Domain { .. }, Some(_)) => lined,
+        (Geometry::Domain { holes, element_length, .. }, None) => {
+            element_length.map_or(0.0, |h| holes.iter().map(|l| (perimeter(l) / h).max(3.0)).sum())
+        }
         (Geometry::Rod { length, height, element_length, .. }, None) => {
             element_length.map_or(0.0, |h| 2.0 * (length + height) / h + 4.0)
         }
