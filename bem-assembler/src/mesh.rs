@@ -132,8 +132,12 @@ impl BoundaryMesh {
 
     /// The exterior of polygonal holes (curves of [`bemdem_model::geometry::Curve::polygon`],
     /// counter-clockwise), each edge cut into round(length / element_length) elements that
-    /// keep its name; the loops run clockwise, as an exterior domain needs.
-    pub fn holes_exterior(holes: &[bemdem_model::geometry::Curve], element_length: f64) -> Result<Self> {
+    /// keep its name (one element per edge without `element_length`: a Gmsh mesh's own); the
+    /// loops run clockwise, as an exterior domain needs.
+    pub fn holes_exterior(
+        holes: &[bemdem_model::geometry::Curve],
+        element_length: Option<f64>,
+    ) -> Result<Self> {
         let mut loops = vec![];
         for hole in holes {
             let bemdem_model::geometry::Curve::Polygon { vertices, edge_names } = hole else {
@@ -145,7 +149,7 @@ impl BoundaryMesh {
             for k in 0..n {
                 let (a, b) = (vertices[(n - k) % n], vertices[(2 * n - k - 1) % n]);
                 let name = &edge_names[(2 * n - k - 1) % n];
-                let m = (((b - a).norm() / element_length).round() as usize).max(1);
+                let m = element_length.map_or(1, |h| (((b - a).norm() / h).round() as usize).max(1));
                 for j in 0..m {
                     pts.push(a + (b - a) * (j as f64 / m as f64));
                     names.push(name.clone());

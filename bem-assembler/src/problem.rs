@@ -43,12 +43,15 @@ impl BemProblem {
                     .ok_or_else(|| invalid("geometry.element_length", "a BEM rod needs element_length"))?;
                 BoundaryMesh::rectangle(0.0, *length, *height, h, ["bottom", "end", "top", "fixed"])?
             }
-            Geometry::Domain { element_length, .. } => {
-                let h = element_length.ok_or_else(|| {
-                    invalid("geometry.element_length", "a BEM-only domain needs element_length")
-                })?;
+            Geometry::Domain { element_length, mesh, holes, .. } => {
+                if holes.is_empty() {
+                    return Err(invalid("geometry.mesh", "not read: load the case from its file"));
+                }
+                if mesh.is_none() && element_length.is_none() {
+                    return Err(invalid("geometry.element_length", "a BEM-only domain needs element_length"));
+                }
                 let holes = case.hole_curves().map_err(|e| invalid("geometry.holes", e.to_string()))?;
-                BoundaryMesh::holes_exterior(&holes, h)?
+                BoundaryMesh::holes_exterior(&holes, *element_length)?
             }
             Geometry::Polygon { .. } => {
                 return Err(invalid("geometry.kind", "polygon geometries are DEM-only"));

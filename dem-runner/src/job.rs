@@ -8,7 +8,7 @@ use crate::run::{Monitor, RunMonitor, RunOptions, run_case};
 use bem_assembler::cli::error_chain;
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::{OperatorFile, read_summary};
-use bemdem_model::case::{Case, MAX_CASE_BYTES};
+use bemdem_model::case::{Case, Geometry, MAX_CASE_BYTES};
 use bemdem_model::limits::{Estimate, Limits, Use};
 use bemdem_service::{CheckError, Executor, JobProgress, JobSpec, OperatorSummary, RunFailure};
 use std::path::Path;
@@ -62,6 +62,11 @@ impl Executor for CaseExecutor {
                 "packing.file",
                 case.packing.as_ref().is_some_and(|p| p.file.is_some()),
                 "use a generated packing",
+            ),
+            (
+                "geometry.mesh",
+                matches!(&case.geometry, Geometry::Domain { mesh: Some(_), holes, .. } if holes.is_empty()),
+                "give the loops as geometry.outer and geometry.holes (a resolved case has them)",
             ),
         ] {
             if named {

@@ -136,13 +136,24 @@ pub enum Geometry {
         #[serde(default, skip_serializing_if = "Option::is_none")]
         outer: Option<Vec<[f64; 2]>>,
         /// The holes, each a loop of vertices (either orientation).
+        #[serde(default)]
         holes: Vec<Vec<[f64; 2]>>,
         /// The holes' boundary names, one per hole. Default `hole1`, `hole2`, ...
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         hole_names: Vec<String>,
-        /// Target BEM element length on the holes, m (BEM-only cases).
+        /// Target BEM element length on the holes, m (BEM-only cases without `mesh`).
         #[serde(default)]
         element_length: Option<f64>,
+        /// A Gmsh MSH 4.1 file ([`crate::gmsh`]) instead of `outer` and `holes`: its closed
+        /// loops of line elements, named by Physical Curve; the loop named `interface` is
+        /// `outer`, the others are holes whose edges keep their names, and its elements are the
+        /// BEM's. Relative to the case file's folder; read by [`Case::load`].
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        mesh: Option<String>,
+        /// The name of each edge of each hole (from `mesh`; else every edge has its hole's
+        /// name).
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        edge_names: Vec<Vec<String>>,
     },
     /// A polygon with polygonal holes (DEM only): boundaries are named `outer` and `hole1`,
     /// `hole2`, ... for loads and fixities.
@@ -711,14 +722,24 @@ impl Case {
         if case.load.file.is_some() {
             case.load.history().map_err(wrap)?; // read once here, relative to the case file
         }
+        case.read_mesh().map_err(wrap)?;
         Ok(case)
     }
 
     /// Makes the files a case names (`packing.file`, `load.file`) absolute, relative to `dir` (the case
     /// file's folder), so that the resolved case in the outputs says which file was read.
     pub fn resolve_paths(&mut self, dir: &Path) {
-        let files =
-            self.packing.as_mut().and_then(|p| p.file.as_mut()).into_iter().chain(self.load.file.as_mut());
+        let mesh = match &mut self.geometry {
+            Geometry::Domain { mesh, .. } => mesh.as_mut(),
+            _ => None,
+        };
+        let files = self
+            .packing
+            .as_mut()
+            .and_then(|p| p.file.as_mut())
+            .into_iter()
+            .chain(self.load.file.as_mut())
+            .chain(mesh);
         for file in files {
             let p = Path::new(file.as_str());
             if p.is_relative() {
@@ -844,10 +865,10 @@ impl Case {
             if self.contact.is_none() {
                 return Err(Error::invalid("contact", "a case with [packing] needs a [contact] section"));
             }
-            if self.region_opt().is_none() {
+            if self.region_opt().is_none() && !self.mesh_unread() {
                 return Err(Error::invalid(
                     "geometry",
-                    "this geometry has no DEM region: give dem_length (rod) or outer_radius (cavity)",
+                    "this geometry has no DEM region: give dem_length (rod), outer_radius (cavity) or outer (domain)",
                 ));
             }
         }
@@ -913,7 +934,22 @@ impl Case {
                     within("geometry.element_length", *e, LENGTH, "m")?;
                 }
             }
-            Geometry::Domain { outer, holes, hole_names, element_length } => {
+            Geometry::Domain { outer, holes, hole_names, element_length, mesh, edge_names } => {
+                if self.mesh_unread() {
+                    // Read by `Case::load` once the path is resolved, then validated again.
+                    return Ok(());
+                }
+                if mesh.is_some() && element_length.is_some() {
+                    return Err(Error::invalid(
+                        "geometry.element_length",
+                        "a mesh's line elements are the BEM's: leave element_length out",
+                    ));
+                }
+                let per_edge = edge_names.len() == holes.len()
+                    && edge_names.iter().zip(holes).all(|(n, h)| n.len() == h.len());
+                if !edge_names.is_empty() && !per_edge {
+                    return Err(Error::invalid("geometry.edge_names", "one name per edge of each hole"));
+                }
                 if holes.is_empty() {
                     return Err(Error::invalid("geometry.holes", "a domain needs at least one hole"));
                 }
@@ -1139,6 +1175,46 @@ impl Case {
         }
     }
 
+    /// Whether the case names a mesh file that has not been read yet ([`Case::load`] reads it).
+    fn mesh_unread(&self) -> bool {
+        matches!(&self.geometry, Geometry::Domain { mesh: Some(_), holes, outer: None, .. } if holes.is_empty())
+    }
+
+    /// Fills a domain's `outer`, `holes` and `edge_names` from its `mesh` file (once; a
+    /// resolved case has them and keeps the file's name as a record).
+    fn read_mesh(&mut self) -> Result<()> {
+        let Geometry::Domain { outer, holes, edge_names, mesh: Some(path), .. } = &mut self.geometry else {
+            return Ok(());
+        };
+        if !holes.is_empty() || outer.is_some() {
+            return Ok(());
+        }
+        let path = Path::new(path.as_str()).to_path_buf();
+        for (k, l) in crate::gmsh::read_loops(&path)?.into_iter().enumerate() {
+            let lined = l.edge_names.iter().filter(|n| *n == crate::geometry::INTERFACE).count();
+            if lined == l.edge_names.len() {
+                if outer.replace(l.vertices).is_some() {
+                    return Err(Error::invalid(
+                        "geometry.mesh",
+                        format!("{}: two loops are named \"interface\"", path.display()),
+                    ));
+                }
+            } else if lined > 0 {
+                return Err(Error::invalid(
+                    "geometry.mesh",
+                    format!(
+                        "{}: loop {k} is partly \"interface\": the interface is a whole loop",
+                        path.display()
+                    ),
+                ));
+            } else {
+                holes.push(l.vertices);
+                edge_names.push(l.edge_names);
+            }
+        }
+        self.validate()
+    }
+
     /// The boundary names of a domain's or a polygon's holes, in order: `hole_names`, or
     /// `hole1`, `hole2`, ...
     pub fn hole_names(&self) -> Vec<String> {
@@ -1158,13 +1234,15 @@ impl Case {
             return Ok(vec![]);
         };
         let names = self.hole_names();
+        let edges = match &self.geometry {
+            Geometry::Domain { edge_names, .. } if !edge_names.is_empty() => edge_names.clone(),
+            _ => holes.iter().zip(&names).map(|(h, n)| vec![n.clone(); h.len()]).collect(),
+        };
         let curves = holes
             .iter()
-            .zip(&names)
+            .zip(edges)
             .enumerate()
-            .map(|(k, (h, n))| {
-                Curve::polygon(points(h), vec![n.clone(); h.len()], &format!("geometry.holes[{k}]"))
-            })
+            .map(|(k, (h, e))| Curve::polygon(points(h), e, &format!("geometry.holes[{k}]")))
             .collect::<Result<Vec<_>>>()?;
         for (k, a) in curves.iter().enumerate() {
             for (j, b) in curves.iter().enumerate().skip(k + 1) {

@@ -9,6 +9,7 @@ pub mod error;
 pub mod files;
 pub mod front_fill;
 pub mod geometry;
+pub mod gmsh;
 pub mod history;
 pub mod limits;
 pub mod packing;

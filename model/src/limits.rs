@@ -345,9 +345,10 @@ fn bem_nodes(case: &Case, lined: f64) -> f64 {
             element_length.map_or(0.0, |h| (2.0 * PI * inner_radius / h).max(8.0))
         }
         (Geometry::Cavity { .. } | Geometry::Domain { .. }, Some(_)) => lined,
-        (Geometry::Domain { holes, element_length, .. }, None) => {
-            element_length.map_or(0.0, |h| holes.iter().map(|l| (perimeter(l) / h).max(3.0)).sum())
-        }
+        (Geometry::Domain { holes, element_length, .. }, None) => match element_length {
+            Some(h) => holes.iter().map(|l| (perimeter(l) / h).max(3.0)).sum(),
+            None => holes.iter().map(|l| l.len() as f64).sum(), // a mesh's own elements
+        },
         (Geometry::Rod { length, height, element_length, .. }, None) => {
             element_length.map_or(0.0, |h| 2.0 * (length + height) / h + 4.0)
         }
