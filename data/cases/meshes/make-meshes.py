@@ -6,6 +6,9 @@ Curve name: the names are the case's boundary names (`load.boundary`), and a loo
 
   cavity-r1.msh, cavity-r1-binary.msh: the paper's cavity, a circle of radius 1 m named "inner",
       in elements of 0.05 m (as cavity-bem.toml), MSH 4.1 ASCII and binary.
+  tunnel-horseshoe.msh: a horseshoe tunnel 2 m wide (floor y = 0 named "floor", walls and a
+      semicircular roof of radius 1 m about (0, 1) named "wall") inside a circle of radius 3.5 m
+      about (0, 1) named "interface" (the DEM region's outer boundary), elements of 0.2 m.
 """
 
 import math
@@ -32,6 +35,31 @@ def cavity(path, binary):
     gmsh.finalize()
 
 
+def tunnel(path):
+    gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.model.add("tunnel")
+    geo = gmsh.model.geo
+    pt = lambda x, y: geo.addPoint(x, y, 0, 0.2)
+    a, b, c, d, o = pt(-1, 0), pt(1, 0), pt(1, 1), pt(-1, 1), pt(0, 1)
+    top = pt(0, 2)
+    floor = geo.addLine(a, b)
+    wall = [geo.addLine(b, c), geo.addCircleArc(c, o, top), geo.addCircleArc(top, o, d), geo.addLine(d, a)]
+    ring = [pt(3.5 * math.cos(t), 1 + 3.5 * math.sin(t)) for t in (0, 2 * math.pi / 3, 4 * math.pi / 3)]
+    outer = [geo.addCircleArc(ring[k], o, ring[(k + 1) % 3]) for k in range(3)]
+    geo.synchronize()
+    gmsh.model.addPhysicalGroup(1, [floor], name="floor")
+    gmsh.model.addPhysicalGroup(1, wall, name="wall")
+    gmsh.model.addPhysicalGroup(1, outer, name="interface")
+    gmsh.option.setNumber("Mesh.MeshSizeMax", 0.2)
+    gmsh.model.mesh.generate(1)
+    gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
+    gmsh.option.setNumber("Mesh.Binary", 0)
+    gmsh.write(path)
+    gmsh.finalize()
+
+
 if __name__ == "__main__":
     cavity("cavity-r1.msh", False)
     cavity("cavity-r1-binary.msh", True)
+    tunnel("tunnel-horseshoe.msh")
