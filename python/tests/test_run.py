@@ -2,6 +2,7 @@
 threads and Ctrl-C."""
 
 import _thread
+import signal
 import threading
 import time
 
@@ -97,14 +98,20 @@ def test_progress_is_reported_and_an_exception_in_it_stops_the_run():
 
 
 def test_ctrl_c_stops_a_run_cleanly_and_writes_nothing(tmp_path):
-    # 500 000 steps (about 20 s); the interrupt comes after 0.3 s.
-    timer = threading.Timer(0.3, _thread.interrupt_main)
-    timer.start()
-    t0 = time.monotonic()
-    with pytest.raises(KeyboardInterrupt):
-        bemdem.run(ROD, set={"time.duration": 0.5}, out=tmp_path / "run")
-    assert time.monotonic() - t0 < 5.0
-    assert not (tmp_path / "run").exists()
+    # A process started in the background by a shell without job control ignores SIGINT, and
+    # interrupt_main then does nothing: install Python's own handler, as a terminal session has.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        # 500 000 steps (about 20 s); the interrupt comes after 0.3 s.
+        timer = threading.Timer(0.3, _thread.interrupt_main)
+        timer.start()
+        t0 = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            bemdem.run(ROD, set={"time.duration": 0.5}, out=tmp_path / "run")
+        assert time.monotonic() - t0 < 5.0
+        assert not (tmp_path / "run").exists()
+    finally:
+        signal.signal(signal.SIGINT, previous)
     # The package still works afterwards.
     assert len(bemdem.run(ROD, set={"time.duration": 1e-4}).t) == 101
 
