@@ -953,18 +953,7 @@ impl Case {
                 if holes.is_empty() {
                     return Err(Error::invalid("geometry.holes", "a domain needs at least one hole"));
                 }
-                let loops = outer
-                    .iter()
-                    .map(|o| ("geometry.outer".to_owned(), o))
-                    .chain(holes.iter().enumerate().map(|(k, h)| (format!("geometry.holes[{k}]"), h)));
-                for (key, v) in loops {
-                    if v.iter().flatten().any(|&x| !bounded(x, LENGTH.1)) {
-                        return Err(Error::invalid(
-                            key,
-                            format!("coordinates must be finite and at most {:e} m", LENGTH.1),
-                        ));
-                    }
-                }
+                check_loop_coordinates(outer.as_ref(), holes)?;
                 if !hole_names.is_empty() && hole_names.len() != holes.len() {
                     return Err(Error::invalid(
                         "geometry.hole_names",
@@ -1006,19 +995,7 @@ impl Case {
                 }
             }
             Geometry::Polygon { outer, holes, .. } => {
-                for (k, v) in std::iter::once(outer).chain(holes).enumerate() {
-                    if v.iter().flatten().any(|&x| !bounded(x, LENGTH.1)) {
-                        let key = if k == 0 {
-                            "geometry.outer".to_owned()
-                        } else {
-                            format!("geometry.holes[{}]", k - 1)
-                        };
-                        return Err(Error::invalid(
-                            key,
-                            format!("coordinates must be finite and at most {:e} m", LENGTH.1),
-                        ));
-                    }
-                }
+                check_loop_coordinates(Some(outer), holes)?;
                 self.region()?;
             }
         }
@@ -1256,6 +1233,23 @@ impl Case {
         }
         Ok(curves)
     }
+}
+
+/// Every vertex of `outer` and `holes` finite and within the length bound, else the loop's key.
+fn check_loop_coordinates(outer: Option<&Vec<[f64; 2]>>, holes: &[Vec<[f64; 2]>]) -> Result<()> {
+    let loops = outer
+        .map(|o| ("geometry.outer".to_owned(), o))
+        .into_iter()
+        .chain(holes.iter().enumerate().map(|(k, h)| (format!("geometry.holes[{k}]"), h)));
+    for (key, v) in loops {
+        if v.iter().flatten().any(|&x| !bounded(x, LENGTH.1)) {
+            return Err(Error::invalid(
+                key,
+                format!("coordinates must be finite and at most {:e} m", LENGTH.1),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Vertices [[x, y], ...] as points.

@@ -187,26 +187,17 @@ fn parse(bytes: &[u8]) -> std::result::Result<Msh, String> {
                 }
                 r.end("PhysicalNames")?;
             }
-            "$Entities" => {
+            "$Entities" | "$Nodes" | "$Elements" => {
                 if r.binary {
-                    r.line_end();
+                    r.line_end(); // binary data follows the header line
                 }
-                entities(&mut r, &mut msh)?;
-                r.end("Entities")?;
-            }
-            "$Nodes" => {
-                if r.binary {
-                    r.line_end();
+                let name = &section[1..];
+                match name {
+                    "Entities" => entities(&mut r, &mut msh)?,
+                    "Nodes" => nodes(&mut r, &mut msh)?,
+                    _ => elements(&mut r, &mut msh)?,
                 }
-                nodes(&mut r, &mut msh)?;
-                r.end("Nodes")?;
-            }
-            "$Elements" => {
-                if r.binary {
-                    r.line_end();
-                }
-                elements(&mut r, &mut msh)?;
-                r.end("Elements")?;
+                r.end(name)?;
             }
             other => {
                 let name = other.strip_prefix('$').ok_or(format!("unexpected \"{other}\""))?.to_owned();
@@ -254,18 +245,18 @@ fn entities(r: &mut Reader<'_>, msh: &mut Msh) -> std::result::Result<(), String
 
 fn nodes(r: &mut Reader<'_>, msh: &mut Msh) -> std::result::Result<(), String> {
     let blocks = r.count("node blocks")?;
-    for _ in 0..4 - 1 {
+    for _ in 0..3 {
         r.size("a node count")?;
     }
     for _ in 0..blocks {
         let (_dim, _tag, parametric) = (r.int("a dimension")?, r.int("an entity")?, r.int("parametric")?);
+        if parametric != 0 {
+            return Err("parametric node coordinates (save without Mesh.SaveParametric)".into());
+        }
         let n = r.count("nodes in a block")?;
         let tags = (0..n).map(|_| r.size("a node tag")).collect::<std::result::Result<Vec<_>, _>>()?;
         for t in tags {
             let (x, y, z) = (r.double("x")?, r.double("y")?, r.double("z")?);
-            if parametric != 0 {
-                return Err("parametric node coordinates (save without Mesh.SaveParametric)".into());
-            }
             if z != 0.0 || !x.is_finite() || !y.is_finite() {
                 return Err(format!("node {t} at ({x}, {y}, {z}): the mesh must lie in the plane z = 0"));
             }

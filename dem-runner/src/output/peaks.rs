@@ -25,15 +25,16 @@ pub struct ProbePeak {
 /// of the vector when more than one) sampled at `time`.
 pub fn peak_and_ppv(time: &[f64], u: &[&[f64]]) -> ProbePeak {
     let v: Vec<Vec<f64>> = u.iter().map(|c| super::velocity::derivative(time, c)).collect();
-    let norm = |s: &[Vec<f64>], i: usize| s.iter().map(|c| c[i].powi(2)).sum::<f64>().sqrt();
-    let u: Vec<Vec<f64>> = u.iter().map(|c| c.to_vec()).collect();
+    let rows = u.iter().map(|c| c.len()).min().unwrap_or(0);
     let mut p = ProbePeak { column: String::new(), peak: 0.0, peak_time: 0.0, ppv: 0.0, ppv_time: 0.0 };
-    for (i, &t) in time.iter().enumerate().take(u.iter().map(Vec::len).min().unwrap_or(0)) {
-        if norm(&u, i) > p.peak {
-            (p.peak, p.peak_time) = (norm(&u, i), t);
+    for (i, &t) in time.iter().enumerate().take(rows) {
+        let here = u.iter().map(|c| c[i].powi(2)).sum::<f64>().sqrt();
+        let speed = v.iter().map(|c| c[i].powi(2)).sum::<f64>().sqrt();
+        if here > p.peak {
+            (p.peak, p.peak_time) = (here, t);
         }
-        if norm(&v, i) > p.ppv {
-            (p.ppv, p.ppv_time) = (norm(&v, i), t);
+        if speed > p.ppv {
+            (p.ppv, p.ppv_time) = (speed, t);
         }
     }
     p
