@@ -16,9 +16,11 @@
 //! Both sum their history with [`History`] (blocked, in a fixed order: results do not
 //! depend on the thread count).
 
+use crate::coupled_problem::InterfaceSolver;
 use crate::coupled_problem::dem_inertia_diagonal;
 use crate::history::{History, Levels, SavedHistory, StackView, Term};
 use crate::linalg::DenseLu;
+use crate::mortar::{InterfaceTransfer, MortarProjection};
 use crate::operators::Condensation;
 use crate::{Error, Result};
 use bemdem_model::case::InterfaceForce;
@@ -29,8 +31,13 @@ use faer::{Accum, Mat, MatRef, Par};
 pub trait InterfaceStepper {
     /// Solves eq. (49) for the next level u_I^(n+1) given h_D^(n+1), records it, returns it.
     fn step(&mut self, h_d: &[f64]) -> Vec<f64>;
-    /// The interface displacements u_I^(0..=n) so far.
+    /// The interface particles' displacements u_I^(0..=n) so far.
     fn interface_levels(&self) -> &Levels;
+    /// The BEM interface nodes' displacements so far: [`Self::interface_levels`] when the
+    /// interface is conforming, P u_I when not (what the internal points' P^(k) act on).
+    fn bem_levels(&self) -> &Levels {
+        self.interface_levels()
+    }
     /// What a checkpoint keeps of the stepper.
     fn saved(&self) -> SavedStepper;
     /// Continues from `saved` (of a stepper of the same operators), bit for bit.
@@ -120,62 +127,115 @@ fn resumed(history: &mut History<'_>, saved: SavedHistory) -> Result<()> {
     history.resume(saved).map_err(|problem| Error::Case { key: "(checkpoint)".into(), problem })
 }
 
-/// The fast path: interface-sized S^(k).
+/// The fast path: interface-sized S^(k). On a non-conforming interface the history is summed
+/// on the BEM nodes (S^(k) P u^(k)) and its force reaches the particles through P^T.
 pub struct FastCoupling<'a> {
-    k: DenseLu<f64>,
+    solver: InterfaceSolver,
     /// S^(0), for f_B^(n+1) under "average".
     s0: MatRef<'a, f64>,
     rule: ForceRule,
-    /// sum_{k<=n} S^(n+1-k) u^(k), with the levels u^(k) as its input.
+    /// sum_{k<=n} S^(n+1-k) u_B^(k), with the BEM levels u_B^(k) as its input.
     history: History<'a>,
     /// 0..rows of S, the rows every history sum covers.
     rows: Vec<usize>,
+    link: InterfaceTransfer<'a>,
+    /// The particles' levels u^(k) of a non-conforming interface.
+    levels: Levels,
 }
 
 impl<'a> FastCoupling<'a> {
-    /// Starts at rest (u^(0) = 0) with the condensed sequence `s` and the factors of K
-    /// ([`crate::coupled_problem::coupled_matrix`] for the same `force`).
-    pub fn new(s: StackView<'a>, k: DenseLu<f64>, force: InterfaceForce) -> Result<Self> {
-        if s.rows != s.cols || k.dim() != s.rows {
+    /// Starts at rest (u^(0) = 0) with the condensed sequence `s`, the projection of a
+    /// non-conforming interface, and the solver of K
+    /// ([`crate::coupled_problem::CoupledProblem::solver`] for the same `force`).
+    pub fn new(
+        s: StackView<'a>,
+        solver: InterfaceSolver,
+        force: InterfaceForce,
+        mortar: Option<&'a MortarProjection>,
+    ) -> Result<Self> {
+        let particle_dofs = mortar.map_or(s.rows, |m| 2 * m.particles);
+        let fits = match (&solver, mortar) {
+            (InterfaceSolver::Dense(k), None) => k.dim() == s.rows,
+            (InterfaceSolver::Projected(p), Some(m)) => {
+                p.factors().dim() == s.rows && 2 * m.bem_nodes == s.rows
+            }
+            _ => false,
+        };
+        if s.rows != s.cols || !fits {
             return Err(Error::Shape {
                 what: "condensed interface sequence",
                 expected: format!(
-                    "square matrices of the size of K ({}), got {}x{}",
-                    k.dim(),
-                    s.rows,
-                    s.cols
+                    "square matrices of the BEM's interface DOFs and a solver of that interface, got {}x{}",
+                    s.rows, s.cols
                 ),
             });
         }
         let mut history = History::new(vec![Term { weights: s, sign: 1.0 }], s.len());
         history.push(vec![vec![0.0; s.rows]]);
         let s0 = MatRef::from_row_major_slice(s.matrix(0), s.rows, s.cols);
-        Ok(Self { k, s0, rule: ForceRule::new(force, s.rows), history, rows: (0..s.rows).collect() })
+        let levels = if mortar.is_some() { vec![vec![0.0; particle_dofs]] } else { vec![] };
+        Ok(Self {
+            solver,
+            s0,
+            rule: ForceRule::new(force, particle_dofs),
+            history,
+            rows: (0..s.rows).collect(),
+            link: InterfaceTransfer(mortar),
+            levels,
+        })
     }
 }
 
 impl InterfaceStepper for FastCoupling<'_> {
     fn step(&mut self, h_d: &[f64]) -> Vec<f64> {
-        let hist = self.history.sum(&self.rows);
-        let next = self.k.solve_vec(&self.rule.rhs(h_d, &hist));
+        let hist_b = self.history.sum(&self.rows);
+        let hist = match self.link.0 {
+            Some(m) => m.to_particles(&hist_b),
+            None => hist_b.clone(),
+        };
+        let next = self.solver.solve(self.link.0, &self.rule.rhs(h_d, &hist));
+        let next_b = self.link.to_bem(next.clone());
         if self.rule.wants_forces() {
-            self.rule.record(force_of(self.s0, &next, &hist));
+            self.rule.record(self.link.to_particles(force_of(self.s0, &next_b, &hist_b)));
         }
-        self.history.push(vec![next.clone()]);
+        self.history.push(vec![next_b]);
+        if self.link.0.is_some() {
+            self.levels.push(next.clone());
+        }
         next
     }
 
     fn interface_levels(&self) -> &Levels {
+        if self.link.0.is_some() { &self.levels } else { self.history.input(0) }
+    }
+
+    fn bem_levels(&self) -> &Levels {
         self.history.input(0)
     }
 
     fn saved(&self) -> SavedStepper {
-        SavedStepper { history: self.history.saved(), interface: vec![], forces: self.rule.saved() }
+        SavedStepper {
+            history: self.history.saved(),
+            interface: self.levels.clone(),
+            forces: self.rule.saved(),
+        }
     }
 
     fn resume(&mut self, saved: SavedStepper) -> Result<()> {
+        let levels_fit = match self.link.0 {
+            Some(_) => saved.interface.len() == saved.history.inputs.first().map_or(0, Vec::len),
+            None => saved.interface.is_empty(),
+        };
+        if !levels_fit {
+            return Err(Error::Case {
+                key: "(checkpoint)".into(),
+                problem: "its interface levels are not of this case's interface (conforming or not)".into(),
+            });
+        }
         self.rule.resume(saved.forces)?;
-        resumed(&mut self.history, saved.history)
+        resumed(&mut self.history, saved.history)?;
+        self.levels = saved.interface;
+        Ok(())
     }
 }
 
@@ -358,7 +418,7 @@ mod tests {
         (data[0], data[3]) = (kappa, kappa);
         let s = StackView { rows: 2, cols: 2, data: &data };
         let k = coupled_matrix(s.matrix(0), &[m], dt, force).unwrap();
-        let mut stepper = FastCoupling::new(s, k, force).unwrap();
+        let mut stepper = FastCoupling::new(s, InterfaceSolver::Dense(k), force, None).unwrap();
         let kd = m / (dt * dt);
         let (mut prev, mut cur) = ([0.0; 2], [0.0; 2]);
         let mut out = vec![];

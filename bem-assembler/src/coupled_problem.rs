@@ -1,6 +1,8 @@
 //! The BEM side of a coupled case (paper §3, DESIGN §5): the boundary of the BEM region, whose
-//! interface nodes are the centres of the DEM particles lining the interface, which nodes are
-//! coupled and which are held, the interface masses of K_D (eq. 43) and the internal points
+//! interface nodes are the centres of the DEM particles lining the interface (conforming) or
+//! points between them joined to the particles by an L2 projection ([`crate::mortar`], when
+//! `geometry.element_length` is longer than the particle spacing), which nodes are coupled and
+//! which are held, the interface masses of K_D (eq. 43) and the internal points
 //! of the point probes that lie in the BEM region.
 //!
 //! The assembler and the runner both derive this from the case and its packing, so an operator
@@ -10,6 +12,7 @@ use crate::cq::CqScheme;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
 use crate::mesh::{BoundaryMesh, P2};
+use crate::mortar::{MortarProjection, ProjectedSolve, on_particles};
 use crate::operators::{Condensation, Operators, Target, Wanted};
 use crate::problem::{BemProblem, contour_of, point_probe_inside};
 use crate::{Error, Result};
@@ -26,10 +29,14 @@ pub struct CoupledProblem {
     pub bem: BemProblem,
     /// Which nodes are coupled (in the order of the condensed DOFs) and which are held.
     pub condensation: Condensation,
-    /// Particle index of each interface node, in the same order.
+    /// The interface particles: one per interface node, in the same order (conforming), or in
+    /// the order of the columns of `mortar`'s P.
     pub particles: Vec<usize>,
     /// Mass of each interface particle, kg (the DEM's m_p, eqs. 50-52).
     pub masses: Vec<f64>,
+    /// The projection of the particles' displacements onto the interface nodes, when the
+    /// interface is non-conforming.
+    pub mortar: Option<MortarProjection>,
     /// Indices (in case order) of the probes that are BEM internal points, one per point.
     pub point_probes: Vec<usize>,
     /// The BEM's step: k DEM steps.
@@ -85,6 +92,34 @@ pub fn bem_substeps(case: &Case, mesh: &BoundaryMesh, interface: &[usize], c_p: 
     BemStepChoice { substeps, beta: beta_d * substeps as f64, auto }
 }
 
+/// How a coupled step solves K u = r on the interface particles' DOFs.
+#[derive(Debug, Clone)]
+pub enum InterfaceSolver {
+    /// K factorised (a conforming interface).
+    Dense(DenseLu<f64>),
+    /// K = K_D + P^T (w S^(0)) P through its capacitance matrix (a non-conforming interface).
+    Projected(ProjectedSolve),
+}
+
+impl InterfaceSolver {
+    /// u = K^-1 r; `mortar` is the projection of a `Projected` solver.
+    pub fn solve(&self, mortar: Option<&MortarProjection>, r: &[f64]) -> Vec<f64> {
+        match (self, mortar) {
+            (Self::Dense(lu), _) => lu.solve_vec(r),
+            (Self::Projected(p), Some(m)) => p.solve(m, r),
+            (Self::Projected(_), None) => unreachable!("a projected solver comes with its projection"),
+        }
+    }
+
+    /// The factors it keeps (what an operator file stores).
+    pub fn into_factors(self) -> DenseLu<f64> {
+        match self {
+            Self::Dense(lu) => lu,
+            Self::Projected(p) => p.factors().clone(),
+        }
+    }
+}
+
 /// What a coupled operator file holds beyond a BEM-only one: the interface and its K.
 #[derive(Debug, Clone)]
 pub struct CouplingData {
@@ -92,11 +127,14 @@ pub struct CouplingData {
     pub interface: Vec<usize>,
     /// Fixed nodes.
     pub fixed: Vec<usize>,
-    /// DEM particle of each interface node.
+    /// The interface particles ([`CoupledProblem::particles`]).
     pub particles: Vec<usize>,
-    /// Interface masses used for K_D, kg.
+    /// Interface masses used for K_D, kg, one per particle.
     pub masses: Vec<f64>,
-    /// LU factors of K = S^(0) + K_D (eq. 49).
+    /// The projection of a non-conforming interface.
+    pub mortar: Option<MortarProjection>,
+    /// LU factors of K = S^(0) + K_D (eq. 49) on the particles' DOFs, or when non-conforming
+    /// of the capacitance matrix of K = P^T S^(0) P + K_D ([`ProjectedSolve`], BEM-sized).
     pub k_lu: DenseLu<f64>,
 }
 
@@ -126,7 +164,7 @@ fn invalid(key: &str, problem: impl Into<String>) -> Error {
 impl CoupledProblem {
     /// The BEM region of `case`, whose DEM region was packed as `packing`.
     pub fn from_case(case: &Case, packing: &Packing) -> Result<Self> {
-        let (mesh, particles, condensation) = interface_mesh(case, packing)?;
+        let (mesh, particles, condensation, mortar) = interface_mesh(case, packing)?;
         let region = case
             .region()
             .map_err(|e| invalid("geometry", e.to_string()))?
@@ -151,7 +189,7 @@ impl CoupledProblem {
         let step = bem_substeps(case, &mesh, &condensation.interface, material.c_p());
         let contour = contour_of(case, step.substeps)?;
         let bem = BemProblem { mesh, material, thickness: case.model.thickness, contour, points };
-        Ok(Self { bem, condensation, particles, masses, point_probes, step })
+        Ok(Self { bem, condensation, particles, masses, mortar, point_probes, step })
     }
 
     /// Packs the case's DEM region and derives its BEM region.
@@ -172,18 +210,59 @@ impl CoupledProblem {
             fixed: self.condensation.fixed.clone(),
             particles: self.particles.clone(),
             masses: self.masses.clone(),
+            mortar: self.mortar.clone(),
             k_lu: self.k1_matrix(s0)?,
         })
     }
 
     /// K = S^(0) + K_D at Δt_B, the matrix of the paper's step (eq. 49, `interface_force =
-    /// "end"`) when the DEM steps with the BEM (k = 1, BDF); a run with "average" factorises
-    /// S^(0) / 2 + K_D itself (2m square, cheap), so one file serves both. With stages, K_D repeats over the stage blocks; runs that sub-step or
-    /// use stages build their own system ([`Self::step`]), so this is stored for k = 1 runs.
+    /// "end"`) when the DEM steps with the BEM (k = 1, BDF): its factors, or on a
+    /// non-conforming interface those of its capacitance matrix ([`ProjectedSolve`]). A run
+    /// with "average" factorises its own (w = 1/2, cheap), so one file serves both. With stages,
+    /// K_D repeats over the stage blocks; runs that sub-step or use stages build their own
+    /// system, so this is used by k = 1 runs.
     fn k1_matrix(&self, s0: &[f64]) -> Result<DenseLu<f64>> {
         let st = self.method().stages();
         let masses: Vec<f64> = (0..st).flat_map(|_| self.masses.iter().copied()).collect();
-        coupled_matrix(s0, &masses, self.bem.contour.dt, InterfaceForce::End)
+        Ok(self.solver_with(s0, &masses, InterfaceForce::End)?.into_factors())
+    }
+
+    fn solver_with(&self, s0: &[f64], masses: &[f64], force: InterfaceForce) -> Result<InterfaceSolver> {
+        let dt = self.bem.contour.dt;
+        match &self.mortar {
+            None => Ok(InterfaceSolver::Dense(coupled_matrix(s0, masses, dt, force)?)),
+            Some(m) => {
+                let w = force.weight_of_next();
+                let a: Vec<f64> = s0.iter().map(|x| w * x).collect();
+                Ok(InterfaceSolver::Projected(ProjectedSolve::new(m, &a, dem_inertia_diagonal(masses, dt))?))
+            }
+        }
+    }
+
+    /// An operator on the interface nodes' DOFs (row-major, square, any stage blocks) as it
+    /// acts on the particles': P^T S P when non-conforming, else itself.
+    pub fn on_particles(&self, s: &[f64]) -> Vec<f64> {
+        on_particles(self.mortar.as_ref(), s)
+    }
+
+    /// How a k = 1 step solves K u = r, K = w S^(0) + K_D on the particles' DOFs for `force`
+    /// at the BEM's step, `s0` on the interface nodes' DOFs: [`coupled_matrix`], or the
+    /// projected structure of a non-conforming interface.
+    pub fn solver(&self, s0: &[f64], force: InterfaceForce) -> Result<InterfaceSolver> {
+        self.solver_with(s0, &self.masses, force)
+    }
+
+    /// [`Self::solver`] for the paper's force from factors an operator file stored
+    /// ([`CouplingData::k_lu`]).
+    pub fn stored_solver(&self, s0: &[f64], k_lu: DenseLu<f64>) -> Result<InterfaceSolver> {
+        match &self.mortar {
+            None => Ok(InterfaceSolver::Dense(k_lu)),
+            Some(_) => Ok(InterfaceSolver::Projected(ProjectedSolve::from_parts(
+                s0,
+                dem_inertia_diagonal(&self.masses, self.bem.contour.dt),
+                k_lu,
+            )?)),
+        }
     }
 
     /// What its assembly samples: the BEM region condensed onto the interface.
@@ -203,9 +282,13 @@ impl CoupledProblem {
     }
 }
 
-/// The BEM mesh of a coupled case, the interface particles in the order of the interface
-/// nodes, and the condensation.
-fn interface_mesh(case: &Case, packing: &Packing) -> Result<(BoundaryMesh, Vec<usize>, Condensation)> {
+/// The BEM mesh, its interface particles and condensation, and the projection of a
+/// non-conforming interface.
+type InterfaceMesh = (BoundaryMesh, Vec<usize>, Condensation, Option<MortarProjection>);
+
+/// The BEM mesh of a coupled case, the interface particles (in the order of the interface
+/// nodes when conforming), the condensation and the projection when not.
+fn interface_mesh(case: &Case, packing: &Packing) -> Result<InterfaceMesh> {
     let mut iface: Vec<usize> = packing.lining_on(INTERFACE).map(|n| n.particle).collect();
     if iface.len() < 3 {
         return Err(invalid("geometry", "the interface has fewer than 3 particles: d_ref is too large"));
@@ -243,15 +326,26 @@ fn interface_mesh(case: &Case, packing: &Packing) -> Result<(BoundaryMesh, Vec<u
             let mut interface: Vec<usize> = (first_iface..first_iface + iface.len() - 1).collect();
             interface.push(first_iface + iface.len() - 1); // the corner (x0, h) starts the top edge
             let fixed: Vec<usize> = (first_fixed..mesh.node_count()).chain(std::iter::once(0)).collect();
-            Ok((mesh, iface, Condensation { interface, fixed }))
+            Ok((mesh, iface, Condensation { interface, fixed }, None))
         }
-        Geometry::Cavity { .. } | Geometry::Domain { .. } => {
+        Geometry::Cavity { element_length, .. } | Geometry::Domain { element_length, .. } => {
             // The exterior of the interface ring, clockwise: reverse the lining's order.
             iface.reverse();
             let pts: Vec<P2> = iface.iter().map(|&p| packing.centre[p]).collect();
             let n = pts.len();
-            let mesh = BoundaryMesh::from_loops(vec![(pts, vec![INTERFACE.to_owned(); n])], true)?;
-            Ok((mesh, iface, Condensation { interface: (0..n).collect(), fixed: vec![] }))
+            let length: f64 = (0..n).map(|i| (pts[(i + 1) % n] - pts[i]).norm()).sum();
+            // geometry.element_length: as many BEM elements as fit; conforming when that is
+            // one per pair of neighbouring particles (or more).
+            let bem_nodes = element_length.map_or(n, |h| ((length / h).round() as usize).max(3));
+            let (nodes, mortar) = if bem_nodes >= n {
+                (pts, None)
+            } else {
+                let (nodes, p) = MortarProjection::on_loop(&pts, bem_nodes)?;
+                (nodes, Some(p))
+            };
+            let m = nodes.len();
+            let mesh = BoundaryMesh::from_loops(vec![(nodes, vec![INTERFACE.to_owned(); m])], true)?;
+            Ok((mesh, iface, Condensation { interface: (0..m).collect(), fixed: vec![] }, mortar))
         }
         _ => Err(invalid(
             "geometry",

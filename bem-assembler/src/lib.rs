@@ -16,6 +16,7 @@ pub mod kernels;
 pub mod linalg;
 pub mod march;
 pub mod mesh;
+pub mod mortar;
 pub mod operators;
 pub mod problem;
 pub mod quadrature;

@@ -118,7 +118,10 @@ pub enum Geometry {
         /// Outer radius of the DEM annulus R2, m (coupled and DEM-only cases).
         #[serde(default)]
         outer_radius: Option<f64>,
-        /// Target BEM element length, m.
+        /// Target BEM element length, m. Coupled cases: the length of the BEM elements along
+        /// the interface; longer than the particle spacing makes the interface non-conforming
+        /// (L2 projection, `bem_assembler::mortar`); absent, one element between each pair of
+        /// neighbouring interface particles (conforming, the paper's).
         #[serde(default)]
         element_length: Option<f64>,
         /// Centre of the cavity [x, y], m. Default the origin. Ring probes are centred here;
@@ -141,7 +144,9 @@ pub enum Geometry {
         /// The holes' boundary names, one per hole. Default `hole1`, `hole2`, ...
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         hole_names: Vec<String>,
-        /// Target BEM element length on the holes, m (BEM-only cases without `mesh`).
+        /// Target BEM element length, m, without `mesh`: on the holes (BEM only), or along the
+        /// interface `outer` (coupled; as for a coupled cavity: non-conforming when longer than
+        /// the particle spacing).
         #[serde(default)]
         element_length: Option<f64>,
         /// A Gmsh MSH 4.1 file ([`crate::gmsh`]) instead of `outer` and `holes`: its closed

@@ -8,23 +8,14 @@ use bem_assembler::coupled_problem::CoupledProblem;
 use bem_assembler::operators::Wanted;
 use bem_assembler::store::build::assemble;
 use bemdem_model::case::Case;
-use dem_runner::run::{RunOptions, RunResult, run_case};
+use dem_runner::run::{RunOptions, run_case};
 use std::path::Path;
 
+mod common;
+use common::{energy_error, error};
+
 fn case(set: &[&str]) -> Case {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-20cm.toml");
-    let o: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-    Case::load(&path, &o).unwrap()
-}
-
-fn error(r: &RunResult, column: &str) -> (f64, f64) {
-    let e = r.errors.iter().find(|e| e.column == column).unwrap();
-    (e.rms, e.max)
-}
-
-fn energy_error(r: &RunResult) -> f64 {
-    let work = r.frames.iter().map(|f| f.energy.work_of_loads.abs()).fold(0.0, f64::max);
-    r.frames.iter().map(|f| f.energy.residual().abs()).fold(0.0, f64::max) / work
+    common::case("cavity-coupled-20cm.toml", set)
 }
 
 #[test]

@@ -355,6 +355,14 @@ fn info(args: InfoArgs) -> Result<()> {
             c.fixed.len(),
             c.k_lu.dim()
         );
+        if let Some(m) = &c.mortar {
+            println!(
+                "interface      non-conforming: {} particles projected onto {} BEM nodes (K by its {}-DOF capacitance matrix)",
+                m.particles,
+                m.bem_nodes,
+                c.k_lu.dim()
+            );
+        }
     }
     Ok(())
 }

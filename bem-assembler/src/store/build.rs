@@ -153,11 +153,19 @@ pub(super) fn describe(problem: &BemProblem, coupled: Option<&CoupledProblem>, s
         problem.beta()
     ));
     if let Some(cp) = coupled {
-        say(&format!(
-            "coupled: {} interface nodes, {} fixed",
-            cp.particles.len(),
-            cp.condensation.fixed.len()
-        ));
+        match &cp.mortar {
+            None => say(&format!(
+                "coupled: {} interface nodes, {} fixed",
+                cp.particles.len(),
+                cp.condensation.fixed.len()
+            )),
+            Some(m) => say(&format!(
+                "coupled: {} interface particles projected onto {} BEM nodes (non-conforming, geometry.element_length), {} fixed",
+                m.particles,
+                m.bem_nodes,
+                cp.condensation.fixed.len()
+            )),
+        }
     }
     if problem.beta() < 0.1 {
         say(

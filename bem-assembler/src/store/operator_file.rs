@@ -11,7 +11,9 @@
 //!   `/cq/H` (N+1, 2nt, 2n), `/N` (2n, 2nt), nt the traction nodes
 //!   ([`crate::traction_space`]): contiguous, unfiltered, 64-byte aligned f64;
 //! - coupled files: `/coupling/interface`, `fixed`, `particles`, `K_perm` (indices, u64),
-//!   `masses`, `K_lu` (f64).
+//!   `masses` (one per particle), `K_lu` (f64, on the particles' DOFs), and for a
+//!   non-conforming interface `/coupling/projection` (n_B x n_D, f64: u_B = P u_D,
+//!   [`crate::mortar`]); without it the interface is conforming, one particle per node.
 //!
 //! Every dataset has the attribute `xxh3` (XXH3-64 of its bytes) and the root `meta_xxh3`
 //! (of every attribute), checked before first use ([`super::verify`]). The file is written as
@@ -24,6 +26,7 @@ use crate::cq::CqScheme;
 use crate::linalg::DenseLu;
 use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2};
+use crate::mortar::MortarProjection;
 use crate::operators::Condensation;
 use crate::operators::Operators;
 use crate::problem::BemProblem;
@@ -46,10 +49,13 @@ pub fn fingerprint(problem: &BemProblem) -> String {
 
 /// The fingerprint of a coupled problem: that of its BEM region and its condensation.
 pub fn coupled_fingerprint(cp: &CoupledProblem) -> String {
-    fingerprint_with(&cp.bem, Some(&cp.condensation))
+    fingerprint_with(&cp.bem, Some((&cp.condensation, cp.mortar.as_ref())))
 }
 
-fn fingerprint_with(problem: &BemProblem, cond: Option<&Condensation>) -> String {
+fn fingerprint_with(
+    problem: &BemProblem,
+    cond: Option<(&Condensation, Option<&MortarProjection>)>,
+) -> String {
     use sha2::{Digest, Sha256};
     let mut h = Sha256::new();
     let mut f = |x: f64| h.update(x.to_bits().to_le_bytes());
@@ -71,12 +77,20 @@ fn fingerprint_with(problem: &BemProblem, cond: Option<&Condensation>) -> String
     }
     h.update(problem.mesh.element_names.join("\n").as_bytes());
     h.update([problem.mesh.exterior as u8, problem.contour.method as u8]);
-    if let Some(c) = cond {
+    if let Some((c, mortar)) = cond {
         h.update(b"coupled");
         for list in [&c.interface, &c.fixed] {
             h.update((list.len() as u64).to_le_bytes());
             for &k in list {
                 h.update((k as u64).to_le_bytes());
+            }
+        }
+        // Absent for a conforming interface: those files keep their fingerprints.
+        if let Some(m) = mortar {
+            h.update(b"mortar");
+            h.update((m.particles as u64).to_le_bytes());
+            for x in &m.p {
+                h.update(x.to_bits().to_le_bytes());
             }
         }
     }
@@ -176,7 +190,10 @@ fn write_inner(
     let fp = match coupling {
         Some(c) => fingerprint_with(
             problem,
-            Some(&Condensation { interface: c.interface.clone(), fixed: c.fixed.clone() }),
+            Some((
+                &Condensation { interface: c.interface.clone(), fixed: c.fixed.clone() },
+                c.mortar.as_ref(),
+            )),
         ),
         None => fingerprint(problem),
     };
@@ -228,6 +245,9 @@ fn write_inner(
         let packed: Vec<f64> = (0..n).flat_map(|i| (0..n).map(move |j| lu[(i, j)])).collect();
         write_contiguous_f64(&g, path, "K_lu", &[n, n], &packed)?;
         write_u64(&g, path, "K_perm", &as_u64(c.k_lu.row_perm()))?;
+        if let Some(m) = &c.mortar {
+            write_contiguous_f64(&g, path, "projection", &[m.bem_nodes, m.particles], &m.p)?;
+        }
     }
     let meta = super::verify::meta_digest(&file, path)?;
     file.new_attr::<u64>()
@@ -480,17 +500,28 @@ fn read_coupling(
     let masses = read_f64(file, path, "/coupling/masses")?;
     let packed = read_f64(file, path, "/coupling/K_lu")?;
     let perm = index("/coupling/K_perm")?;
-    let m2 = 2 * interface.len() * stages;
+    let mortar = if file.link_exists("/coupling/projection") {
+        let p = read_f64(file, path, "/coupling/projection")?;
+        Some(MortarProjection { bem_nodes: interface.len(), particles: particles.len(), p })
+    } else {
+        None
+    };
+    // K's factors on the particles' DOFs, or its capacitance matrix's on the BEM's.
+    let m2 = 2 * stages * if mortar.is_some() { interface.len() } else { particles.len() };
+    let projection_fits = match &mortar {
+        Some(m) => m.p.len() == m.bem_nodes * m.particles && m.particles > m.bem_nodes,
+        None => particles.len() == interface.len(),
+    };
     if interface.iter().chain(&fixed).any(|&k| k >= nodes)
-        || particles.len() != interface.len()
-        || masses.len() != interface.len()
+        || !projection_fits
+        || masses.len() != particles.len()
         || packed.len() != m2 * m2
     {
         return Err(bad("/coupling datasets are inconsistent".into()));
     }
     let packed = faer::Mat::<f64>::from_fn(m2, m2, |i, j| packed[i * m2 + j]);
     let k_lu = DenseLu::from_parts(packed, perm).map_err(|e| bad(format!("/coupling/K_lu: {e}")))?;
-    Ok(CouplingData { interface, fixed, particles, masses, k_lu })
+    Ok(CouplingData { interface, fixed, particles, masses, mortar, k_lu })
 }
 
 impl OperatorFile {

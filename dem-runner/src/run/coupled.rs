@@ -21,9 +21,9 @@ use super::types::{
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
 use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, PaperCoupling};
-use bem_assembler::coupled_problem::{CoupledProblem, coupled_matrix, dem_inertia_diagonal};
-use bem_assembler::linalg::DenseLu;
+use bem_assembler::coupled_problem::{CoupledProblem, InterfaceSolver, dem_inertia_diagonal};
 use bem_assembler::march::{StackView, internal_history, stage_ends};
+use bem_assembler::mortar::InterfaceTransfer;
 use bem_assembler::operators::{Operators, Wanted};
 use bem_assembler::store::operator_file::OperatorFile;
 use bemdem_dem::setup::build_system;
@@ -72,8 +72,13 @@ fn operators(
     force: InterfaceForce,
     opts: &RunOptions,
     notices: &mut Vec<String>,
-) -> Result<(Source, Option<DenseLu<f64>>)> {
-    let dt = cp.bem.contour.dt;
+) -> Result<(Source, Option<InterfaceSolver>)> {
+    if opts.coupling == CouplingPath::Paper && cp.mortar.is_some() {
+        return Err(Error::case(
+            "--coupling paper",
+            "the paper's path couples one particle to each BEM node; this case's interface is non-conforming (geometry.element_length): use the fast path",
+        ));
+    }
     // A sub-stepped or staged march builds its own system (multirate.rs).
     let paper_step = !sub_stepped(cp);
     match &opts.operators {
@@ -92,15 +97,15 @@ fn operators(
                 None
             } else if force != InterfaceForce::End {
                 // The file's K is eq. 49's (w = 1): factorise w S^(0) + K_D here.
-                Some(coupled_matrix(file.stiffness_view().matrix(0), &cp.masses, dt, force)?)
+                Some(cp.solver(file.stiffness_view().matrix(0), force)?)
             } else if worst == 0.0 {
-                Some(stored.k_lu.clone())
+                Some(cp.stored_solver(file.stiffness_view().matrix(0), stored.k_lu.clone())?)
             } else {
                 notices.push(format!(
                     "the interface masses differ from those of {} (largest relative difference {worst:.2e}): refactorising K = S^(0) + K_D",
                     path.display()
                 ));
-                Some(coupled_matrix(file.stiffness_view().matrix(0), &cp.masses, dt, force)?)
+                Some(cp.solver(file.stiffness_view().matrix(0), force)?)
             };
             if opts.coupling == CouplingPath::Paper && file.g_and_h.is_none() {
                 return Err(Error::case(
@@ -113,9 +118,7 @@ fn operators(
         None => {
             let want = Wanted { g_and_h: opts.coupling == CouplingPath::Paper };
             let ops = cp.operators(want, &|_| {})?;
-            let k = paper_step
-                .then(|| coupled_matrix(ops.stiffness.view().matrix(0), &cp.masses, dt, force))
-                .transpose()?;
+            let k = paper_step.then(|| cp.solver(ops.stiffness.view().matrix(0), force)).transpose()?;
             Ok((Source::Memory(Box::new(ops)), k))
         }
     }
@@ -274,11 +277,12 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
             ));
         }
         let t_sens = Instant::now();
-        let sens = sensitivity(&mut sys, iface, &kd, &sub)?;
+        let link = InterfaceTransfer(cp.mortar.as_ref());
+        let sens = sensitivity(&mut sys, iface, &kd, &sub, (link, views.s.rows / sub.stages()))?;
         let stats =
             BemStepStats { sensitivity_seconds: t_sens.elapsed().as_secs_f64(), ..bem_step_stats(&cp) };
         let st = sub.stages();
-        let mut bem = MultirateCoupling::new(views.s, sub, sens, stats)?;
+        let mut bem = MultirateCoupling::new(views.s, sub, sens, stats, link)?;
         let march = March {
             opts,
             iface,
@@ -316,7 +320,9 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     }
     let k = k.expect("the paper's step has its K");
     let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
-        (CouplingPath::Fast, _) => Box::new(FastCoupling::new(views.s, k, case.bem.interface_force)?),
+        (CouplingPath::Fast, _) => {
+            Box::new(FastCoupling::new(views.s, k, case.bem.interface_force, cp.mortar.as_ref())?)
+        }
         (CouplingPath::Paper, Some((g, h))) => Box::new(PaperCoupling::new(
             g,
             h,
@@ -386,7 +392,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).
     if !cp.point_probes.is_empty() {
         let t_bem = Instant::now();
-        fill_internal_points(&probes, &mut rows, &internal_history(views.p, stepper.interface_levels()));
+        fill_internal_points(&probes, &mut rows, &internal_history(views.p, stepper.bem_levels()));
         timings.bem += t_bem.elapsed().as_secs_f64();
     }
     let step_seconds = timings.dem + timings.bem;

@@ -23,6 +23,7 @@ use super::types::{BemStepStats, RunOptions};
 use crate::{Error, Result};
 use bem_assembler::history::{History, Levels, StackView, Term};
 use bem_assembler::linalg::DenseLu;
+use bem_assembler::mortar::InterfaceTransfer;
 use bemdem_dem::{DemSystem, V2};
 use bemdem_model::case::InterfaceForce;
 use faer::linalg::matmul::matmul;
@@ -207,11 +208,14 @@ pub(crate) fn run_substeps(
     out
 }
 
-/// The BEM side of a sub-stepped coupled march.
+/// The BEM side of a sub-stepped coupled march. Its unknowns are on the BEM's interface DOFs
+/// (the particles' when conforming): a non-conforming interface solves its small system in the
+/// BEM's space, the stage values being P U of the particles' and the particles' forces P^T F.
 pub(crate) struct MultirateCoupling<'a> {
     sub: Substeps,
-    /// Interface DOFs, 2m.
+    /// BEM interface DOFs per stage, 2m_B.
     m: usize,
+    link: InterfaceTransfer<'a>,
     w0: Mat<f64>,
     sens: Mat<f64>,
     system: DenseLu<f64>,
@@ -239,10 +243,22 @@ fn mat_vec(a: MatRef<'_, f64>, x: &[f64]) -> Vec<f64> {
 }
 
 impl<'a> MultirateCoupling<'a> {
-    /// The march of the stage sequence `s` (stage blocks W_j, st 2m square), with the DEM's
-    /// sensitivity `sens` = dU/dF (st 2m square).
-    pub(crate) fn new(s: StackView<'a>, sub: Substeps, sens: Mat<f64>, stats: BemStepStats) -> Result<Self> {
+    /// The march of the stage sequence `s` (stage blocks W_j, st 2m_B square), with the DEM's
+    /// sensitivity `sens` = d(P U)/dF (st 2m_B square, [`sensitivity`] through the same `link`).
+    pub(crate) fn new(
+        s: StackView<'a>,
+        sub: Substeps,
+        sens: Mat<f64>,
+        stats: BemStepStats,
+        link: InterfaceTransfer<'a>,
+    ) -> Result<Self> {
         let n = s.rows;
+        if sens.nrows() != n {
+            return Err(crate::Error::case(
+                "bem",
+                format!("the interface sequence has {n} DOFs; the DEM's sensitivity {}", sens.nrows()),
+            ));
+        }
         let m = n / sub.stages();
         let w0 = MatRef::from_row_major_slice(s.matrix(0), n, n).to_owned();
         let mut a = Mat::<f64>::identity(n, n);
@@ -252,6 +268,7 @@ impl<'a> MultirateCoupling<'a> {
         Ok(Self {
             sub,
             m,
+            link,
             w0,
             sens,
             system,
@@ -298,10 +315,15 @@ impl<'a> MultirateCoupling<'a> {
             }
             passes += 1;
             let t_dem = Instant::now();
-            let forces = self.sub.sub_forces(&self.f_lag, &self.f_end, &f);
+            let forces: Vec<Vec<f64>> = self
+                .sub
+                .sub_forces(&self.f_lag, &self.f_end, &f)
+                .into_iter()
+                .map(|v| self.link.to_particles(v))
+                .collect();
             let u = run_substeps(sys, iface, kd, motion, &forces, each);
             self.dem_seconds += t_dem.elapsed().as_secs_f64();
-            let u_act = self.sub.stage_values(&u);
+            let u_act = self.link.to_bem(self.sub.stage_values(&u));
             // What the BEM says the stage forces are for these positions.
             let implied: Vec<f64> =
                 mat_vec(self.w0.as_ref(), &u_act).iter().zip(&h).map(|(a, b)| a + b).collect();
@@ -334,7 +356,7 @@ impl<'a> MultirateCoupling<'a> {
         Ok(())
     }
 
-    /// The stage levels U_0..U_(N-1) so far.
+    /// The stage levels U_0..U_(N-1) so far, on the BEM's interface nodes.
     pub(crate) fn stage_levels(&self) -> &Levels {
         self.history.input(0)
     }
@@ -343,8 +365,15 @@ impl<'a> MultirateCoupling<'a> {
     /// (each followed by the largest force so far) and the interface's u_i (followed by 0: it
     /// is not x - x0 of the particles to the last bit); as its forces f(t_N - Δt_D)
     /// ("average").
+    /// A checkpoint's levels are rows of one width: max(2m_B, 2m_D) + 1, zeros after the values
+    /// (the forces are on the BEM's DOFs, the motion on the particles').
     pub(crate) fn saved(&self, motion: &InterfaceMotion) -> bem_assembler::coupled_march::SavedStepper {
-        let level = |f: &[f64], last: f64| f.iter().copied().chain([last]).collect();
+        let width = self.m.max(motion.cur.len()) + 1;
+        let level = |f: &[f64], last: f64| {
+            let mut row: Vec<f64> = f.iter().copied().chain([last]).collect();
+            row.resize(width, 0.0);
+            row
+        };
         let average = self.sub.force == InterfaceForce::Average;
         bem_assembler::coupled_march::SavedStepper {
             history: self.history.saved(),
@@ -357,14 +386,19 @@ impl<'a> MultirateCoupling<'a> {
         }
     }
 
-    /// Continues from `saved`; returns the interface's u_i.
-    pub(crate) fn resume(&mut self, saved: bem_assembler::coupled_march::SavedStepper) -> Result<Vec<f64>> {
+    /// Continues from `saved`; returns the interface's u_i (`particle_dofs` of them).
+    pub(crate) fn resume(
+        &mut self,
+        saved: bem_assembler::coupled_march::SavedStepper,
+        particle_dofs: usize,
+    ) -> Result<Vec<f64>> {
         let m = self.m;
+        let width = m.max(particle_dofs) + 1;
         let cur = match saved.interface.as_slice() {
-            [f_end, f_before, cur] if [f_end, f_before, cur].iter().all(|l| l.len() == m + 1) => {
+            [f_end, f_before, cur] if [f_end, f_before, cur].iter().all(|l| l.len() == width) => {
                 (self.f_end, self.f_before) = (f_end[..m].to_vec(), f_before[..m].to_vec());
                 self.scale = f_end[m];
-                cur[..m].to_vec()
+                cur[..particle_dofs].to_vec()
             }
             _ => {
                 return Err(crate::Error::case(
@@ -389,19 +423,22 @@ impl<'a> MultirateCoupling<'a> {
     }
 }
 
-/// The DEM's sensitivity C = dU/dF of the stage values to the stage forces over one BEM step
-/// from `sys` at rest: one run of k sub-steps per stage force (a small force on one DOF, the
-/// others zero), minus the unforced run. Leaves `sys` as it found it.
+/// The DEM's sensitivity C = d(P U)/dF of the stage values to the stage forces over one BEM
+/// step from `sys` at rest, on the BEM's interface DOFs (`bem_dofs` per stage; the particles'
+/// forces are P^T F, `link`): one run of k sub-steps per stage force (a small force on one
+/// DOF, the others zero), minus the unforced run. Leaves `sys` as it found it.
 pub(crate) fn sensitivity(
     sys: &mut DemSystem,
     iface: &[usize],
     kd: &[f64],
     sub: &Substeps,
+    (link, bem_dofs): (InterfaceTransfer<'_>, usize),
 ) -> Result<Mat<f64>> {
-    let m = kd.len();
+    let m = bem_dofs;
     let n = sub.stages() * m;
     let saved = sys.state();
-    let rest = vec![0.0; m];
+    let rest = vec![0.0; kd.len()];
+    let (rest_b, lag_b) = (vec![0.0; m], vec![0.0; m]);
     let run = |sys: &mut DemSystem, col: Option<(usize, f64)>| -> Result<Vec<f64>> {
         sys.restore(saved.clone())?;
         let mut f = vec![0.0; n];
@@ -409,16 +446,17 @@ pub(crate) fn sensitivity(
             f[c] = eps;
         }
         let mut motion = InterfaceMotion { prev: rest.clone(), cur: rest.clone() };
-        let forces = sub.sub_forces(&rest, &rest, &f);
-        Ok(sub.stage_values(&run_substeps(sys, iface, kd, &mut motion, &forces, &mut Blind)))
+        let forces: Vec<Vec<f64>> =
+            sub.sub_forces(&lag_b, &rest_b, &f).into_iter().map(|v| link.to_particles(v)).collect();
+        Ok(link.to_bem(sub.stage_values(&run_substeps(sys, iface, kd, &mut motion, &forces, &mut Blind))))
     };
     let base = run(sys, None)?;
     let mut c = Mat::<f64>::zeros(n, n);
     for col in 0..n {
         // A force that moves its particle by about 1e-5 of its radius over the step: small
         // enough to leave every bond intact, large enough for 10 digits against the positions.
-        let p = iface[(col % m) / 2];
-        let eps = kd[col % m] * 1e-5 * sys.particles().radius[p] / (sub.k * sub.k) as f64;
+        let a = link.main_particle((col % m) / 2);
+        let eps = kd[2 * a + col % 2] * 1e-5 * sys.particles().radius[iface[a]] / (sub.k * sub.k) as f64;
         let u = run(sys, Some((col, eps)))?;
         for r in 0..n {
             c[(r, col)] = (u[r] - base[r]) / eps;
@@ -506,7 +544,7 @@ impl March<'_> {
                     ));
                 }
                 sys.restore(ck.dem)?;
-                let cur = bem.resume(march.stepper)?;
+                let cur = bem.resume(march.stepper, self.kd.len())?;
                 (times, rows, frames) = (ck.times, ck.rows, ck.frames);
                 let motion = InterfaceMotion { prev: march.u_prev, cur };
                 (ck.step, LoadWork::resumed(sys, ck.work)?, march.into_bem, motion)
