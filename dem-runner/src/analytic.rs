@@ -36,12 +36,13 @@ use bemdem_model::case::{At, Case, Geometry, HistoryName, LoadKind, ProbeKind};
 
 /// The analytic solution of a case at its probes, one value per probe column, for the cavity (pressure on `inner`) and the rod (end force,
 /// nu = 0), step or pulse histories, with the static displacement that normalises errors
-/// (at r = a for the cavity, at the loaded end for the rod).
+/// (at r = a for the cavity, at the loaded end for the rod). One load only (`[load]`).
 pub fn case_solution(case: &Case, times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)> {
     let m = &case.material;
-    let pulse = match case.load.history {
+    let load = case.load.single()?;
+    let pulse = match load.history {
         HistoryName::Step => None,
-        HistoryName::Pulse => Some(case.load.duration?),
+        HistoryName::Pulse => Some(load.duration?),
         HistoryName::Table => return None,
     };
     let with_pulse = |f: &dyn Fn(f64) -> f64, t: f64| match pulse {
@@ -49,8 +50,8 @@ pub fn case_solution(case: &Case, times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)>
         _ => f(t),
     };
     match case.geometry {
-        Geometry::Cavity { inner_radius: a, .. } if case.load.kind == LoadKind::Pressure => {
-            let p0 = case.load.magnitude;
+        Geometry::Cavity { inner_radius: a, .. } if load.kind == LoadKind::Pressure => {
+            let p0 = load.magnitude;
             let mu = m.young / (2.0 * (1.0 + m.poisson));
             let mut rows = vec![vec![]; times.len()];
             for p in &case.probes {
@@ -81,8 +82,8 @@ pub fn case_solution(case: &Case, times: &[f64]) -> Option<(Vec<Vec<f64>>, f64)>
             }
             Some((rows, (p0 * a / (2.0 * mu)).abs()))
         }
-        Geometry::Rod { length, height, .. } if case.load.kind == LoadKind::Force && m.poisson == 0.0 => {
-            let k = case.load.magnitude / (m.young * height * case.model.thickness);
+        Geometry::Rod { length, height, .. } if load.kind == LoadKind::Force && m.poisson == 0.0 => {
+            let k = load.magnitude / (m.young * height * case.model.thickness);
             let c = (m.young / m.density).sqrt();
             let mut rows = vec![vec![]; times.len()];
             for p in &case.probes {

@@ -57,7 +57,7 @@ impl Executor for CaseExecutor {
         let invalid = |e: &dyn std::error::Error| CheckError::Invalid(error_chain(e));
         // A remote case must not make the server read its files.
         for (key, named, instead) in [
-            ("load.file", case.load.file.is_some(), "give the table as load.points"),
+            ("load.file", case.load.names_a_file(), "give the table as load.points"),
             (
                 "packing.file",
                 case.packing.as_ref().is_some_and(|p| p.file.is_some()),

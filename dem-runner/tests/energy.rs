@@ -34,7 +34,7 @@ fn the_dem_only_rod_balances_the_work_of_its_load() {
 fn analytic_radiated(case: &Case, radius: f64, times: &[f64]) -> Vec<f64> {
     let (e, rho) = (case.material.young, case.material.density);
     assert_eq!(case.material.poisson, 0.0);
-    let p0 = case.load.magnitude;
+    let p0 = case.load.single().unwrap().magnitude;
     let u = |r: f64, t: f64| cavity_step_displacement(e, 0.0, rho, 1.0, r, p0, t);
     let dt = times[1] - times[0];
     let (dr, dtt) = (1e-5 * radius, 1e-3 * dt);

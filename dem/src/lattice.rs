@@ -52,7 +52,7 @@ pub fn bonded_square_lattice(
         scale_by_alpha: false,
         thickness: 1.0,
     };
-    let load = ExternalLoad { unit_force: vec![V2::zeros(); n], magnitude: 0.0, history: History::Step };
+    let load = ExternalLoad::single(vec![V2::zeros(); n], 0.0, History::Step);
     DemSystem::new(p, c, law, stiffness, load, dt, 0.1 * d)
 }
 

@@ -6,7 +6,7 @@ use crate::V2;
 use crate::contact::{ContactLaw, ContactProps, ContactState, Contacts};
 use crate::detect::near_pairs;
 use crate::particles::{Kinematics, Particles};
-use crate::system::{DemSystem, ExternalLoad, StiffnessRule};
+use crate::system::{DemSystem, ExternalLoad, LoadTerm, StiffnessRule};
 use crate::{Error, Result};
 use bemdem_model::case::{Case, LoadKind, StiffnessScaling};
 use bemdem_model::packing::Packing;
@@ -79,39 +79,42 @@ pub fn build_system(case: &Case, packing: &Packing) -> Result<DemSystem> {
     Ok(DemSystem::new(particles, contacts, law, stiffness, load, case.time.dt, SKIN_FRACTION * rmin))
 }
 
-/// Per-particle force of a unit load magnitude on the case's loaded boundary: a pressure acts
-/// on tributary lengths along the inward normal (p * l * t_h); a force is shared by tributary
+/// Per-particle force of a unit load magnitude on each load's boundary: a pressure acts on
+/// tributary lengths along the inward normal (p * l * t_h); a force is shared by tributary
 /// length along the outward normal (positive pulls).
 fn external_load(case: &Case, packing: &Packing) -> Result<ExternalLoad> {
-    let load = &case.load;
-    let name = load.boundary.as_str();
-    let mut unit_force = vec![V2::zeros(); packing.len()];
-    let total: f64 = packing
-        .lining
-        .iter()
-        .flat_map(|n| &n.tributaries)
-        .filter(|t| t.boundary == name)
-        .map(|t| t.half_length)
-        .sum();
-    if total == 0.0 {
-        let mut names: Vec<&str> =
-            packing.lining.iter().flat_map(|n| &n.tributaries).map(|t| t.boundary.as_str()).collect();
-        names.sort_unstable();
-        names.dedup();
-        return Err(Error::case(
-            "load.boundary",
-            format!("no boundary called \"{name}\"; this geometry has {}", names.join(", ")),
-        ));
-    }
-    for node in &packing.lining {
-        for t in node.tributaries.iter().filter(|t| t.boundary == name) {
-            unit_force[node.particle] += match load.kind {
-                LoadKind::Pressure => t.inward_normal * (t.half_length * case.model.thickness),
-                LoadKind::Force => -t.inward_normal * (t.half_length / total),
-            };
+    let mut terms = vec![];
+    for (key, load) in case.load.keyed() {
+        let name = load.boundary.as_str();
+        let mut unit_force = vec![V2::zeros(); packing.len()];
+        let total: f64 = packing
+            .lining
+            .iter()
+            .flat_map(|n| &n.tributaries)
+            .filter(|t| t.boundary == name)
+            .map(|t| t.half_length)
+            .sum();
+        if total == 0.0 {
+            let mut names: Vec<&str> =
+                packing.lining.iter().flat_map(|n| &n.tributaries).map(|t| t.boundary.as_str()).collect();
+            names.sort_unstable();
+            names.dedup();
+            return Err(Error::case(
+                format!("{key}.boundary"),
+                format!("no boundary called \"{name}\"; this geometry has {}", names.join(", ")),
+            ));
         }
+        for node in &packing.lining {
+            for t in node.tributaries.iter().filter(|t| t.boundary == name) {
+                unit_force[node.particle] += match load.kind {
+                    LoadKind::Pressure => t.inward_normal * (t.half_length * case.model.thickness),
+                    LoadKind::Force => -t.inward_normal * (t.half_length / total),
+                };
+            }
+        }
+        terms.push(LoadTerm { unit_force, magnitude: load.magnitude, history: load.history_at(&key)? });
     }
-    Ok(ExternalLoad { unit_force, magnitude: load.magnitude, history: load.history()? })
+    Ok(ExternalLoad { terms })
 }
 
 #[cfg(test)]
@@ -162,10 +165,10 @@ mod tests {
     #[test]
     fn end_force_and_pressure_loads_add_up_to_their_totals() {
         let (_, sys) = system(&[]);
-        let total = sys.load.unit_force.iter().fold(V2::zeros(), |a, f| a + f);
+        let total = sys.load.terms[0].unit_force.iter().fold(V2::zeros(), |a, f| a + f);
         assert!((total - V2::new(1.0, 0.0)).norm() < 1e-12, "a force pulls along +x: {total:?}");
         let (case, sys) = system(&["load.kind=pressure", "load.boundary=top"]);
-        let total = sys.load.unit_force.iter().fold(V2::zeros(), |a, f| a + f);
+        let total = sys.load.terms[0].unit_force.iter().fold(V2::zeros(), |a, f| a + f);
         let want = V2::new(0.0, -2.0 * case.model.thickness);
         assert!((total - want).norm() < 1e-12, "pressure pushes into the rod: {total:?}");
     }

@@ -51,16 +51,64 @@ impl StiffnessRule {
     }
 }
 
-/// An external load: per particle, the force vector for a unit magnitude, times
+/// One load: per particle, the force vector for a unit magnitude, times
 /// `magnitude * history.factor(t)`.
 #[derive(Debug, Clone)]
-pub struct ExternalLoad {
+pub struct LoadTerm {
     /// Force per unit magnitude on each particle (zero for most).
     pub unit_force: Vec<V2>,
     /// Magnitude (Pa or N, as the case says).
     pub magnitude: f64,
     /// Time factor.
     pub history: History,
+}
+
+/// The external loads of a case (`[load]` or `[[load]]`), summed: at least one term.
+#[derive(Debug, Clone)]
+pub struct ExternalLoad {
+    /// The loads.
+    pub terms: Vec<LoadTerm>,
+}
+
+impl ExternalLoad {
+    /// One load.
+    pub fn single(unit_force: Vec<V2>, magnitude: f64, history: History) -> Self {
+        Self { terms: vec![LoadTerm { unit_force, magnitude, history }] }
+    }
+
+    /// magnitude * history.factor(t) of each term.
+    pub fn factors(&self, t: f64) -> Vec<f64> {
+        self.terms.iter().map(|l| l.magnitude * l.history.factor(t)).collect()
+    }
+
+    /// The force on particle `q` for the term factors `g` ([`Self::factors`]); one term gives
+    /// exactly its unit force times its factor.
+    pub fn force_on(&self, q: usize, g: &[f64]) -> V2 {
+        let mut f = self.terms[0].unit_force[q] * g[0];
+        for (l, g) in self.terms.iter().zip(g).skip(1) {
+            f += l.unit_force[q] * *g;
+        }
+        f
+    }
+
+    /// The particles some load acts on.
+    pub fn loaded(&self) -> Vec<usize> {
+        let n = self.terms[0].unit_force.len();
+        (0..n).filter(|&q| self.terms.iter().any(|l| l.unit_force[q] != V2::zeros())).collect()
+    }
+
+    /// (per-particle vector, factor) whose product is the load at `t`: a single term's own
+    /// unit forces (so that one load costs what it always did), else their sum at t (factor 1).
+    fn at(&self, t: f64) -> (std::borrow::Cow<'_, [V2]>, f64) {
+        match self.terms.as_slice() {
+            [one] => (std::borrow::Cow::Borrowed(&one.unit_force), one.magnitude * one.history.factor(t)),
+            _ => {
+                let g = self.factors(t);
+                let n = self.terms[0].unit_force.len();
+                (std::borrow::Cow::Owned((0..n).map(|q| self.force_on(q, &g)).collect()), 1.0)
+            }
+        }
+    }
 }
 
 /// Contacts of each particle, as (contact index << 1 | role), role 0 = i, 1 = j.
@@ -472,10 +520,10 @@ impl DemSystem {
         self.update_contacts();
         self.evaluate_contacts();
         let dt = self.dt;
-        let g = self.load.magnitude * self.load.history.factor(self.time());
+        let (unit, g) = self.load.at(self.time());
+        let unit: &[V2] = &unit;
         let out: &[ContactOut] = &self.contacts.out;
         let adj = &self.adjacency;
-        let unit = &self.load.unit_force;
         let p = &mut self.particles;
         let (mass, inertia, kin, rot_fixed) = (&p.mass, &p.inertia, &p.kinematics, &p.rotation_fixed);
         let verlet = &self.verlet;

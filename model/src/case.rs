@@ -32,8 +32,8 @@ pub struct Case {
     /// `[bem]`: options of the CQ-BEM.
     #[serde(default)]
     pub bem: BemSection,
-    /// `[load]`.
-    pub load: LoadSection,
+    /// `[load]`, or `[[load]]` for several loads applied together ([`Loads`]).
+    pub load: Loads,
     /// `[[probe]]`: what to record.
     #[serde(default, rename = "probe")]
     pub probes: Vec<ProbeSection>,
@@ -611,26 +611,125 @@ pub enum HistoryName {
 }
 
 impl LoadSection {
-    /// The checked time factor.
+    /// The checked time factor of `[load]`.
     pub fn history(&self) -> Result<History> {
+        self.history_at("load")
+    }
+
+    /// The checked time factor, errors naming `prefix.duration` etc. (`load`, `load[1]`).
+    pub fn history_at(&self, prefix: &str) -> Result<History> {
+        let key = |field: &str| format!("{prefix}.{field}");
         match self.history {
             HistoryName::Step => Ok(History::Step),
             HistoryName::Pulse => {
                 let d = self
                     .duration
-                    .ok_or_else(|| Error::invalid("load.duration", "a pulse needs a duration"))?;
-                History::pulse(d, "load.duration")
+                    .ok_or_else(|| Error::invalid(key("duration"), "a pulse needs a duration"))?;
+                History::pulse(d, &key("duration"))
             }
             HistoryName::Table => match (&self.points, &self.file) {
-                (Some(p), None) => History::table(p.iter().map(|&[t, g]| (t, g)).collect(), "load.points"),
-                (None, Some(f)) => History::table(crate::table_file::read_table(Path::new(f))?, "load.file"),
-                (Some(_), Some(_)) => Err(Error::invalid(
-                    "load.file",
-                    "give the table as load.points or as load.file, not both",
-                )),
-                (None, None) => Err(Error::invalid("load.points", "a table needs points (or load.file)")),
+                (Some(p), None) => History::table(p.iter().map(|&[t, g]| (t, g)).collect(), &key("points")),
+                (None, Some(f)) => History::table(crate::table_file::read_table(Path::new(f))?, &key("file")),
+                (Some(_), Some(_)) => {
+                    Err(Error::invalid(key("file"), "give the table as points or as file, not both"))
+                }
+                (None, None) => Err(Error::invalid(key("points"), "a table needs points (or file)")),
             },
         }
+    }
+}
+
+/// The loads of a case: `[load]` (one) or `[[load]]` (several, applied together; each on its
+/// boundary with its own history). Linear problems superpose them; the DEM sums their forces.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Loads {
+    /// `[load]`.
+    One(LoadSection),
+    /// `[[load]]`.
+    Several(Vec<LoadSection>),
+}
+
+impl<'de> Deserialize<'de> for Loads {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        use serde::de::Error as _;
+        // Dispatch on the shape first, so that an error inside a load keeps its own message.
+        match toml::Value::deserialize(d)? {
+            toml::Value::Array(items) => {
+                let loads = items
+                    .into_iter()
+                    .enumerate()
+                    .map(|(i, v)| {
+                        LoadSection::deserialize(v)
+                            .map_err(|e| D::Error::custom(nested_error(i, &e.to_string())))
+                    })
+                    .collect::<std::result::Result<Vec<_>, _>>()?;
+                if loads.is_empty() {
+                    return Err(D::Error::custom("[[load]] needs at least one load"));
+                }
+                Ok(Self::Several(loads))
+            }
+            v @ toml::Value::Table(_) => LoadSection::deserialize(v).map(Self::One).map_err(D::Error::custom),
+            other => Err(D::Error::custom(format!(
+                "load is a table or an array of tables, not {}",
+                other.type_str()
+            ))),
+        }
+    }
+}
+
+/// An error inside `[[load]]` entry `i` as "load[i].FIELD: problem" ([`schema_error`] reads
+/// the key back from it).
+fn nested_error(i: usize, text: &str) -> String {
+    match text.trim_end().rsplit_once("\nin `") {
+        Some((problem, field)) => {
+            format!("load[{i}].{}: {}", field.trim_end_matches('`'), problem.trim_end())
+        }
+        None => format!("load[{i}]: {}", text.trim_end()),
+    }
+}
+
+impl Loads {
+    /// Every load.
+    pub fn all(&self) -> &[LoadSection] {
+        match self {
+            Self::One(l) => std::slice::from_ref(l),
+            Self::Several(v) => v,
+        }
+    }
+
+    /// Every load, to change.
+    pub fn all_mut(&mut self) -> &mut [LoadSection] {
+        match self {
+            Self::One(l) => std::slice::from_mut(l),
+            Self::Several(v) => v,
+        }
+    }
+
+    /// The load when there is exactly one (analytic solutions and calibration need it).
+    pub fn single(&self) -> Option<&LoadSection> {
+        match self.all() {
+            [one] => Some(one),
+            _ => None,
+        }
+    }
+
+    /// How errors name load `i`: `load` for `[load]`, `load[i]` for `[[load]]`.
+    pub fn key(&self, i: usize) -> String {
+        match self {
+            Self::One(_) => "load".into(),
+            Self::Several(_) => format!("load[{i}]"),
+        }
+    }
+
+    /// Each load with its key ([`Self::key`]).
+    pub fn keyed(&self) -> impl Iterator<Item = (String, &LoadSection)> {
+        self.all().iter().enumerate().map(|(i, l)| (self.key(i), l))
+    }
+
+    /// Whether any load reads its table from a file.
+    pub fn names_a_file(&self) -> bool {
+        self.all().iter().any(|l| l.file.is_some())
     }
 }
 
@@ -724,8 +823,8 @@ impl Case {
             .map_err(|e| wrap(Error::invalid("(file)", e)))?;
         let mut case = Self::from_toml(&text, overrides).map_err(wrap)?;
         case.resolve_paths(path.parent().unwrap_or(Path::new("")));
-        if case.load.file.is_some() {
-            case.load.history().map_err(wrap)?; // read once here, relative to the case file
+        for (key, l) in case.load.keyed().filter(|(_, l)| l.file.is_some()) {
+            l.history_at(&key).map_err(wrap)?; // read once here, relative to the case file
         }
         case.read_mesh().map_err(wrap)?;
         Ok(case)
@@ -743,7 +842,7 @@ impl Case {
             .as_mut()
             .and_then(|p| p.file.as_mut())
             .into_iter()
-            .chain(self.load.file.as_mut())
+            .chain(self.load.all_mut().iter_mut().filter_map(|l| l.file.as_mut()))
             .chain(mesh);
         for file in files {
             let p = Path::new(file.as_str());
@@ -878,11 +977,13 @@ impl Case {
             }
         }
         self.validate_contact()?;
-        if !bounded(self.load.magnitude, 1e15) {
-            return Err(Error::invalid(
-                "load.magnitude",
-                format!("must be finite and at most 1e15 in size, got {}", self.load.magnitude),
-            ));
+        for (key, l) in self.load.keyed() {
+            if !bounded(l.magnitude, 1e15) {
+                return Err(Error::invalid(
+                    format!("{key}.magnitude"),
+                    format!("must be finite and at most 1e15 in size, got {}", l.magnitude),
+                ));
+            }
         }
         if self.output.frames > 100_000 {
             return Err(Error::invalid(
@@ -890,9 +991,11 @@ impl Case {
                 format!("at most 100000, got {}", self.output.frames),
             ));
         }
-        if self.load.file.is_none() || self.load.points.is_some() {
-            // A table file is read by `Case::load`, once its path is resolved.
-            self.load.history()?;
+        for (key, l) in self.load.keyed() {
+            if l.file.is_none() || l.points.is_some() {
+                // A table file is read by `Case::load`, once its path is resolved.
+                l.history_at(&key)?;
+            }
         }
         self.validate_probes()
     }
@@ -1282,6 +1385,11 @@ fn schema_error(e: toml::de::Error) -> Error {
     let text = e.to_string();
     let text = text.trim_end();
     match text.rsplit_once("\nin `") {
+        // An error inside a `[[load]]` entry names its own key ([`nested_error`]).
+        Some((problem, "load`")) if problem.starts_with("load[") => match problem.split_once(": ") {
+            Some((key, problem)) => Error::invalid(key, problem.trim_end()),
+            None => Error::invalid("load", problem.trim_end()),
+        },
         Some((problem, key)) => Error::invalid(key.trim_end_matches('`'), problem.trim_end()),
         None => Error::invalid("(case)", text),
     }
@@ -1499,6 +1607,37 @@ history = "step"
         );
     }
 
+    /// ROD with its `[load]` replaced by two `[[load]]` entries, the second as `second`.
+    fn two_loads(second: &str) -> String {
+        let at = ROD.find("[load]").unwrap();
+        let end = ROD[at..].find("\n\n").map_or(ROD.len(), |e| at + e);
+        let first = "[[load]]\nkind = \"force\"\nboundary = \"end\"\nmagnitude = 1.0\nhistory = \"step\"\n";
+        format!("{}{first}\n[[load]]\n{second}\n{}", &ROD[..at], &ROD[end..])
+    }
+
+    #[test]
+    fn several_loads_read_keep_their_order_round_trip_and_are_named_in_errors() {
+        let pulse = "kind = \"pressure\"\nboundary = \"top\"\nmagnitude = 5.0\nhistory = \"pulse\"\nduration = 1e-4\n";
+        let case = Case::from_toml(&two_loads(pulse), &[]).unwrap();
+        let all = case.load.all();
+        assert_eq!((all.len(), all[0].boundary.as_str(), all[1].boundary.as_str()), (2, "end", "top"));
+        assert!(case.load.single().is_none());
+        assert_eq!(all[1].history_at("load[1]").unwrap(), History::Pulse { duration: 1e-4 });
+        assert_eq!(Case::from_toml(&case.to_toml(), &[]).unwrap(), case);
+        // An override reaches one load by its index.
+        let c = Case::from_toml(&two_loads(pulse), &["load.1.magnitude=7".into()]).unwrap();
+        assert_eq!(c.load.all()[1].magnitude, 7.0);
+        // Errors name the load.
+        let no_duration = pulse.replace("duration = 1e-4\n", "");
+        assert!(err(&two_loads(&no_duration), &[]).starts_with("load[1].duration:"));
+        let e = err(&two_loads(pulse), &["load.1.magnitude=1e300"]);
+        assert!(e.starts_with("load[1].magnitude:"), "{e}");
+        let e = err(&two_loads(&pulse.replace("pressure", "suction")), &[]);
+        assert!(e.starts_with("load[1].kind: unknown variant `suction`"), "{e}");
+        let e = err(ROD, &["load=3"]);
+        assert!(e.contains("a table or an array of tables"), "{e}");
+    }
+
     #[test]
     fn overrides_set_numbers_strings_and_array_entries() {
         let o = [
@@ -1513,7 +1652,7 @@ history = "step"
         assert_eq!(case.contact.unwrap().f_e, 75.0);
         assert_eq!(case.packing.unwrap().kind, PackingKindName::Irregular);
         assert_eq!(case.probes[0].at, Some(At::X(1.5)));
-        assert_eq!(case.load.history().unwrap(), History::Pulse { duration: 1e-3 });
+        assert_eq!(case.load.single().unwrap().history().unwrap(), History::Pulse { duration: 1e-3 });
     }
 
     #[test]
@@ -1528,13 +1667,13 @@ history = "step"
         let inline = [table[0].clone(), "load.points=[[0.0, 0.0], [1e-3, 1.0], [4e-3, 0.0]]".into()];
         let a = Case::load(&case_path, &from_file).unwrap();
         let b = Case::load(&case_path, &inline).unwrap();
-        assert_eq!(a.load.history().unwrap(), b.load.history().unwrap());
+        assert_eq!(a.load.single().unwrap().history().unwrap(), b.load.single().unwrap().history().unwrap());
         // The resolved case names the file by its absolute path, and reads back anywhere.
-        let f = a.load.file.clone().unwrap();
+        let f = a.load.single().unwrap().file.clone().unwrap();
         assert!(Path::new(&f).is_absolute() && f.ends_with("loads/blast.csv"), "{f}");
         assert_eq!(
-            Case::from_toml(&a.to_toml(), &[]).unwrap().load.history().unwrap(),
-            b.load.history().unwrap()
+            Case::from_toml(&a.to_toml(), &[]).unwrap().load.single().unwrap().history().unwrap(),
+            b.load.single().unwrap().history().unwrap()
         );
         // Refused, naming the case file, the key and the table file.
         std::fs::write(dir.path().join("loads/bad.csv"), "0,0\n2e-3,1\n1e-3,0\n").unwrap();

@@ -92,7 +92,7 @@ fn the_horseshoe_tunnel_example_radiates_its_blast() {
     let peaks = dem_runner::output::probe_peaks(&r.columns, &r.times, &r.rows);
     let crown = peaks.iter().find(|p| p.column == "crown.vector").unwrap();
     let m = &c.material;
-    let impedance_velocity = c.load.magnitude / (m.density * (m.young / m.density).sqrt());
+    let impedance_velocity = c.load.single().unwrap().magnitude / (m.density * (m.young / m.density).sqrt());
     eprintln!("crown PPV {:.4} m/s, p / (ρ c_p) {impedance_velocity:.4} m/s", crown.ppv);
     assert!((crown.ppv / impedance_velocity - 1.0).abs() < 0.02, "{crown:?}");
     let last = &r.frames.last().unwrap().energy;

@@ -12,7 +12,8 @@ use bem_assembler::operators::{Operators, Wanted};
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::OperatorFile;
 use bem_assembler::traction_space::TractionSpace;
-use bemdem_model::case::{At, Case, LoadKind, ProbeKind};
+use bemdem_model::case::{At, Case, LoadKind, LoadSection, ProbeKind};
+use bemdem_model::history::History;
 use std::time::Instant;
 
 /// How a probe reads the BEM solution.
@@ -39,18 +40,59 @@ pub fn kinds(mesh: &BoundaryMesh) -> Vec<Prescribed> {
     k
 }
 
-/// Nodal forces of a unit load magnitude: a pressure acts against the outward normal of the
-/// BEM domain (t = -p n), a force along it, spread over the boundary (t = P / (L t_h) n);
-/// N maps the traction-node values to nodal forces.
-fn unit_forces(case: &Case, mesh: &BoundaryMesh, n_mat: &[f64]) -> Result<Vec<f64>> {
-    let name = case.load.boundary.as_str();
+/// The loads of a BEM-only case: each load's nodal forces for a unit magnitude, with its
+/// magnitude and history; the load vector at t is their sum.
+struct BoundaryLoads {
+    terms: Vec<(Vec<f64>, f64, History)>,
+}
+
+impl BoundaryLoads {
+    /// Nodal forces of each load of `case` for a unit magnitude: a pressure acts against the
+    /// outward normal of the BEM domain (t = -p n), a force along it, spread over its boundary
+    /// (t = P / (L t_h) n); N maps the traction-node values to nodal forces.
+    fn of(case: &Case, mesh: &BoundaryMesh, n_mat: &[f64]) -> Result<Self> {
+        let terms = case
+            .load
+            .keyed()
+            .map(|(key, l)| Ok((unit_forces(case, l, &key, mesh, n_mat)?, l.magnitude, l.history_at(&key)?)))
+            .collect::<Result<_>>()?;
+        Ok(Self { terms })
+    }
+
+    /// The load vector at `t` into `v` (zero where displacements are prescribed); a single
+    /// load is its unit forces times magnitude * history(t).
+    fn fill(&self, t: f64, kinds: &[Prescribed], v: &mut [f64]) {
+        let g: Vec<f64> = self.terms.iter().map(|(_, mag, h)| mag * h.factor(t)).collect();
+        for (d, x) in v.iter_mut().enumerate() {
+            *x = if kinds[d] == Prescribed::Force {
+                let mut f = self.terms[0].0[d] * g[0];
+                for ((unit, _, _), g) in self.terms.iter().zip(&g).skip(1) {
+                    f += unit[d] * g;
+                }
+                f
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+/// The nodal forces of `load` (named `key` in errors) for a unit magnitude.
+fn unit_forces(
+    case: &Case,
+    load: &LoadSection,
+    key: &str,
+    mesh: &BoundaryMesh,
+    n_mat: &[f64],
+) -> Result<Vec<f64>> {
+    let name = load.boundary.as_str();
     let loaded: Vec<usize> = (0..mesh.elements.len()).filter(|&e| mesh.element_names[e] == name).collect();
     if loaded.is_empty() {
         let mut names = mesh.element_names.clone();
         names.sort();
         names.dedup();
         return Err(Error::case(
-            "load.boundary",
+            format!("{key}.boundary"),
             format!("no boundary called \"{name}\"; this geometry has {}", names.join(", ")),
         ));
     }
@@ -64,7 +106,7 @@ fn unit_forces(case: &Case, mesh: &BoundaryMesh, n_mat: &[f64]) -> Result<Vec<f6
             continue;
         }
         let n = ts.normal(mesh, k);
-        let v = match case.load.kind {
+        let v = match load.kind {
             LoadKind::Pressure => -n,
             LoadKind::Force => n / (total * case.model.thickness),
         };
@@ -128,9 +170,8 @@ fn march_stages(
     scheme: bem_assembler::cq::CqScheme,
     ops: OperatorViews<'_>,
     kinds: &[Prescribed],
-    unit: &[f64],
+    loads: &BoundaryLoads,
     steps: usize,
-    load: impl Fn(f64) -> f64,
     dt: f64,
     points: bool,
 ) -> Result<(Levels, Levels)> {
@@ -139,10 +180,7 @@ fn march_stages(
     let stage_kinds: Vec<Prescribed> = (0..st).flat_map(|_| kinds.iter().copied()).collect();
     let stages = march(ops.stiffness, &stage_kinds, steps - 1, |n, v| {
         for (i, &c) in nodes.iter().enumerate() {
-            let g = load((n as f64 + c) * dt);
-            for d in 0..m {
-                v[i * m + d] = if kinds[d] == Prescribed::Force { unit[d] * g } else { 0.0 };
-            }
+            loads.fill((n as f64 + c) * dt, kinds, &mut v[i * m..(i + 1) * m]);
         }
     })?;
     let u = stage_ends(&stages, m);
@@ -243,31 +281,16 @@ pub fn run_bem_with(
     let setup_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let kinds = kinds(mesh);
-    let unit = unit_forces(case, mesh, ops.traction_to_force)?;
-    let history = case.load.history()?;
-    let (mag, dt, steps) = (case.load.magnitude, case.time.dt, case.time.steps());
+    let loads = BoundaryLoads::of(case, mesh, ops.traction_to_force)?;
+    let (dt, steps) = (case.time.dt, case.time.steps());
     let scheme = problem.contour.method;
     let (u, ui) = if scheme.stages() == 1 {
-        let u = march(ops.stiffness, &kinds, steps, |n, v| {
-            let g = mag * history.factor(n as f64 * dt);
-            for (i, x) in v.iter_mut().enumerate() {
-                *x = if kinds[i] == Prescribed::Force { unit[i] * g } else { 0.0 };
-            }
-        })?;
+        let u = march(ops.stiffness, &kinds, steps, |n, v| loads.fill(n as f64 * dt, &kinds, v))?;
         let ui =
             if problem.points.is_empty() { vec![vec![]; u.len()] } else { internal_history(ops.probes, &u) };
         (u, ui)
     } else {
-        march_stages(
-            scheme,
-            ops,
-            &kinds,
-            &unit,
-            steps,
-            |t| mag * history.factor(t),
-            dt,
-            !problem.points.is_empty(),
-        )?
+        march_stages(scheme, ops, &kinds, &loads, steps, dt, !problem.points.is_empty())?
     };
     let (columns, plist) = probes(case, mesh)?;
     let rows: Vec<Vec<f64>> = (0..=steps)

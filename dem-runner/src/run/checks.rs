@@ -225,8 +225,7 @@ pub(crate) struct LoadWork {
 impl LoadWork {
     /// For `sys` at rest before its first step (x^(-1) = x^(0)).
     pub(crate) fn new(sys: &DemSystem) -> Self {
-        let unit = &sys.load().unit_force;
-        let loaded: Vec<usize> = (0..unit.len()).filter(|&q| unit[q] != bemdem_dem::V2::zeros()).collect();
+        let loaded = sys.load().loaded();
         let x: Vec<_> = loaded.iter().map(|&q| sys.particles().x[q]).collect();
         Self { loaded, previous: x.clone(), current: x, work: 0.0 }
     }
@@ -259,10 +258,10 @@ impl LoadWork {
     pub(crate) fn after_step(&mut self, sys: &DemSystem) {
         let load = sys.load();
         let t_k = (sys.steps_taken() - 1) as f64 * sys.dt();
-        let g = load.magnitude * load.history.factor(t_k);
+        let g = load.factors(t_k);
         for (a, &q) in self.loaded.iter().enumerate() {
             let next = sys.particles().x[q];
-            self.work += (load.unit_force[q] * g).dot(&(next - self.previous[a])) * 0.5;
+            self.work += load.force_on(q, &g).dot(&(next - self.previous[a])) * 0.5;
             self.previous[a] = self.current[a];
             self.current[a] = next;
         }
