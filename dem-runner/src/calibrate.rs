@@ -1,9 +1,11 @@
 //! Calibration of one micro parameter (usually contact.f_e) against the analytic solution,
-//! as the paper did with GrainLearning (§4.1-4.2): the value in [lo, hi] that minimises the
+//! as the paper did with GrainLearning (§4.1-4.2), or against a reference probe history
+//! ([`crate::reference`]) where the case has none: the value in [lo, hi] that minimises the
 //! RMS error of one probe, by golden-section search. The packing is generated once and the
 //! operators are read once per evaluation from the operator file, so each evaluation costs
 //! one run.
 
+use crate::reference::Reference;
 use crate::run::{RunOptions, packing_of, run_on_packing};
 use crate::{Error, Result};
 use bemdem_model::case::Case;
@@ -26,6 +28,8 @@ pub struct Calibration<'a> {
     pub probe: &'a str,
     /// Relative width of the final bracket (default 1e-3).
     pub tolerance: f64,
+    /// A reference history to match instead of the analytic solution.
+    pub reference: Option<&'a Reference>,
 }
 
 /// One evaluation of the objective.
@@ -33,7 +37,8 @@ pub struct Calibration<'a> {
 pub struct Evaluation {
     /// Parameter value.
     pub value: f64,
-    /// RMS error of the probe over the run, divided by the static displacement.
+    /// RMS error of the probe over the run, divided by the static displacement (or by the
+    /// reference's largest value).
     pub rms: f64,
     /// Max error, likewise.
     pub max: f64,
@@ -86,12 +91,19 @@ fn evaluate(
         }
         Err(e) => return Err(e),
     };
+    if let Some(reference) = c.reference {
+        let (rms, max) = reference.errors(c.probe, &r.columns, &r.times, &r.rows)?;
+        return Ok(Evaluation { value: v, rms, max });
+    }
     let prefix = format!("{}.", c.probe);
     let errs: Vec<_> = r.errors.iter().filter(|e| e.column.starts_with(&prefix)).collect();
     if errs.is_empty() {
         return Err(Error::case(
             "--probe",
-            format!("probe \"{}\" has no analytic solution in this case", c.probe),
+            format!(
+                "probe \"{}\" has no analytic solution in this case: give a reference history (--reference probes.csv)",
+                c.probe
+            ),
         ));
     }
     let rms = (errs.iter().map(|e| e.rms * e.rms).sum::<f64>() / errs.len() as f64).sqrt();

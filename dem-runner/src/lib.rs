@@ -15,6 +15,7 @@ pub mod output;
 pub mod output_set;
 pub mod plot;
 pub mod probe;
+pub mod reference;
 pub mod run;
 pub mod sweep;
 

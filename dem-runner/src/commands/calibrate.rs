@@ -1,4 +1,5 @@
-//! `dem-runner calibrate`: golden-section search of one case parameter against the analytic solution.
+//! `dem-runner calibrate`: golden-section search of one case parameter against the analytic
+//! solution or a reference probe history.
 use anyhow::{Context, Result};
 use dem_runner::calibrate::{Calibration, EnsembleEvent, best_of, calibrate, calibrate_ensemble};
 use dem_runner::run::RunOptions;
@@ -34,6 +35,10 @@ pub(crate) struct Args {
     /// A,B,C): minimise the mean RMS error, and report each seed's own optimum and their spread.
     #[arg(long, value_parser = |s: &str| dem_runner::sweep::parse_seeds(s).map(Seeds))]
     pub(crate) seeds: Option<Seeds>,
+    /// Match this probe history instead of the analytic solution: a probes.csv (t, then
+    /// NAME.col columns) of another run or of measurements.
+    #[arg(long, value_name = "FILE")]
+    pub(crate) reference: Option<PathBuf>,
     /// Write what the calibration found (JSON) to this file.
     #[arg(long, value_name = "FILE")]
     pub(crate) report: Option<PathBuf>,
@@ -45,13 +50,23 @@ pub(crate) struct Seeds(Vec<u64>);
 
 /// Runs the search and prints the best value last.
 pub(crate) fn run(args: Args) -> Result<()> {
-    let Args { case, operators, param, range, probe, tolerance, set, threads, seeds, report } = args;
+    let Args { case, operators, param, range, probe, tolerance, set, threads, seeds, reference, report } =
+        args;
     bem_assembler::cli::set_threads(threads)?;
     // Each evaluation is assembled in memory without a file: say what it costs.
     if operators.is_none() {
         eprintln!("notice: no --operators: the BEM operators are assembled for every evaluation");
     }
-    let c = Calibration { case: &case, overrides: &set, param: &param, range, probe: &probe, tolerance };
+    let reference = reference.as_deref().map(dem_runner::reference::Reference::read).transpose()?;
+    let c = Calibration {
+        case: &case,
+        overrides: &set,
+        param: &param,
+        range,
+        probe: &probe,
+        tolerance,
+        reference: reference.as_ref(),
+    };
     let opts = RunOptions { operators, ..Default::default() };
     if let Some(Seeds(seeds)) = seeds {
         return ensemble(&c, &seeds, &opts, report.as_deref());
