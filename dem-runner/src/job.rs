@@ -11,19 +11,56 @@ use bem_assembler::store::operator_file::{OperatorFile, read_summary};
 use bemdem_model::case::{Case, Geometry, MAX_CASE_BYTES};
 use bemdem_model::limits::{Estimate, Limits, Use};
 use bemdem_service::{CheckError, Executor, JobProgress, JobSpec, OperatorSummary, RunFailure};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 /// Runs jobs as `dem-runner run` does, each within `limits`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct CaseExecutor {
     /// What one job may use (memory per job, steps, particles, ...).
     pub limits: Limits,
+    /// The one directory whose files cases may name (`load.file`, `packing.file`,
+    /// `geometry.mesh`, relative to it; `serve --files DIR`); none: cases naming files are
+    /// refused.
+    pub files: Option<PathBuf>,
 }
 
 impl Default for CaseExecutor {
     fn default() -> Self {
-        Self { limits: Limits::for_this_machine() }
+        Self { limits: Limits::for_this_machine(), files: None }
+    }
+}
+
+impl CaseExecutor {
+    /// The case of a job: parsed, validated and, when the server has a files directory, its
+    /// named files read from there (and nowhere else); else a case naming a file is refused.
+    pub fn case_of(&self, case_toml: &str, overrides: &[String]) -> Result<Case, String> {
+        let mut case = Case::from_toml(case_toml, overrides).map_err(|e| format!("case: {e}"))?;
+        if let Some(dir) = &self.files {
+            case.read_files_within(dir).map_err(|e| format!("case: {e}"))?;
+            return Ok(case);
+        }
+        // A remote case must not make the server read its files.
+        for (key, named, instead) in [
+            ("load.file", case.load.names_a_file(), "give the table as load.points"),
+            (
+                "packing.file",
+                case.packing.as_ref().is_some_and(|p| p.file.is_some()),
+                "use a generated packing",
+            ),
+            (
+                "geometry.mesh",
+                matches!(&case.geometry, Geometry::Domain { mesh: Some(_), holes, .. } if holes.is_empty()),
+                "give the loops as geometry.outer and geometry.holes (a resolved case has them)",
+            ),
+        ] {
+            if named {
+                return Err(format!(
+                    "{key}: a case sent to the service cannot name a file on the server (unless it serves a files directory: serve --files DIR); {instead}"
+                ));
+            }
+        }
+        Ok(case)
     }
 }
 
@@ -52,29 +89,8 @@ impl Executor for CaseExecutor {
                 case_toml.len()
             )));
         }
-        let case =
-            Case::from_toml(case_toml, overrides).map_err(|e| CheckError::Invalid(format!("case: {e}")))?;
+        let case = self.case_of(case_toml, overrides).map_err(CheckError::Invalid)?;
         let invalid = |e: &dyn std::error::Error| CheckError::Invalid(error_chain(e));
-        // A remote case must not make the server read its files.
-        for (key, named, instead) in [
-            ("load.file", case.load.names_a_file(), "give the table as load.points"),
-            (
-                "packing.file",
-                case.packing.as_ref().is_some_and(|p| p.file.is_some()),
-                "use a generated packing",
-            ),
-            (
-                "geometry.mesh",
-                matches!(&case.geometry, Geometry::Domain { mesh: Some(_), holes, .. } if holes.is_empty()),
-                "give the loops as geometry.outer and geometry.holes (a resolved case has them)",
-            ),
-        ] {
-            if named {
-                return Err(CheckError::Invalid(format!(
-                    "{key}: a case sent to the service cannot name a file on the server; {instead}"
-                )));
-            }
-        }
         if !case.has_bem() {
             return Err(CheckError::Invalid(
                 "geometry: this case is DEM-only (no BEM region): it needs no operator set; run it with dem-runner run".into(),
@@ -99,7 +115,7 @@ impl Executor for CaseExecutor {
         progress: Arc<dyn JobProgress>,
     ) -> Result<(), RunFailure> {
         let failed = |e: &dyn std::error::Error| RunFailure::Failed(error_chain(e));
-        let case = Case::from_toml(case_toml, overrides).map_err(|e| failed(&e))?;
+        let case = self.case_of(case_toml, overrides).map_err(RunFailure::Failed)?;
         // Particle runs keep a checkpoint beside their output (in the job's directory), ten
         // over the run: a job restarted after a crash continues from the last one.
         let ckpt = out.with_file_name("checkpoint.h5");
@@ -185,4 +201,54 @@ impl Executor for CaseExecutor {
 /// Milliseconds since the Unix epoch (0 before it).
 fn unix_ms(t: std::time::SystemTime) -> i64 {
     t.duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as i64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ROD: &str = include_str!("../../data/cases/rod-dem.toml");
+    const GMSH: &str = include_str!("../../data/cases/cavity-bem-gmsh.toml");
+
+    fn served(dir: &Path) -> CaseExecutor {
+        CaseExecutor { files: Some(dir.to_path_buf()), ..Default::default() }
+    }
+
+    fn table(file: &str) -> Vec<String> {
+        vec!["load.history=\"table\"".into(), format!("load.file=\"{file}\"")]
+    }
+
+    #[test]
+    fn a_server_reads_named_files_from_its_directory_only() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = root.path().join("files");
+        std::fs::create_dir_all(dir.join("loads")).unwrap();
+        std::fs::write(dir.join("loads/blast.csv"), "0,0\n1e-3,1\n2e-3,0\n").unwrap();
+        std::fs::write(root.path().join("outside.csv"), "0,0\n1e-3,1\n").unwrap();
+        std::fs::create_dir(dir.join("meshes")).unwrap();
+        let msh = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/meshes/cavity-r1.msh");
+        std::fs::copy(msh, dir.join("meshes/cavity-r1.msh")).unwrap();
+        // Inside: read, and resolved to where it was read.
+        let case = served(&dir).case_of(ROD, &table("loads/blast.csv")).unwrap();
+        let f = case.load.single().unwrap().file.clone().unwrap();
+        assert!(Path::new(&f).starts_with(dir.canonicalize().unwrap()), "{f}");
+        let mesh = served(&dir).case_of(GMSH, &[]).unwrap();
+        assert!(matches!(&mesh.geometry, Geometry::Domain { holes, .. } if !holes.is_empty()));
+        // Outside, by a path or by a link, or missing: refused naming the key.
+        #[cfg(unix)]
+        std::os::unix::fs::symlink(root.path().join("outside.csv"), dir.join("link.csv")).unwrap();
+        let mut refused = vec![("../outside.csv", "is outside"), ("none.csv", "cannot read")];
+        if cfg!(unix) {
+            refused.push(("link.csv", "is outside"));
+        }
+        for (file, says) in refused {
+            let e = served(&dir).case_of(ROD, &table(file)).unwrap_err();
+            assert!(e.contains("load.file") && e.contains(says), "{file}: {e}");
+        }
+        // Without a files directory nothing is read.
+        let e = CaseExecutor::default().case_of(ROD, &table("loads/blast.csv")).unwrap_err();
+        assert!(e.contains("load.file") && e.contains("serve --files"), "{e}");
+        let e = CaseExecutor::default().case_of(GMSH, &[]).unwrap_err();
+        assert!(e.contains("geometry.mesh"), "{e}");
+    }
 }

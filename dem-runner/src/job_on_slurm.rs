@@ -143,11 +143,20 @@ impl Executor for SlurmExecutor {
         out: &Path,
         progress: Arc<dyn JobProgress>,
     ) -> Result<(), RunFailure> {
-        let case = Case::from_toml(case_toml, overrides).map_err(|e| failed(format!("case: {e}")))?;
+        // With a files directory the batch job gets the resolved case (its files by absolute
+        // path, overrides applied): relative names would resolve beside case.toml.
+        let (case, text, overrides) = if self.local.files.is_some() {
+            let case = self.local.case_of(case_toml, overrides).map_err(failed)?;
+            let text = case.to_toml();
+            (case, text, &[][..])
+        } else {
+            let case = Case::from_toml(case_toml, overrides).map_err(|e| failed(format!("case: {e}")))?;
+            (case, case_toml.to_owned(), overrides)
+        };
         let dir = out.with_file_name("slurm");
         std::fs::create_dir_all(&dir).map_err(|e| failed(format!("creating {}: {e}", dir.display())))?;
         let case_file = dir.join("case.toml");
-        bemdem_model::files::write_atomic(&case_file, case_toml.as_bytes())
+        bemdem_model::files::write_atomic(&case_file, text.as_bytes())
             .map_err(|e| failed(format!("writing {}: {e}", case_file.display())))?;
         let (log, ckpt) = (dir.join("run.log"), out.with_file_name("checkpoint.h5"));
         // A batch job of this job that is still queued or running (the server restarted):

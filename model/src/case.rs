@@ -823,11 +823,60 @@ impl Case {
             .map_err(|e| wrap(Error::invalid("(file)", e)))?;
         let mut case = Self::from_toml(&text, overrides).map_err(wrap)?;
         case.resolve_paths(path.parent().unwrap_or(Path::new("")));
-        for (key, l) in case.load.keyed().filter(|(_, l)| l.file.is_some()) {
-            l.history_at(&key).map_err(wrap)?; // read once here, relative to the case file
-        }
-        case.read_mesh().map_err(wrap)?;
+        case.read_named_files().map_err(wrap)?;
         Ok(case)
+    }
+
+    /// Reads what the named files hold into the case (load tables are read once to check
+    /// them, a mesh's loops become the geometry), their paths resolved.
+    fn read_named_files(&mut self) -> Result<()> {
+        for (key, l) in self.load.keyed().filter(|(_, l)| l.file.is_some()) {
+            l.history_at(&key)?;
+        }
+        self.read_mesh()
+    }
+
+    /// The files the case names, with their keys: `packing.file`, each load's `file`,
+    /// `geometry.mesh`.
+    pub fn named_files(&self) -> Vec<(String, &str)> {
+        let mut out = vec![];
+        if let Some(f) = self.packing.as_ref().and_then(|p| p.file.as_deref()) {
+            out.push(("packing.file".to_owned(), f));
+        }
+        for (key, l) in self.load.keyed() {
+            if let Some(f) = l.file.as_deref() {
+                out.push((format!("{key}.file"), f));
+            }
+        }
+        if let Geometry::Domain { mesh: Some(f), .. } = &self.geometry {
+            out.push(("geometry.mesh".to_owned(), f.as_str()));
+        }
+        out
+    }
+
+    /// For a server that reads case files from one directory only: resolves the files the
+    /// case names relative to `dir`, refuses any that is outside it (links followed) or
+    /// unreadable, naming the key, and reads them as [`Case::load`] does.
+    pub fn read_files_within(&mut self, dir: &Path) -> Result<()> {
+        let root = dir.canonicalize().map_err(|e| {
+            Error::invalid("(server)", format!("{}: cannot read the files directory: {e}", dir.display()))
+        })?;
+        self.resolve_paths(&root);
+        for (key, f) in self.named_files() {
+            let real = Path::new(f)
+                .canonicalize()
+                .map_err(|e| Error::invalid(&key, format!("{f}: cannot read: {e}")))?;
+            if !real.starts_with(&root) {
+                return Err(Error::invalid(
+                    &key,
+                    format!(
+                        "{f} is outside {}, the only directory this server reads case files from",
+                        root.display()
+                    ),
+                ));
+            }
+        }
+        self.read_named_files()
     }
 
     /// Makes the files a case names (`packing.file`, `load.file`) absolute, relative to `dir` (the case

@@ -40,6 +40,10 @@ pub(crate) struct ServeArgs {
     /// Slurm: an option for sbatch, e.g. --sbatch-arg=--partition=long (repeatable).
     #[arg(long = "sbatch-arg", value_name = "OPTION", allow_hyphen_values = true)]
     pub(crate) sbatch_args: Vec<String>,
+    /// The one directory whose files submitted cases may name (load.file, packing.file,
+    /// geometry.mesh, relative to it); without it such cases are refused.
+    #[arg(long, value_name = "DIR")]
+    pub(crate) files: Option<PathBuf>,
 }
 
 /// Serves until SIGINT or SIGTERM.
@@ -55,6 +59,7 @@ pub(crate) fn serve(args: ServeArgs) -> Result<()> {
         backend,
         job_threads,
         sbatch_args,
+        files,
     } = args;
     // The service reports skipped files and the like through `tracing`.
     tracing_subscriber::fmt().with_writer(std::io::stderr).with_target(false).init();
@@ -73,7 +78,13 @@ pub(crate) fn serve(args: ServeArgs) -> Result<()> {
     let per_job = max_memory_per_job.unwrap_or(machine.max_memory / workers.max(1) as f64);
     eprintln!("each job may use {} of memory", bemdem_model::limits::bytes(per_job));
     let limits = bemdem_model::limits::Limits { max_memory: per_job, ..machine };
-    let local = dem_runner::job::CaseExecutor { limits };
+    if let Some(dir) = &files {
+        if !dir.is_dir() {
+            anyhow::bail!("--files {}: not a directory", dir.display());
+        }
+        eprintln!("cases may name files in {}", dir.display());
+    }
+    let local = dem_runner::job::CaseExecutor { limits, files };
     let executor: std::sync::Arc<dyn bemdem_service::Executor> = match backend {
         super::sweep::Backend::Local => std::sync::Arc::new(local),
         super::sweep::Backend::Slurm => {
