@@ -15,7 +15,7 @@ use dem_runner::run::{CouplingPath, RunOptions, run_case};
 mod common;
 use common::{energy_error, error};
 
-/// The coupled cavity at D_ref = 20 cm: 63 interface particles about 0.19 m apart.
+/// The coupled cavity at D_ref = 20 cm: 63 interface particles about 0.2 m apart.
 fn case(set: &[&str]) -> Case {
     common::case("cavity-coupled-20cm.toml", set)
 }
