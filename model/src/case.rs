@@ -1096,10 +1096,12 @@ impl Case {
                     // Read by `Case::load` once the path is resolved, then validated again.
                     return Ok(());
                 }
-                if mesh.is_some() && element_length.is_some() {
+                // A BEM-only mesh's line elements are the BEM's; a coupled one's BEM is the
+                // interface, whose elements element_length sets as for any domain.
+                if mesh.is_some() && element_length.is_some() && self.packing.is_none() {
                     return Err(Error::invalid(
                         "geometry.element_length",
-                        "a mesh's line elements are the BEM's: leave element_length out",
+                        "a BEM-only mesh's line elements are the BEM's: leave element_length out",
                     ));
                 }
                 let per_edge = edge_names.len() == holes.len()

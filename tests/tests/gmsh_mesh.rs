@@ -61,3 +61,14 @@ fn the_ascii_and_binary_gmsh_files_give_the_same_mesh() {
     let again = Case::from_toml(&binary.to_toml(), &[]).unwrap();
     assert_eq!(loops(&again), b);
 }
+
+#[test]
+fn element_length_sets_a_coupled_meshs_interface_and_is_refused_for_a_bem_only_mesh() {
+    let c = case("tunnel-horseshoe-gmsh.toml", &["geometry.element_length=0.5"]);
+    let (cp, _) = bem_assembler::coupled_problem::CoupledProblem::generate(&c).unwrap();
+    let m = cp.mortar.expect("a non-conforming interface");
+    assert!(m.bem_nodes < m.particles && cp.bem.mesh.node_count() == m.bem_nodes, "{m:?}");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-bem-gmsh.toml");
+    let e = Case::load(&path, &["geometry.element_length=0.1".into()]).unwrap_err().to_string();
+    assert!(e.contains("geometry.element_length") && e.contains("BEM-only mesh"), "{e}");
+}
