@@ -189,11 +189,9 @@ impl<'a> FastCoupling<'a> {
 impl InterfaceStepper for FastCoupling<'_> {
     fn step(&mut self, h_d: &[f64]) -> Vec<f64> {
         let hist_b = self.history.sum(&self.rows);
-        let hist = match self.link.0 {
-            Some(m) => m.to_particles(&hist_b),
-            None => hist_b.clone(),
-        };
-        let next = self.solver.solve(self.link.0, &self.rule.rhs(h_d, &hist));
+        let hist_d = self.link.0.map(|m| m.to_particles(&hist_b));
+        let hist = hist_d.as_deref().unwrap_or(&hist_b);
+        let next = self.solver.solve(self.link.0, &self.rule.rhs(h_d, hist));
         let next_b = self.link.to_bem(next.clone());
         if self.rule.wants_forces() {
             self.rule.record(self.link.to_particles(force_of(self.s0, &next_b, &hist_b)));

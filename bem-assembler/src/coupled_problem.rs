@@ -12,7 +12,7 @@ use crate::cq::CqScheme;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
 use crate::mesh::{BoundaryMesh, P2};
-use crate::mortar::{MortarProjection, ProjectedSolve, on_particles};
+use crate::mortar::{MortarProjection, ProjectedSolve};
 use crate::operators::{Condensation, Operators, Target, Wanted};
 use crate::problem::{BemProblem, contour_of, point_probe_inside};
 use crate::{Error, Result};
@@ -237,12 +237,6 @@ impl CoupledProblem {
                 Ok(InterfaceSolver::Projected(ProjectedSolve::new(m, &a, dem_inertia_diagonal(masses, dt))?))
             }
         }
-    }
-
-    /// An operator on the interface nodes' DOFs (row-major, square, any stage blocks) as it
-    /// acts on the particles': P^T S P when non-conforming, else itself.
-    pub fn on_particles(&self, s: &[f64]) -> Vec<f64> {
-        on_particles(self.mortar.as_ref(), s)
     }
 
     /// How a k = 1 step solves K u = r, K = w S^(0) + K_D on the particles' DOFs for `force`

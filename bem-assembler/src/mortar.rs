@@ -22,8 +22,7 @@
 use crate::linalg::DenseLu;
 use crate::mesh::P2;
 use crate::{Error, Result};
-use faer::linalg::matmul::matmul;
-use faer::{Accum, Mat, Par};
+use faer::Mat;
 
 /// The projection u_B = P u_D of the particles' displacements onto the BEM interface nodes.
 #[derive(Debug, Clone, PartialEq)]
@@ -145,25 +144,6 @@ impl MortarProjection {
         }
         out
     }
-
-    /// P^T S P for `s` square on the BEM's interface DOFs (row-major, any number of stage
-    /// blocks): the same operator on the particles' DOFs.
-    pub fn expand(&self, s: &[f64]) -> Mat<f64> {
-        let (nb, nd) = (self.bem_nodes, self.particles);
-        let rows = (s.len() as f64).sqrt().round() as usize;
-        let st = rows / (2 * nb);
-        let full = Mat::<f64>::from_fn(rows, st * 2 * nd, |r, c| {
-            let (br, bc) = (r / (2 * nb), c / (2 * nd));
-            let (rr, cc) = (r % (2 * nb), c % (2 * nd));
-            if br == bc && rr % 2 == cc % 2 { self.p[(rr / 2) * nd + cc / 2] } else { 0.0 }
-        });
-        let s = faer::MatRef::from_row_major_slice(s, rows, rows);
-        let mut sp = Mat::<f64>::zeros(rows, st * 2 * nd);
-        matmul(sp.as_mut(), Accum::Replace, s, full.as_ref(), 1.0, Par::Seq);
-        let mut out = Mat::<f64>::zeros(st * 2 * nd, st * 2 * nd);
-        matmul(out.as_mut(), Accum::Replace, full.transpose(), sp.as_ref(), 1.0, Par::Seq);
-        out
-    }
 }
 
 /// Solves K x = r for K = K_D + P^T A P on the particles' DOFs (K_D the DEM's diagonal
@@ -268,20 +248,31 @@ impl InterfaceTransfer<'_> {
     }
 }
 
-/// P^T S P of `s` when the interface is non-conforming, else `s` itself (row-major).
-pub fn on_particles(mortar: Option<&MortarProjection>, s: &[f64]) -> Vec<f64> {
-    match mortar {
-        None => s.to_vec(),
-        Some(m) => {
-            let e = m.expand(s);
-            (0..e.nrows()).flat_map(|i| (0..e.ncols()).map(move |j| (i, j))).map(|(i, j)| e[(i, j)]).collect()
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use faer::linalg::matmul::matmul;
+    use faer::{Accum, Par};
+
+    /// P^T S P for `s` square on the BEM's interface DOFs (row-major, any number of stage
+    /// blocks), by dense products: the reference the projection's loops are checked against.
+    fn on_particles(mortar: Option<&MortarProjection>, s: &[f64]) -> Vec<f64> {
+        let Some(m) = mortar else { return s.to_vec() };
+        let (nb, nd) = (m.bem_nodes, m.particles);
+        let rows = (s.len() as f64).sqrt().round() as usize;
+        let st = rows / (2 * nb);
+        let full = Mat::<f64>::from_fn(rows, st * 2 * nd, |r, c| {
+            let (br, bc) = (r / (2 * nb), c / (2 * nd));
+            let (rr, cc) = (r % (2 * nb), c % (2 * nd));
+            if br == bc && rr % 2 == cc % 2 { m.p[(rr / 2) * nd + cc / 2] } else { 0.0 }
+        });
+        let s = faer::MatRef::from_row_major_slice(s, rows, rows);
+        let mut sp = Mat::<f64>::zeros(rows, st * 2 * nd);
+        matmul(sp.as_mut(), Accum::Replace, s, full.as_ref(), 1.0, Par::Seq);
+        let mut e = Mat::<f64>::zeros(st * 2 * nd, st * 2 * nd);
+        matmul(e.as_mut(), Accum::Replace, full.transpose(), sp.as_ref(), 1.0, Par::Seq);
+        (0..e.nrows()).flat_map(|i| (0..e.ncols()).map(move |j| (i, j))).map(|(i, j)| e[(i, j)]).collect()
+    }
 
     /// A square of side 2 centred at the origin, clockwise from (-1, -1), with `per_side`
     /// particles per side, jittered along the sides (the projection must not need even spacing).

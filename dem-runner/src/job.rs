@@ -8,7 +8,7 @@ use crate::run::{Monitor, RunMonitor, RunOptions, run_case};
 use bem_assembler::cli::error_chain;
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::{OperatorFile, read_summary};
-use bemdem_model::case::{Case, Geometry, MAX_CASE_BYTES};
+use bemdem_model::case::{Case, MAX_CASE_BYTES};
 use bemdem_model::limits::{Estimate, Limits, Use};
 use bemdem_service::{CheckError, Executor, JobProgress, JobSpec, OperatorSummary, RunFailure};
 use std::path::{Path, PathBuf};
@@ -40,25 +40,21 @@ impl CaseExecutor {
             case.read_files_within(dir).map_err(|e| format!("case: {e}"))?;
             return Ok(case);
         }
-        // A remote case must not make the server read its files.
-        for (key, named, instead) in [
-            ("load.file", case.load.names_a_file(), "give the table as load.points"),
-            (
-                "packing.file",
-                case.packing.as_ref().is_some_and(|p| p.file.is_some()),
-                "use a generated packing",
-            ),
-            (
-                "geometry.mesh",
-                matches!(&case.geometry, Geometry::Domain { mesh: Some(_), holes, .. } if holes.is_empty()),
-                "give the loops as geometry.outer and geometry.holes (a resolved case has them)",
-            ),
-        ] {
-            if named {
-                return Err(format!(
-                    "{key}: a case sent to the service cannot name a file on the server (unless it serves a files directory: serve --files DIR); {instead}"
-                ));
-            }
+        // A remote case must not make the server read its files (a resolved case carries its
+        // mesh's loops and only names the file as a record).
+        let refused =
+            case.named_files().into_iter().find(|(key, _)| key != "geometry.mesh" || case.mesh_unread());
+        if let Some((key, _)) = refused {
+            let instead = match key.as_str() {
+                "packing.file" => "use a generated packing",
+                "geometry.mesh" => {
+                    "give the loops as geometry.outer and geometry.holes (a resolved case has them)"
+                }
+                _ => "give the table as load.points",
+            };
+            return Err(format!(
+                "{key}: a case sent to the service cannot name a file on the server (unless it serves a files directory: serve --files DIR); {instead}"
+            ));
         }
         Ok(case)
     }
@@ -206,6 +202,7 @@ fn unix_ms(t: std::time::SystemTime) -> i64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use bemdem_model::case::Geometry;
 
     const ROD: &str = include_str!("../../data/cases/rod-dem.toml");
     const GMSH: &str = include_str!("../../data/cases/cavity-bem-gmsh.toml");

@@ -726,11 +726,6 @@ impl Loads {
     pub fn keyed(&self) -> impl Iterator<Item = (String, &LoadSection)> {
         self.all().iter().enumerate().map(|(i, l)| (self.key(i), l))
     }
-
-    /// Whether any load reads its table from a file.
-    pub fn names_a_file(&self) -> bool {
-        self.all().iter().any(|l| l.file.is_some())
-    }
 }
 
 /// `[[probe]]`.
@@ -1312,7 +1307,7 @@ impl Case {
     }
 
     /// Whether the case names a mesh file that has not been read yet ([`Case::load`] reads it).
-    fn mesh_unread(&self) -> bool {
+    pub fn mesh_unread(&self) -> bool {
         matches!(&self.geometry, Geometry::Domain { mesh: Some(_), holes, outer: None, .. } if holes.is_empty())
     }
 
