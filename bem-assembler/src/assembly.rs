@@ -10,15 +10,17 @@
 //! an element); the static G_s, H_s are assembled once per geometry (DESIGN §4): on an element
 //! through the collocation point the log part of U_Kelvin is integrated analytically and the
 //! strongly singular part of T_Kelvin enters through the rigid-body condition
-//! (sum_j H_ij = 0 for a bounded domain, I for an exterior one) plus, inside an element, the
+//! (sum_j H_ij = 0 for a bounded domain, I for an exterior one, I / 2 less the surface beyond
+//! the mesh for a half-plane, [`crate::half_plane`]) plus, inside an element, the
 //! analytic principal value of its linear part. Gauss orders grow as the element comes closer
 //! to the collocation point and with |k2| L, where k2 is the largest wave number the pair meets
 //! on the whole CQ contour ([`WaveBound`]): the orders must not change from one s to the next.
 
 use crate::Result;
 use crate::cq::Contour;
+use crate::half_plane::{surface_rays, surface_tail};
 use crate::kernels::{Elastic, LaplaceKernel, decayed, kelvin};
-use crate::mesh::{BoundaryMesh, P2};
+use crate::mesh::{BoundaryMesh, P2, Region};
 use crate::quadrature::{MAX_ORDER, gauss_legendre};
 use crate::traction_space::{Collocation, TractionSpace};
 use faer::{Mat, c64};
@@ -234,6 +236,7 @@ pub fn static_operators(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic) 
     let kappa = (1.0 - 2.0 * nu) / (4.0 * PI * (1.0 - nu));
     let mut g = Mat::<f64>::zeros(2 * nt, 2 * nt);
     let mut h = Mat::<f64>::zeros(2 * nt, 2 * n);
+    let rays = surface_rays(mesh);
     for i in 0..nt {
         let xi = ts.point(mesh, i);
         let mut own: Option<(usize, f64)> = None;
@@ -277,7 +280,15 @@ pub fn static_operators(mesh: &BoundaryMesh, ts: &TractionSpace, mat: &Elastic) 
                 }
             }
         }
-        let free = |l: usize, c: usize| if mesh.exterior && l == c { 1.0 } else { 0.0 };
+        // sum_j H_ij of the static operators: 0 (bounded), I (exterior), or I / 2 less the
+        // surface beyond the mesh (half-plane, crate::half_plane).
+        let free_term = match (mesh.region, &rays) {
+            (Region::Bounded, _) => Matrix2::zeros(),
+            (Region::Exterior, _) => Matrix2::identity(),
+            (Region::HalfPlane, Some(rays)) => Matrix2::identity() * 0.5 - surface_tail(rays, xi, nu),
+            (Region::HalfPlane, None) => unreachable!("a half-plane mesh has its two surface ends"),
+        };
+        let free = |l: usize, c: usize| free_term[(l, c)];
         match (ts.collocation[i], own) {
             (Collocation::Node(j), _) => {
                 for l in 0..2 {

@@ -14,7 +14,7 @@ use crate::linalg::DenseLu;
 use crate::mesh::{BoundaryMesh, P2};
 use crate::mortar::{MortarProjection, ProjectedSolve};
 use crate::operators::{Condensation, Operators, Target, Wanted};
-use crate::problem::{BemProblem, contour_of, point_probe_inside};
+use crate::problem::{BemProblem, contour_of, point_probe_inside, surface_chain, truncation_times};
 use crate::{Error, Result};
 use bemdem_model::case::{At, Case, Geometry, InterfaceForce, ProbeKind};
 use bemdem_model::packing::{Packing, generate};
@@ -180,7 +180,9 @@ impl CoupledProblem {
                 if region.contains(q) {
                     continue; // read from the nearest particle
                 }
-                point_probe_inside(&mesh, i, q)?;
+                if mesh.surface_point(q).is_none() {
+                    point_probe_inside(&mesh, i, q)?;
+                }
                 points.push(q);
                 point_probes.push(i);
             }
@@ -188,7 +190,8 @@ impl CoupledProblem {
         let material = Elastic::from_young(m.young, m.poisson, m.density);
         let step = bem_substeps(case, &mesh, &condensation.interface, material.c_p());
         let contour = contour_of(case, step.substeps)?;
-        let bem = BemProblem { mesh, material, thickness: case.model.thickness, contour, points };
+        let truncation = truncation_times(case, &mesh, material.c_p());
+        let bem = BemProblem { mesh, material, thickness: case.model.thickness, contour, points, truncation };
         Ok(Self { bem, condensation, particles, masses, mortar, point_probes, step })
     }
 
@@ -338,7 +341,18 @@ fn interface_mesh(case: &Case, packing: &Packing) -> Result<InterfaceMesh> {
                 (nodes, Some(p))
             };
             let m = nodes.len();
-            let mesh = BoundaryMesh::from_loops(vec![(nodes, vec![INTERFACE.to_owned(); m])], true)?;
+            let ring = (nodes, vec![INTERFACE.to_owned(); m]);
+            // Under a free surface, the half-plane with the ring as its hole (the ring's nodes
+            // first): the surface is cut at surface_element_length, else element_length, else
+            // the particles' spacing along the interface.
+            let mesh = match &case.geometry {
+                Geometry::Domain { surface: Some(surface), surface_element_length, .. } => {
+                    let h = surface_element_length.or(element_length).unwrap_or(length / n as f64);
+                    BoundaryMesh::half_plane(surface_chain(case, surface, h)?, vec![ring])
+                        .map_err(|e| invalid("geometry.surface", e.to_string()))?
+                }
+                _ => BoundaryMesh::from_loops(vec![ring], true)?,
+            };
             Ok((mesh, iface, Condensation { interface: (0..m).collect(), fixed: vec![] }, mortar))
         }
         _ => Err(invalid(

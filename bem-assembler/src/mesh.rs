@@ -1,8 +1,10 @@
-//! Boundary meshes: closed polylines of straight 2-node elements.
+//! Boundary meshes: polylines of straight 2-node elements, closed loops and (for a half-plane)
+//! one open free-surface chain.
 //!
 //! Element e joins nodes a -> b; its unit normal is the right-hand normal of b - a and points
-//! out of the BEM domain. A bounded domain is therefore traversed counter-clockwise, the
-//! exterior of a closed curve (an infinite medium) clockwise. Displacements are linear and
+//! out of the BEM domain, which lies on the left of every element. A bounded domain is
+//! therefore traversed counter-clockwise, the exterior of a closed curve (an infinite medium)
+//! clockwise, and a ground surface above a half-plane from right to left. Displacements are linear and
 //! continuous (nodal), tractions constant per element: G is square (one traction per element,
 //! as many elements as nodes on closed curves) and corners need no special treatment.
 
@@ -11,6 +13,43 @@ use nalgebra::Vector2;
 
 /// A point, m.
 pub type P2 = Vector2<f64>;
+
+/// Which side of its curves the BEM domain lies on ([`BoundaryMesh::region`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Region {
+    /// Inside one counter-clockwise loop.
+    Bounded,
+    /// The infinite exterior of clockwise loops.
+    Exterior,
+    /// Below an open free-surface chain and outside clockwise loops (holes): a half-plane
+    /// whose surface goes on to infinity along the line of the chain's end elements.
+    HalfPlane,
+}
+
+impl Region {
+    /// The code the operator file stores (attribute `exterior`: 0 and 1 as before).
+    pub fn code(self) -> u8 {
+        match self {
+            Self::Bounded => 0,
+            Self::Exterior => 1,
+            Self::HalfPlane => 2,
+        }
+    }
+
+    /// The region of a stored code.
+    pub fn from_code(code: f64) -> Option<Self> {
+        [Self::Bounded, Self::Exterior, Self::HalfPlane].into_iter().find(|r| f64::from(r.code()) == code)
+    }
+
+    /// "bounded", "exterior (infinite)" or "half-plane", for messages.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::Bounded => "bounded",
+            Self::Exterior => "exterior (infinite)",
+            Self::HalfPlane => "half-plane",
+        }
+    }
+}
 
 /// A boundary mesh with named element groups.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,15 +60,16 @@ pub struct BoundaryMesh {
     pub elements: Vec<[usize; 2]>,
     /// Boundary name of each element ("interface", "end", "fixed", "inner", ...).
     pub element_names: Vec<String>,
-    /// Whether the domain is the infinite exterior of the curve(s).
-    pub exterior: bool,
+    /// Which side of the curves the domain is.
+    pub region: Region,
 }
 
 impl BoundaryMesh {
     /// A mesh from closed loops of nodes, each with one name per edge (edge k joins node k to
     /// k + 1). Checks orientation against `exterior`, zero-length edges and self-intersection.
     pub fn from_loops(loops: Vec<(Vec<P2>, Vec<String>)>, exterior: bool) -> Result<Self> {
-        let mut mesh = Self { nodes: vec![], elements: vec![], element_names: vec![], exterior };
+        let region = if exterior { Region::Exterior } else { Region::Bounded };
+        let mut mesh = Self { nodes: vec![], elements: vec![], element_names: vec![], region };
         for (k, (pts, names)) in loops.into_iter().enumerate() {
             let n = pts.len();
             if n < 3 || names.len() != n {
@@ -61,6 +101,97 @@ impl BoundaryMesh {
         }
         mesh.check_intersections()?;
         Ok(mesh)
+    }
+
+    /// A half-plane: the open free-surface chain `surface` (nodes in order, one name per
+    /// edge; the domain on its left, so a horizontal ground surface runs from right to left)
+    /// and clockwise holes below it. The chain's first and last elements must lie on one
+    /// straight line, along which the surface continues to infinity
+    /// ([`crate::half_plane::surface_tail`]).
+    pub fn half_plane(surface: (Vec<P2>, Vec<String>), holes: Vec<(Vec<P2>, Vec<String>)>) -> Result<Self> {
+        let (pts, names) = surface;
+        let n = pts.len();
+        if n < 3 || names.len() + 1 != n {
+            return Err(Error::Mesh {
+                problem: "the free surface needs >= 3 nodes and one name per edge".into(),
+            });
+        }
+        let mut mesh = Self::from_loops(holes, true)?;
+        mesh.region = Region::HalfPlane;
+        let base = mesh.nodes.len();
+        for i in 0..n - 1 {
+            let (a, b) = (pts[i], pts[i + 1]);
+            if (b - a).norm() <= 1e-12 * (a.norm() + b.norm() + 1e-300) {
+                return Err(Error::Mesh { problem: format!("free surface: element {i} has zero length") });
+            }
+            mesh.elements.push([base + i, base + i + 1]);
+            mesh.element_names.push(names[i].clone());
+        }
+        let (first, last) = ((pts[1] - pts[0]).normalize(), (pts[n - 1] - pts[n - 2]).normalize());
+        let span = pts[n - 1] - pts[0];
+        if first.dot(&last) < 1.0 - 1e-12 || first.perp(&span).abs() > 1e-9 * span.norm() {
+            return Err(Error::Mesh {
+                problem: "free surface: its first and last elements must lie on one straight line \
+                          (the surface goes on along it to infinity)"
+                    .into(),
+            });
+        }
+        mesh.nodes.extend(pts);
+        mesh.check_intersections()?;
+        Ok(mesh)
+    }
+
+    /// Where `q` lies on a half-plane's free surface: (element, local coordinate), within
+    /// 1e-9 of the element's length; none elsewhere or for other regions. Point probes there
+    /// read the surface's nodal displacements, interpolated.
+    pub fn surface_point(&self, q: P2) -> Option<(usize, f64)> {
+        if self.region != Region::HalfPlane {
+            return None;
+        }
+        self.surface_elements().into_iter().find_map(|e| {
+            let [a, b] = self.elements[e];
+            let (pa, pb) = (self.nodes[a], self.nodes[b]);
+            let t = (q - pa).dot(&(pb - pa)) / (pb - pa).norm_squared();
+            let on = (0.0..=1.0).contains(&t) && self.distance_to_element(e, q) <= 1e-9 * self.length(e);
+            on.then_some((e, t))
+        })
+    }
+
+    /// The free surface's two ends, where it goes on to infinity: (end node, direction away
+    /// from the mesh) for its first and its last node; none unless a half-plane.
+    pub fn surface_rays(&self) -> Option<[(P2, P2); 2]> {
+        if self.region != Region::HalfPlane {
+            return None;
+        }
+        let (mut starts, mut ends) = (vec![false; self.nodes.len()], vec![false; self.nodes.len()]);
+        for &[a, b] in &self.elements {
+            starts[a] = true;
+            ends[b] = true;
+        }
+        let first = (0..self.nodes.len()).find(|&j| starts[j] && !ends[j])?;
+        let last = (0..self.nodes.len()).find(|&j| ends[j] && !starts[j])?;
+        let e_first = self.elements.iter().position(|e| e[0] == first)?;
+        let e_last = self.elements.iter().position(|e| e[1] == last)?;
+        let dir = |e: usize| (self.nodes[self.elements[e][1]] - self.nodes[self.elements[e][0]]).normalize();
+        Some([(self.nodes[first], -dir(e_first)), (self.nodes[last], dir(e_last))])
+    }
+
+    /// The free surface's elements in order along it (a half-plane's open chain; none for
+    /// closed loops).
+    pub fn surface_elements(&self) -> Vec<usize> {
+        let n = self.nodes.len();
+        let (mut outgoing, mut has_in) = (vec![usize::MAX; n], vec![false; n]);
+        for (e, &[a, b]) in self.elements.iter().enumerate() {
+            outgoing[a] = e;
+            has_in[b] = true;
+        }
+        let Some(mut node) = (0..n).find(|&j| outgoing[j] != usize::MAX && !has_in[j]) else { return vec![] };
+        let mut out = vec![];
+        while outgoing[node] != usize::MAX && out.len() < self.elements.len() {
+            out.push(outgoing[node]);
+            node = self.elements[outgoing[node]][1];
+        }
+        out
     }
 
     fn check_intersections(&self) -> Result<()> {
@@ -184,7 +315,7 @@ impl BoundaryMesh {
         Self::from_loops(vec![(pts, nm)], false)
     }
 
-    /// Elements touching each node (one or two on closed curves).
+    /// Elements touching each node (two on closed curves, one at a free surface's ends).
     pub fn node_elements(&self) -> Vec<Vec<usize>> {
         let mut out = vec![vec![]; self.nodes.len()];
         for (e, el) in self.elements.iter().enumerate() {

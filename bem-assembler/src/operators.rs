@@ -106,18 +106,49 @@ impl<'a> Geometry<'a> {
 }
 
 fn sample(geo: &Geometry<'_>, mat: &Elastic, s: C64, want: Wanted) -> Result<Sample> {
-    let (mesh, ts, n_mat, points) = (geo.mesh, &geo.ts, &geo.n_mat, geo.points);
+    let (mesh, ts, n_mat) = (geo.mesh, &geo.ts, &geo.n_mat);
     let inf = assemble(mesh, ts, mat, s, &geo.stat, &geo.waves)?;
     let lu = DenseLu::factor(inf.g.as_ref())?;
     let g_inv_h = lu.solve(inf.h.as_ref()); // tractions per unit nodal displacement
     let stiff = n_mat * &g_inv_h;
-    let p = if points.is_empty() {
+    let p = probe_transfer(geo, mat, s, &g_inv_h)?;
+    Ok(Sample { s: stiff, p, gh: want.g_and_h.then_some((inf.g, inf.h)) })
+}
+
+/// Probe displacements per unit nodal displacement at `s`, rows (x, y) per point: eq. (35),
+/// G_int G^-1 H - H_int, for internal points; the element's linear interpolation for points on
+/// a half-plane's free surface (where eq. (35) becomes the boundary equation itself).
+fn probe_transfer(geo: &Geometry<'_>, mat: &Elastic, s: C64, g_inv_h: &Mat<c64>) -> Result<Mat<c64>> {
+    let mesh = geo.mesh;
+    let inner: Vec<P2> = geo.points.iter().copied().filter(|&q| mesh.surface_point(q).is_none()).collect();
+    let from_kernels = if inner.is_empty() {
         Mat::zeros(0, 2 * mesh.node_count())
     } else {
-        let int = internal(mesh, ts, mat, s, points, &geo.waves)?;
-        &int.g * &g_inv_h - &int.h
+        let int = internal(mesh, &geo.ts, mat, s, &inner, &geo.waves)?;
+        &int.g * g_inv_h - &int.h
     };
-    Ok(Sample { s: stiff, p, gh: want.g_and_h.then_some((inf.g, inf.h)) })
+    if inner.len() == geo.points.len() {
+        return Ok(from_kernels);
+    }
+    let mut p = Mat::<c64>::zeros(2 * geo.points.len(), 2 * mesh.node_count());
+    let mut k = 0;
+    for (i, &q) in geo.points.iter().enumerate() {
+        if let Some((e, t)) = mesh.surface_point(q) {
+            let [a, b] = mesh.elements[e];
+            for c in 0..2 {
+                p[(2 * i + c, 2 * a + c)] += c64::new(1.0 - t, 0.0);
+                p[(2 * i + c, 2 * b + c)] += c64::new(t, 0.0);
+            }
+        } else {
+            for c in 0..2 {
+                for j in 0..p.ncols() {
+                    p[(2 * i + c, j)] = from_kernels[(2 * k + c, j)];
+                }
+            }
+            k += 1;
+        }
+    }
+    Ok(p)
 }
 
 /// Weights of every entry of a matrix-valued function from its samples (l = 0..=L/2).

@@ -6,8 +6,9 @@
 //! its own traction value at the corner. There is one collocation point per traction node:
 //! the geometric node itself at smooth nodes, and for the two traction nodes of a corner a
 //! point a quarter of the element inside each element (there, the displacement is
-//! interpolated). G is square and, unlike constant tractions collocated at nodes, has no
-//! spurious alternating mode at high frequencies.
+//! interpolated). A free surface's two end nodes are collocated the same way inside their one
+//! element. G is square and, unlike constant tractions collocated at nodes, has no spurious
+//! alternating mode at high frequencies.
 
 use crate::mesh::{BoundaryMesh, P2};
 
@@ -60,6 +61,16 @@ impl TractionSpace {
         let (mut collocation, mut owner) = (vec![], vec![]);
         for j in 0..n {
             let (ein, eout) = (incoming[j], outgoing[j]);
+            // A free surface's ends: one element, collocated inside it as at a corner (at the
+            // end node itself the surface beyond would be a logarithmic singularity).
+            if ein == usize::MAX || eout == usize::MAX {
+                let (e, end, q) =
+                    if ein == usize::MAX { (eout, 0, CORNER_OFFSET) } else { (ein, 1, 1.0 - CORNER_OFFSET) };
+                element_nodes[e][end] = collocation.len();
+                collocation.push(Collocation::InElement { element: e, q });
+                owner.push(e);
+                continue;
+            }
             let corner =
                 dir(ein).dot(&dir(eout)) < limit || mesh.element_names[ein] != mesh.element_names[eout];
             if corner {

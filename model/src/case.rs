@@ -159,6 +159,21 @@ pub enum Geometry {
         /// name).
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         edge_names: Vec<Vec<String>>,
+        /// A free ground surface: the open polyline [[x, y], ...] with the BEM region on its
+        /// right as it runs (below it when it runs from left to right), a half-plane with the
+        /// holes inside (BEM only) or with the DEM region `outer` inside (with `[packing]`).
+        /// Its first and last edges lie on one straight line, along which the ground goes on
+        /// past the mesh; waves that reach the mesh's ends come back, after the time
+        /// `bem-assembler build` prints per probe. Cut at `surface_element_length`.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        surface: Option<Vec<[f64; 2]>>,
+        /// The name of each edge of `surface` (for loads). Default `surface`.
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
+        surface_names: Vec<String>,
+        /// The length of the free surface's BEM elements, m. Default: `element_length`, and
+        /// in a coupled case without it the particles' spacing along the interface.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        surface_element_length: Option<f64>,
     },
     /// A polygon with polygonal holes (DEM only): boundaries are named `outer` and `hole1`,
     /// `hole2`, ... for loads and fixities.
@@ -1086,7 +1101,17 @@ impl Case {
                     within("geometry.element_length", *e, LENGTH, "m")?;
                 }
             }
-            Geometry::Domain { outer, holes, hole_names, element_length, mesh, edge_names } => {
+            Geometry::Domain {
+                outer,
+                holes,
+                hole_names,
+                element_length,
+                mesh,
+                edge_names,
+                surface,
+                surface_names,
+                surface_element_length,
+            } => {
                 if self.mesh_unread() {
                     // Read by `Case::load` once the path is resolved, then validated again.
                     return Ok(());
@@ -1104,8 +1129,25 @@ impl Case {
                 if !edge_names.is_empty() && !per_edge {
                     return Err(Error::invalid("geometry.edge_names", "one name per edge of each hole"));
                 }
-                if holes.is_empty() {
-                    return Err(Error::invalid("geometry.holes", "a domain needs at least one hole"));
+                if let Some(surface) = surface {
+                    let dem = if self.packing.is_some() { outer.as_deref() } else { None };
+                    check_surface(surface, surface_names, mesh.is_some(), dem)?;
+                } else if !surface_names.is_empty() || surface_element_length.is_some() {
+                    let key =
+                        if surface_names.is_empty() { "surface_element_length" } else { "surface_names" };
+                    return Err(Error::invalid(
+                        format!("geometry.{key}"),
+                        "given for a surface the case does not have",
+                    ));
+                }
+                if let Some(h) = surface_element_length {
+                    within("geometry.surface_element_length", *h, LENGTH, "m")?;
+                }
+                if holes.is_empty() && surface.is_none() {
+                    return Err(Error::invalid(
+                        "geometry.holes",
+                        "a domain needs at least one hole or a surface",
+                    ));
                 }
                 check_loop_coordinates(outer.as_ref(), holes)?;
                 if !hole_names.is_empty() && hole_names.len() != holes.len() {
@@ -1114,7 +1156,14 @@ impl Case {
                         format!("{} names for {} holes", hole_names.len(), holes.len()),
                     ));
                 }
-                let names = self.hole_names();
+                let mut names = self.hole_names();
+                let mut on_surface: Vec<String> = vec![];
+                for n in self.surface_edge_names() {
+                    if !on_surface.contains(&n) {
+                        on_surface.push(n);
+                    }
+                }
+                names.extend(on_surface);
                 for (k, n) in names.iter().enumerate() {
                     let reserved = n.is_empty() || n == crate::geometry::INTERFACE || n == "fixed";
                     if reserved || names[..k].contains(n) {
@@ -1306,6 +1355,20 @@ impl Case {
         }
     }
 
+    /// The names of a domain's free-surface edges, in order (`surface_names`, or `surface`
+    /// for every edge); none without a surface.
+    pub fn surface_edge_names(&self) -> Vec<String> {
+        match &self.geometry {
+            Geometry::Domain { surface: Some(_), surface_names, .. } if !surface_names.is_empty() => {
+                surface_names.clone()
+            }
+            Geometry::Domain { surface: Some(pts), .. } => {
+                vec![SURFACE.to_owned(); pts.len().saturating_sub(1)]
+            }
+            _ => vec![],
+        }
+    }
+
     /// Whether the case names a mesh file that has not been read yet ([`Case::load`] reads it).
     pub fn mesh_unread(&self) -> bool {
         matches!(&self.geometry, Geometry::Domain { mesh: Some(_), holes, outer: None, .. } if holes.is_empty())
@@ -1387,6 +1450,58 @@ impl Case {
         }
         Ok(curves)
     }
+}
+
+/// The default name of a free surface's edges.
+pub const SURFACE: &str = "surface";
+
+/// A free surface: at least one edge, one name per edge, no zero-length edge, its first and
+/// last edges on one straight line, and a DEM region (`dem`, the domain's outer loop when it
+/// is packed) wholly below it. Not yet with a Gmsh mesh (`meshed`).
+fn check_surface(pts: &[[f64; 2]], names: &[String], meshed: bool, dem: Option<&[[f64; 2]]>) -> Result<()> {
+    const KEY: &str = "geometry.surface";
+    if meshed {
+        return Err(Error::invalid(
+            KEY,
+            "a free surface is for domains given by their vertices (not yet with a mesh file)",
+        ));
+    }
+    if pts.len() < 2 || pts.iter().flatten().any(|&x| !bounded(x, LENGTH.1)) {
+        return Err(Error::invalid(KEY, "needs at least two points [x, y] with finite coordinates"));
+    }
+    if !names.is_empty() && names.len() + 1 != pts.len() {
+        return Err(Error::invalid(
+            "geometry.surface_names",
+            format!("{} names for {} edges", names.len(), pts.len() - 1),
+        ));
+    }
+    let p = points(pts);
+    if let Some(k) = p.windows(2).position(|w| (w[1] - w[0]).norm() == 0.0) {
+        return Err(Error::invalid(KEY, format!("edge {k} has zero length")));
+    }
+    let (first, last) = ((p[1] - p[0]).normalize(), (p[p.len() - 1] - p[p.len() - 2]).normalize());
+    let span = p[p.len() - 1] - p[0];
+    if first.dot(&last) < 1.0 - 1e-12 || first.perp(&span).abs() > 1e-9 * span.norm() {
+        return Err(Error::invalid(
+            KEY,
+            "its first and last edges must lie on one straight line (the ground goes on along it past the mesh)",
+        ));
+    }
+    if let Some(outer) = dem {
+        let region = crate::geometry::Curve::polygon(
+            points(outer),
+            vec![String::new(); outer.len()],
+            "geometry.outer",
+        )?;
+        let below = points(outer).iter().all(|&q| crate::geometry::below_surface(&p, q));
+        if !below || crate::geometry::polyline_crosses(&p, &region) {
+            return Err(Error::invalid(
+                KEY,
+                "crosses the DEM region (geometry.outer): the particles must lie wholly below the free surface, under its meshed part",
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// Every vertex of `outer` and `holes` finite and within the length bound, else the loop's key.

@@ -281,6 +281,36 @@ fn segments_intersect(p: P2, q: P2, r: P2, s: P2) -> bool {
         || on(r, s, q)
 }
 
+/// Whether `q` is in the ground under a free surface: the open polyline `surface` with the
+/// ground on its right as it runs, its first and last edges on one line. A ray from q along
+/// the line's outward (left) normal crosses the surface an odd number of times (half-open rule
+/// at vertices), and q lies between the surface's ends along the line.
+pub fn below_surface(surface: &[P2], q: P2) -> bool {
+    let (first, last) = (surface[0], surface[surface.len() - 1]);
+    let d = (last - first).normalize();
+    let n = P2::new(-d.y, d.x);
+    let along = (q - first).dot(&d);
+    if along <= 0.0 || along >= (last - first).norm() {
+        return false;
+    }
+    let crossings = surface
+        .windows(2)
+        .filter(|w| {
+            let (pa, pb) = (w[0] - q, w[1] - q);
+            let (sa, sb) = (pa.dot(&d), pb.dot(&d));
+            (sa > 0.0) != (sb > 0.0) && pa.dot(&n) + (pb.dot(&n) - pa.dot(&n)) * (-sa) / (sb - sa) > 0.0
+        })
+        .count();
+    crossings % 2 == 1
+}
+
+/// Whether an edge of the open polyline `line` crosses or touches an edge of polygon `c`
+/// (false for circles, which are checked by [`below_surface`] of their points).
+pub fn polyline_crosses(line: &[P2], c: &Curve) -> bool {
+    let Curve::Polygon { vertices: v, .. } = c else { return false };
+    line.windows(2).any(|w| (0..v.len()).any(|k| segments_intersect(w[0], w[1], v[k], v[(k + 1) % v.len()])))
+}
+
 /// Area of the intersection of two disks (lens formula).
 pub fn disk_disk_area(c1: P2, r1: f64, c2: P2, r2: f64) -> f64 {
     let d = (c1 - c2).norm();

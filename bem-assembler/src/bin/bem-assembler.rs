@@ -328,10 +328,10 @@ fn info(args: InfoArgs) -> Result<()> {
         m.material.young, m.material.poisson, m.material.density, m.thickness
     );
     println!(
-        "mesh           {} nodes, {} elements, {}",
+        "mesh           {} nodes, {} elements, {} domain",
         f.mesh.node_count(),
         f.mesh.elements.len(),
-        if f.mesh.exterior { "exterior (infinite) domain" } else { "bounded domain" }
+        f.mesh.region.describe()
     );
     let mut names = f.mesh.element_names.clone();
     names.dedup();

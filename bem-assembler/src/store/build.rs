@@ -167,6 +167,12 @@ pub(super) fn describe(problem: &BemProblem, coupled: Option<&CoupledProblem>, s
             )),
         }
     }
+    for (probe, t) in &problem.truncation {
+        say(&format!(
+            "free surface: waves come back from the mesh's ends to probe {probe} from t = {t:.4} s (c_p = {:.4} m/s)",
+            problem.material.c_p()
+        ));
+    }
     if problem.beta() < 0.1 {
         say(
             "warning: beta < 0.1: CQ-BEM with small beta is known to lose accuracy (raise dt or coarsen the mesh)",

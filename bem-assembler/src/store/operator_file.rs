@@ -25,7 +25,7 @@ use crate::coupled_problem::{CoupledProblem, CouplingData};
 use crate::cq::CqScheme;
 use crate::linalg::DenseLu;
 use crate::march::StackView;
-use crate::mesh::{BoundaryMesh, P2};
+use crate::mesh::{BoundaryMesh, P2, Region};
 use crate::mortar::MortarProjection;
 use crate::operators::Condensation;
 use crate::operators::Operators;
@@ -76,7 +76,7 @@ fn fingerprint_with(
         f(p.y);
     }
     h.update(problem.mesh.element_names.join("\n").as_bytes());
-    h.update([problem.mesh.exterior as u8, problem.contour.method as u8]);
+    h.update([problem.mesh.region.code(), problem.contour.method as u8]);
     if let Some((c, mortar)) = cond {
         h.update(b"coupled");
         for list in [&c.interface, &c.fixed] {
@@ -172,7 +172,7 @@ fn write_inner(
         ("schema_version", u64::from(SCHEMA_VERSION)),
         ("steps", c.steps as u64),
         ("cq_points", c.points as u64),
-        ("exterior", u64::from(problem.mesh.exterior)),
+        ("exterior", u64::from(problem.mesh.region.code())),
     ] {
         attr_u64(&file, path, name, v)?;
     }
@@ -358,8 +358,8 @@ pub fn read_summary(path: &Path) -> Result<Summary> {
     let file = super::open_read_only(path).map_err(h5err(path, "opening operator file"))?;
     let meta = read_metadata(&file, path, &bad)?;
     let nodes = file.dataset("/mesh/nodes").map(|d| d.shape().first().copied().unwrap_or(0)).unwrap_or(0);
-    let exterior = read_attr_f64(&file, path, "exterior").map(|e| e != 0.0).unwrap_or(false);
-    let domain = if exterior { "exterior" } else { "bounded" };
+    let code = read_attr_f64(&file, path, "exterior").unwrap_or(0.0);
+    let domain = Region::from_code(code).map_or("unknown", Region::describe);
     let geometry = match file.dataset("/coupling/interface").map(|d| d.size()) {
         Ok(m) => format!("{domain} domain, {nodes} nodes, {m} interface nodes"),
         Err(_) => format!("{domain} domain, {nodes} nodes"),
@@ -465,7 +465,9 @@ fn read_mesh(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<BoundaryMes
     let mesh_g = file.group("mesh").map_err(h5err(path, "opening /mesh"))?;
     let names: Vec<String> =
         read_attr_str(&mesh_g, path, "element_names")?.split('\n').map(String::from).collect();
-    let exterior = read_attr_f64(file, path, "exterior")? != 0.0;
+    let code = read_attr_f64(file, path, "exterior")?;
+    let region =
+        Region::from_code(code).ok_or_else(|| bad(format!("attribute exterior is {code}, not 0, 1 or 2")))?;
     let n = nodes.len() / 2;
     let index = |k: u64| usize::try_from(k).unwrap_or(usize::MAX);
     let elements: Vec<[usize; 2]> = els.chunks_exact(2).map(|e| [index(e[0]), index(e[1])]).collect();
@@ -476,7 +478,7 @@ fn read_mesh(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<BoundaryMes
         nodes: nodes.chunks_exact(2).map(|p| P2::new(p[0], p[1])).collect(),
         elements,
         element_names: names,
-        exterior,
+        region,
     })
 }
 

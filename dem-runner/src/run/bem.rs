@@ -24,6 +24,8 @@ enum BemProbe {
     RingNodes(Vec<usize>, bemdem_model::geometry::P2),
     /// Internal point number k.
     Point(usize),
+    /// On a free surface: (1 - t) u_a + t u_b.
+    OnSurface(usize, usize, f64),
 }
 
 /// Degrees of freedom held at zero: nodes touching a `fixed` element.
@@ -148,11 +150,17 @@ fn probes(case: &Case, mesh: &BoundaryMesh) -> Result<(Vec<String>, Vec<BemProbe
                 cols.push(format!("{}.ur", p.name));
                 out.push(BemProbe::RingNodes(ids, o));
             }
-            (ProbeKind::Point, Some(At::Point(_)), _) => {
+            (ProbeKind::Point, Some(At::Point([x, y])), _) => {
                 cols.push(format!("{}.ux", p.name));
                 cols.push(format!("{}.uy", p.name));
-                out.push(BemProbe::Point(point));
-                point += 1;
+                // The same rule as the problem's internal points (which leave these out).
+                if let Some((e, t)) = mesh.surface_point(bemdem_model::geometry::P2::new(x, y)) {
+                    let [a, b] = mesh.elements[e];
+                    out.push(BemProbe::OnSurface(a, b, t));
+                } else {
+                    out.push(BemProbe::Point(point));
+                    point += 1;
+                }
             }
             _ => return Err(Error::case(format!("probe[{i}]"), "kind and position do not match")),
         }
@@ -314,6 +322,11 @@ pub fn run_bem_with(
                         row.push(ui[n][2 * k]);
                         row.push(ui[n][2 * k + 1]);
                     }
+                    BemProbe::OnSurface(a, b, t) => {
+                        for c in 0..2 {
+                            row.push((1.0 - t) * u[n][2 * a + c] + t * u[n][2 * b + c]);
+                        }
+                    }
                 }
             }
             row
@@ -323,5 +336,20 @@ pub fn run_bem_with(
     let step_seconds = t1.elapsed().as_secs_f64();
     let stats = RunStats::bem_only(steps, dt, setup_seconds, step_seconds);
     Recorded { columns, times, rows, frames: vec![], radius: vec![], breaks: vec![], stress_probes: vec![] }
-        .finish(case, stats, low_beta_notice(problem))
+        .finish(case, stats, [low_beta_notice(problem), truncation_notice(case, problem)].concat())
+}
+
+/// A run past the time the truncated free surface is felt at a probe (issue 14).
+pub(super) fn truncation_notice(case: &Case, problem: &BemProblem) -> Vec<String> {
+    let duration = case.time.duration;
+    problem
+        .truncation
+        .iter()
+        .filter(|(_, t)| duration > *t)
+        .map(|(probe, t)| {
+            format!(
+                "probe {probe}: after t = {t:.4} s waves come back from the ends of the free surface's mesh (the run goes to {duration} s): lengthen geometry.surface for later times"
+            )
+        })
+        .collect()
 }

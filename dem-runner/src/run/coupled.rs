@@ -234,7 +234,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     debug_assert!(cp.particles.iter().zip(&cp.masses).all(|(&p, &m)| sys.particles().mass[p] == m));
     let (probes, columns) = coupled_probes(case, &sys, &cp)?;
     let t_ops = Instant::now();
-    let mut notices = vec![];
+    let mut notices = super::bem::truncation_notice(case, &cp.bem);
     let (source, k) = operators(&cp, case.bem.interface_force, opts, &mut notices)?;
     let views = source.views();
     let mut timings = CoupledTimings { operators: t_ops.elapsed().as_secs_f64(), ..Default::default() };
