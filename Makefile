@@ -22,12 +22,13 @@ deps:
 	fi
 
 # Best effort: a private Python environment (target/pyenv) with maturin and pytest (the bemdem
-# Python package and its tests, python/), grpcio (the gRPC client example) and h5py, matplotlib
-# (the plotting example). Without python3 or pip here the Python tests say they skipped.
-PY_PACKAGES := maturin patchelf pytest grpcio grpcio-tools h5py matplotlib numpy
+# Python package and its tests, python/), grpcio (the gRPC client example), h5py, matplotlib
+# (the plotting example) and scipy (the Lamb reference, data/studies/lamb-strip.py). Without
+# python3 or pip here the Python tests say they skipped.
+PY_PACKAGES := maturin patchelf pytest grpcio grpcio-tools h5py matplotlib numpy scipy
 PYENV := target/pyenv
 pyenv:
-	@[ -x $(PYENV)/bin/python ] && $(PYENV)/bin/python -c "import grpc, grpc_tools, h5py, matplotlib, pytest" 2>/dev/null && [ -x $(PYENV)/bin/maturin ] || { \
+	@[ -x $(PYENV)/bin/python ] && $(PYENV)/bin/python -c "import grpc, grpc_tools, h5py, matplotlib, pytest, scipy" 2>/dev/null && [ -x $(PYENV)/bin/maturin ] || { \
 	  { python3 -m venv $(PYENV) >/dev/null 2>&1 || { command -v apt-get >/dev/null 2>&1 && \
 	    $(SUDO) apt-get install -y -qq python3 python3-venv >/dev/null 2>&1 && python3 -m venv $(PYENV) >/dev/null 2>&1; }; } && \
 	  timeout 600 $(PYENV)/bin/pip install --quiet $(PY_PACKAGES) >/dev/null 2>&1 && \
@@ -48,7 +49,7 @@ pyextras: pyenv
 python-test:
 	@if [ ! -x $(PYENV)/bin/maturin ]; then echo "skipped: the Python package's tests (no $(PYENV) with maturin; see make pyenv)"; else \
 	  VIRTUAL_ENV=$(CURDIR)/$(PYENV) PATH=$(CURDIR)/$(PYENV)/bin:$$PATH $(PYENV)/bin/maturin develop --release --quiet -m python/Cargo.toml && \
-	  $(PYENV)/bin/python -m pytest -q -rs python/tests && $(PYENV)/bin/python -m pytest -q -rs examples/python/tests; fi
+	  $(PYENV)/bin/python -m pytest -q -rs python/tests && $(PYENV)/bin/python -m pytest -q -rs examples/python/tests && $(PYENV)/bin/python -m pytest -q -rs data/studies/tests; fi
 
 # Best effort: a one-node Slurm cluster for the Slurm backends' tests (installs Debian's
 # slurmctld, slurmd, slurm-client and munge; needs root or sudo). Without it those tests say
