@@ -344,10 +344,12 @@ fn interface_mesh(case: &Case, packing: &Packing) -> Result<InterfaceMesh> {
             let ring = (nodes, vec![INTERFACE.to_owned(); m]);
             // Under a free surface, the half-plane with the ring as its hole (the ring's nodes
             // first): the surface is cut at surface_element_length, else element_length, else
-            // the particles' spacing along the interface.
+            // the particles' spacing along the interface; a Gmsh mesh's surface keeps its
+            // elements unless one of the two lengths is given.
             let mesh = match &case.geometry {
-                Geometry::Domain { surface: Some(surface), surface_element_length, .. } => {
-                    let h = surface_element_length.or(element_length).unwrap_or(length / n as f64);
+                Geometry::Domain { surface: Some(surface), surface_element_length, mesh, .. } => {
+                    let spacing = mesh.is_none().then_some(length / n as f64);
+                    let h = surface_element_length.or(element_length).or(spacing);
                     BoundaryMesh::half_plane(surface_chain(case, surface, h)?, vec![ring])
                         .map_err(|e| invalid("geometry.surface", e.to_string()))?
                 }

@@ -47,11 +47,14 @@ impl BemProblem {
                     .ok_or_else(|| invalid("geometry.element_length", "a BEM rod needs element_length"))?;
                 BoundaryMesh::rectangle(0.0, *length, *height, h, ["bottom", "end", "top", "fixed"])?
             }
-            Geometry::Domain { element_length, surface: Some(surface), surface_element_length, .. } => {
-                let h = element_length.ok_or_else(|| {
-                    invalid("geometry.element_length", "a free surface needs element_length")
-                })?;
-                half_plane_mesh(case, surface, surface_element_length.unwrap_or(h), h)?
+            Geometry::Domain {
+                element_length, surface: Some(surface), surface_element_length, mesh, ..
+            } => {
+                // A Gmsh mesh's line elements are the BEM's; vertices are cut at element_length.
+                if mesh.is_none() && element_length.is_none() {
+                    return Err(invalid("geometry.element_length", "a free surface needs element_length"));
+                }
+                half_plane_mesh(case, surface, surface_element_length.or(*element_length), *element_length)?
             }
             Geometry::Domain { element_length, mesh, holes, .. } => {
                 if holes.is_empty() {
@@ -133,13 +136,14 @@ pub fn contour_of(case: &Case, substeps: usize) -> Result<Contour> {
 }
 
 /// A domain's free surface as a half-plane mesh's chain: reversed, so that the region is on
-/// the left of its elements, every edge cut at `h`; with each element's name.
-pub fn surface_chain(case: &Case, surface: &[[f64; 2]], h: f64) -> Result<(Vec<P2>, Vec<String>)> {
+/// the left of its elements, every edge cut at `h` (one element per edge without it, as a
+/// Gmsh mesh's); with each element's name.
+pub fn surface_chain(case: &Case, surface: &[[f64; 2]], h: Option<f64>) -> Result<(Vec<P2>, Vec<String>)> {
     let names = case.surface_edge_names();
     let (mut pts, mut edge_names) = (vec![], vec![]);
     let corners: Vec<P2> = surface.iter().rev().map(|&[x, y]| P2::new(x, y)).collect();
     for (k, w) in corners.windows(2).enumerate() {
-        let m = (((w[1] - w[0]).norm() / h).round() as usize).max(1);
+        let m = h.map_or(1, |h| (((w[1] - w[0]).norm() / h).round() as usize).max(1));
         for j in 0..m {
             pts.push(w[0] + (w[1] - w[0]) * (j as f64 / m as f64));
             edge_names.push(names[names.len() - 1 - k].clone());
@@ -153,15 +157,21 @@ pub fn surface_chain(case: &Case, surface: &[[f64; 2]], h: f64) -> Result<(Vec<P
 }
 
 /// The half-plane of a BEM-only domain with a free surface: the surface's chain, cut at
-/// `h_surface`, and the holes, cut at `h`; each hole must lie below the surface.
-fn half_plane_mesh(case: &Case, surface: &[[f64; 2]], h_surface: f64, h: f64) -> Result<BoundaryMesh> {
+/// `h_surface`, and the holes, cut at `h` (each edge one element without them, as a Gmsh
+/// mesh's); each hole must lie below the surface.
+fn half_plane_mesh(
+    case: &Case,
+    surface: &[[f64; 2]],
+    h_surface: Option<f64>,
+    h: Option<f64>,
+) -> Result<BoundaryMesh> {
     let chain = surface_chain(case, surface, h_surface)?;
     let holes = if matches!(&case.geometry, Geometry::Domain { holes, .. } if !holes.is_empty()) {
         case.hole_curves().map_err(|e| invalid("geometry.holes", e.to_string()))?
     } else {
         vec![]
     };
-    let loops = BoundaryMesh::holes_exterior(&holes, Some(h))?;
+    let loops = BoundaryMesh::holes_exterior(&holes, h)?;
     let mesh = BoundaryMesh::half_plane(chain, loops_of(&loops))
         .map_err(|e| invalid("geometry.surface", e.to_string()))?;
     let line: Vec<P2> = surface.iter().map(|&[x, y]| P2::new(x, y)).collect();

@@ -171,7 +171,8 @@ pub enum Geometry {
         #[serde(default, skip_serializing_if = "Vec::is_empty")]
         surface_names: Vec<String>,
         /// The length of the free surface's BEM elements, m. Default: `element_length`, and
-        /// in a coupled case without it the particles' spacing along the interface.
+        /// in a coupled case without it the particles' spacing along the interface; a Gmsh
+        /// mesh's surface keeps its own elements unless one of the two is given.
         #[serde(default, skip_serializing_if = "Option::is_none")]
         surface_element_length: Option<f64>,
     },
@@ -1131,7 +1132,10 @@ impl Case {
                 }
                 if let Some(surface) = surface {
                     let dem = if self.packing.is_some() { outer.as_deref() } else { None };
-                    check_surface(surface, surface_names, mesh.is_some(), dem)?;
+                    let key = mesh
+                        .as_ref()
+                        .map_or(String::new(), |m| format!("geometry.mesh ({m}: its open chain of lines)"));
+                    check_surface(surface, surface_names, &key, dem)?;
                 } else if !surface_names.is_empty() || surface_element_length.is_some() {
                     let key =
                         if surface_names.is_empty() { "surface_element_length" } else { "surface_names" };
@@ -1371,20 +1375,23 @@ impl Case {
 
     /// Whether the case names a mesh file that has not been read yet ([`Case::load`] reads it).
     pub fn mesh_unread(&self) -> bool {
-        matches!(&self.geometry, Geometry::Domain { mesh: Some(_), holes, outer: None, .. } if holes.is_empty())
+        matches!(&self.geometry, Geometry::Domain { mesh: Some(_), holes, outer: None, surface: None, .. } if holes.is_empty())
     }
 
     /// Fills a domain's `outer`, `holes` and `edge_names` from its `mesh` file (once; a
     /// resolved case has them and keeps the file's name as a record).
     fn read_mesh(&mut self) -> Result<()> {
-        let Geometry::Domain { outer, holes, edge_names, mesh: Some(path), .. } = &mut self.geometry else {
+        let Geometry::Domain { outer, holes, edge_names, mesh: Some(path), surface, surface_names, .. } =
+            &mut self.geometry
+        else {
             return Ok(());
         };
-        if !holes.is_empty() || outer.is_some() {
+        if !holes.is_empty() || outer.is_some() || surface.is_some() {
             return Ok(());
         }
         let path = Path::new(path.as_str()).to_path_buf();
-        for (k, l) in crate::gmsh::read_loops(&path)?.into_iter().enumerate() {
+        let found = crate::gmsh::read_boundaries(&path)?;
+        for (k, l) in found.loops.into_iter().enumerate() {
             let lined = l.edge_names.iter().filter(|n| *n == crate::geometry::INTERFACE).count();
             if lined == l.edge_names.len() {
                 if outer.replace(l.vertices).is_some() {
@@ -1405,6 +1412,10 @@ impl Case {
                 holes.push(l.vertices);
                 edge_names.push(l.edge_names);
             }
+        }
+        if let Some(chain) = found.surface {
+            *surface = Some(chain.vertices);
+            *surface_names = chain.edge_names;
         }
         self.validate()
     }
@@ -1457,17 +1468,12 @@ pub const SURFACE: &str = "surface";
 
 /// A free surface: at least one edge, one name per edge, no zero-length edge, its first and
 /// last edges on one straight line, and a DEM region (`dem`, the domain's outer loop when it
-/// is packed) wholly below it. Not yet with a Gmsh mesh (`meshed`).
-fn check_surface(pts: &[[f64; 2]], names: &[String], meshed: bool, dem: Option<&[[f64; 2]]>) -> Result<()> {
+/// is packed) wholly below it. `key` names where the surface came from.
+fn check_surface(pts: &[[f64; 2]], names: &[String], key: &str, dem: Option<&[[f64; 2]]>) -> Result<()> {
     const KEY: &str = "geometry.surface";
-    if meshed {
-        return Err(Error::invalid(
-            KEY,
-            "a free surface is for domains given by their vertices (not yet with a mesh file)",
-        ));
-    }
+    let key = if key.is_empty() { KEY } else { key };
     if pts.len() < 2 || pts.iter().flatten().any(|&x| !bounded(x, LENGTH.1)) {
-        return Err(Error::invalid(KEY, "needs at least two points [x, y] with finite coordinates"));
+        return Err(Error::invalid(key, "needs at least two points [x, y] with finite coordinates"));
     }
     if !names.is_empty() && names.len() + 1 != pts.len() {
         return Err(Error::invalid(
@@ -1477,13 +1483,13 @@ fn check_surface(pts: &[[f64; 2]], names: &[String], meshed: bool, dem: Option<&
     }
     let p = points(pts);
     if let Some(k) = p.windows(2).position(|w| (w[1] - w[0]).norm() == 0.0) {
-        return Err(Error::invalid(KEY, format!("edge {k} has zero length")));
+        return Err(Error::invalid(key, format!("edge {k} has zero length")));
     }
     let (first, last) = ((p[1] - p[0]).normalize(), (p[p.len() - 1] - p[p.len() - 2]).normalize());
     let span = p[p.len() - 1] - p[0];
     if first.dot(&last) < 1.0 - 1e-12 || first.perp(&span).abs() > 1e-9 * span.norm() {
         return Err(Error::invalid(
-            KEY,
+            key,
             "its first and last edges must lie on one straight line (the ground goes on along it past the mesh)",
         ));
     }
@@ -1496,7 +1502,7 @@ fn check_surface(pts: &[[f64; 2]], names: &[String], meshed: bool, dem: Option<&
         let below = points(outer).iter().all(|&q| crate::geometry::below_surface(&p, q));
         if !below || crate::geometry::polyline_crosses(&p, &region) {
             return Err(Error::invalid(
-                KEY,
+                key,
                 "crosses the DEM region (geometry.outer): the particles must lie wholly below the free surface, under its meshed part",
             ));
         }

@@ -4,10 +4,11 @@
 //! Read: `$MeshFormat` (version 4.1, file type 0 ASCII or 1 binary, 8-byte size_t),
 //! `$PhysicalNames` (dimension 1), `$Entities` (the physical tags of each curve), `$Nodes`
 //! (x, y; z must be 0) and `$Elements` (type 1, two-node lines, on curves; other types are
-//! skipped). The line elements are chained into closed loops; a loop's edges keep their
-//! physical names, so `[load] boundary` and the interface (the loop named `interface`) refer
-//! to them. Every problem names the file and the entity: a version other than 4.1, a curve
-//! without a physical name, a node where the lines do not form a closed loop.
+//! skipped). The line elements are chained into closed loops and at most one open chain, a
+//! half-plane's free surface; their edges keep their physical names, so `[load] boundary` and
+//! the interface (the loop named `interface`) refer to them. Every problem names the file and
+//! the entity: a version other than 4.1, a curve without a physical name, a node where the
+//! lines neither form a closed loop nor end the one open chain.
 
 use crate::{Error, Result};
 use std::collections::HashMap;
@@ -30,15 +31,16 @@ fn bad(path: &Path, problem: impl std::fmt::Display) -> Error {
     Error::invalid("geometry.mesh", format!("{}: {problem}", path.display()))
 }
 
-/// The closed loops of the line elements of the MSH 4.1 file at `path`.
-pub fn read_loops(path: &Path) -> Result<Vec<MeshLoop>> {
+/// The closed loops and the open free surface of the line elements of the MSH 4.1 file at
+/// `path`.
+pub fn read_boundaries(path: &Path) -> Result<MeshBoundaries> {
     let meta = std::fs::metadata(path).map_err(|e| bad(path, format!("cannot read: {e}")))?;
     if meta.len() > MAX_MESH_BYTES {
         return Err(bad(path, format!("{} bytes is more than the {MAX_MESH_BYTES} read", meta.len())));
     }
     let bytes = std::fs::read(path).map_err(|e| bad(path, format!("cannot read: {e}")))?;
     let mesh = parse(&bytes).map_err(|e| bad(path, e))?;
-    loops(&mesh).map_err(|e| bad(path, e))
+    boundaries(&mesh).map_err(|e| bad(path, e))
 }
 
 /// What the reader keeps of a file.
@@ -307,13 +309,50 @@ fn curve_name(msh: &Msh, entity: i32) -> std::result::Result<String, String> {
     }
 }
 
-fn loops(msh: &Msh) -> std::result::Result<Vec<MeshLoop>, String> {
+/// A mesh's boundaries: its closed loops and at most one open chain, the free surface.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshBoundaries {
+    /// The closed loops.
+    pub loops: Vec<MeshLoop>,
+    /// The open chain, from its end of smaller x (then smaller y) to the other, so that the
+    /// ground below a surface y = f(x) is on its right: vertices (one more than the edges) and
+    /// the physical name of each edge.
+    pub surface: Option<MeshLoop>,
+}
+
+/// Adjacent lines of each node: (line, the node at its other end).
+type Adjacency = HashMap<u64, Vec<(usize, u64)>>;
+
+/// The chain from `start` along lines not `used` yet: its vertices (with the last one unless
+/// `closed`) and the name of each edge.
+fn walk(
+    msh: &Msh,
+    next: &Adjacency,
+    used: &mut [bool],
+    start: u64,
+    closed: bool,
+) -> std::result::Result<MeshLoop, String> {
+    let (mut vertices, mut edge_names) = (vec![], vec![]);
+    let mut here = start;
+    while let Some(&(k, to)) = next[&here].iter().find(|&&(k, _)| !used[k]) {
+        used[k] = true;
+        vertices.push(msh.nodes[&here]);
+        edge_names.push(curve_name(msh, msh.lines[k].0)?);
+        here = to;
+    }
+    if !closed {
+        vertices.push(msh.nodes[&here]);
+    }
+    Ok(MeshLoop { vertices, edge_names })
+}
+
+fn boundaries(msh: &Msh) -> std::result::Result<MeshBoundaries, String> {
     if msh.lines.is_empty() {
         return Err("no line elements on curves (give the boundaries Physical Curve names)".into());
     }
     // Each node of a closed loop starts one line and ends another, whatever the orientation
-    // of each curve: adjacency without direction.
-    let mut next: HashMap<u64, Vec<(usize, u64)>> = HashMap::new();
+    // of each curve: adjacency without direction. An open chain's two ends have one line.
+    let mut next: Adjacency = HashMap::new();
     for (k, &(_, a, b)) in msh.lines.iter().enumerate() {
         for n in [a, b] {
             if !msh.nodes.contains_key(&n) {
@@ -325,30 +364,40 @@ fn loops(msh: &Msh) -> std::result::Result<Vec<MeshLoop>, String> {
     }
     let mut nodes: Vec<u64> = next.keys().copied().collect();
     nodes.sort_unstable();
-    if let Some(n) = nodes.iter().find(|n| next[n].len() != 2) {
+    if let Some(n) = nodes.iter().find(|n| next[n].len() > 2) {
         let [x, y] = msh.nodes[n];
         return Err(format!(
-            "node {n} at ({x}, {y}) ends {} line elements: the boundaries must be closed loops",
+            "node {n} at ({x}, {y}) ends {} line elements: the boundaries must be closed loops and at most one open free surface",
             next[n].len()
         ));
     }
+    let ends: Vec<u64> = nodes.iter().copied().filter(|n| next[n].len() == 1).collect();
+    if ends.len() > 2 {
+        let at: Vec<String> =
+            ends.iter().map(|n| format!("{n} ({}, {})", msh.nodes[n][0], msh.nodes[n][1])).collect();
+        return Err(format!(
+            "{} open ends of lines at nodes {}: the boundaries must be closed loops and at most one open free surface",
+            ends.len(),
+            at.join(", ")
+        ));
+    }
     let mut used = vec![false; msh.lines.len()];
-    let mut out = vec![];
+    let surface = match ends.as_slice() {
+        [a, b] => {
+            let key = |n: &u64| (msh.nodes[n][0], msh.nodes[n][1]);
+            let start = if key(a) <= key(b) { *a } else { *b };
+            Some(walk(msh, &next, &mut used, start, false)?)
+        }
+        _ => None,
+    };
+    let mut loops = vec![];
     for &start in &nodes {
         if next[&start].iter().all(|&(k, _)| used[k]) {
             continue;
         }
-        let (mut vertices, mut edge_names) = (vec![], vec![]);
-        let mut here = start;
-        while let Some(&(k, to)) = next[&here].iter().find(|&&(k, _)| !used[k]) {
-            used[k] = true;
-            vertices.push(msh.nodes[&here]);
-            edge_names.push(curve_name(msh, msh.lines[k].0)?);
-            here = to;
-        }
-        out.push(MeshLoop { vertices, edge_names });
+        loops.push(walk(msh, &next, &mut used, start, true)?);
     }
-    Ok(out)
+    Ok(MeshBoundaries { loops, surface })
 }
 
 #[cfg(test)]
@@ -367,7 +416,7 @@ $Elements\n2 8 1 8\n1 1 1 4\n1 1 2\n2 2 3\n3 3 4\n4 4 1\n1 2 1 4\n5 5 6\n6 6 7\n
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("squares.msh");
         std::fs::write(&path, SQUARES).unwrap();
-        let loops = read_loops(&path).unwrap();
+        let loops = read_boundaries(&path).unwrap().loops;
         assert_eq!(loops.len(), 2);
         assert_eq!(loops[0].vertices, [[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]]);
         assert!(loops[0].edge_names.iter().all(|n| n == "interface"));
@@ -429,6 +478,28 @@ history = "step"
         assert!(unread.region().unwrap().is_none());
     }
 
+    /// Lines of one curve named "s" through `nodes` [x, y], as (node a, node b) pairs.
+    fn msh_of(nodes: &[[f64; 2]], lines: &[(u64, u64)]) -> Msh {
+        Msh {
+            names: HashMap::from([(1, "s".to_owned())]),
+            curve_tags: HashMap::from([(1, vec![1])]),
+            nodes: nodes.iter().enumerate().map(|(k, &p)| (k as u64 + 1, p)).collect(),
+            lines: lines.iter().map(|&(a, b)| (1, a, b)).collect(),
+        }
+    }
+
+    #[test]
+    fn an_open_chain_is_the_free_surface_from_its_end_of_smaller_x_and_two_are_refused() {
+        // A chain 3 -> 2 -> 1 written right to left, and a triangle.
+        let pts = [[-1.0, 0.0], [0.0, 0.0], [1.0, 0.0], [0.0, -2.0], [1.0, -3.0], [-1.0, -3.0]];
+        let b = boundaries(&msh_of(&pts, &[(3, 2), (2, 1), (4, 5), (5, 6), (6, 4)])).unwrap();
+        assert_eq!(b.surface.unwrap().vertices, [[-1.0, 0.0], [0.0, 0.0], [1.0, 0.0]]);
+        assert_eq!(b.loops.len(), 1);
+        assert_eq!(b.loops[0].vertices.len(), 3);
+        let e = boundaries(&msh_of(&pts, &[(1, 2), (3, 4)])).unwrap_err();
+        assert!(e.contains("4 open ends") && e.contains("at most one open free surface"), "{e}");
+    }
+
     #[test]
     fn bad_meshes_are_refused_naming_the_file_and_the_entity() {
         let dir = tempfile::tempdir().unwrap();
@@ -446,7 +517,7 @@ history = "step"
         for (k, (text, says)) in cases.iter().enumerate() {
             let path = dir.path().join(format!("bad{k}.msh"));
             std::fs::write(&path, text).unwrap();
-            let e = read_loops(&path).unwrap_err().to_string();
+            let e = read_boundaries(&path).unwrap_err().to_string();
             assert!(
                 e.starts_with("geometry.mesh") && e.contains(&format!("bad{k}.msh")) && e.contains(says),
                 "{k}: {e}"

@@ -204,3 +204,32 @@ fn a_free_surface_that_crosses_the_dem_region_is_refused() {
     let e = Case::from_toml(&text, &[]).unwrap_err().to_string();
     assert!(e.contains("geometry.surface") && e.contains("crosses the DEM region"), "{e}");
 }
+
+#[test]
+fn a_gmsh_free_surface_gives_the_run_of_the_same_surface_given_by_its_vertices() {
+    // data/cases/meshes/lamb-strip.msh: the open chain over |x| < 10 m in elements of 0.25 m,
+    // the strip named; against the vertex case cut at 0.25 m (nodes equal to the last bits or
+    // so: Gmsh places them along the line itself).
+    let path = root().join("data/cases/lamb-strip-bem-gmsh.toml");
+    let meshed = Case::load(&path, &[]).unwrap();
+    let vertices = lamb(&[
+        "geometry.surface=[[-10.0, 0.0], [-0.5, 0.0], [0.5, 0.0], [10.0, 0.0]]",
+        "time.dt=5e-3",
+        "time.duration=1.2",
+    ])
+    .unwrap();
+    let (g, v) = (run_bem(&meshed).unwrap(), run_bem(&vertices).unwrap());
+    let scale = v.rows.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs())); // the run's largest
+    for name in ["x5.ux", "x5.uy", "deep.ux", "deep.uy"] {
+        let (kg, kv) = (
+            g.columns.iter().position(|c| c == name).unwrap(),
+            v.columns.iter().position(|c| c == name).unwrap(),
+        );
+        let diff = g.rows.iter().zip(&v.rows).map(|(a, b)| (a[kg] - b[kv]).abs()).fold(0.0, f64::max);
+        eprintln!(
+            "{name}: Gmsh against vertices, max difference {:.1e} of the largest displacement",
+            diff / scale
+        );
+        assert!(diff <= 1e-9 * scale, "{name}: {diff} of {scale}");
+    }
+}

@@ -9,6 +9,9 @@ Curve name: the names are the case's boundary names (`load.boundary`), and a loo
   tunnel-horseshoe.msh: a horseshoe tunnel 2 m wide (floor y = 0 named "floor", walls and a
       semicircular roof of radius 1 m about (0, 1) named "wall") inside a circle of radius 3.5 m
       about (0, 1) named "interface" (the DEM region's outer boundary), elements of 0.2 m.
+  lamb-strip.msh: a free surface (an open chain of curves, docs/free-surface.md), the line
+      y = 0 over |x| < 10 m: the strip |x| < 0.5 m named "strip", the rest "ground", elements
+      of 0.25 m (as lamb-strip-bem.toml with surface |x| < 10 m).
 """
 
 import math
@@ -59,7 +62,27 @@ def tunnel(path):
     gmsh.finalize()
 
 
+def lamb_strip(path):
+    gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.model.add("lamb-strip")
+    geo = gmsh.model.geo
+    p = [geo.addPoint(x, 0, 0) for x in (-10.0, -0.5, 0.5, 10.0)]
+    lines = [geo.addLine(p[k], p[k + 1]) for k in range(3)]
+    for line, elements in zip(lines, (38, 4, 38)):
+        geo.mesh.setTransfiniteCurve(line, elements + 1)
+    geo.synchronize()
+    gmsh.model.addPhysicalGroup(1, [lines[0], lines[2]], name="ground")
+    gmsh.model.addPhysicalGroup(1, [lines[1]], name="strip")
+    gmsh.model.mesh.generate(1)
+    gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
+    gmsh.option.setNumber("Mesh.Binary", 0)
+    gmsh.write(path)
+    gmsh.finalize()
+
+
 if __name__ == "__main__":
     cavity("cavity-r1.msh", False)
     cavity("cavity-r1-binary.msh", True)
     tunnel("tunnel-horseshoe.msh")
+    lamb_strip("lamb-strip.msh")
