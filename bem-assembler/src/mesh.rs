@@ -127,9 +127,7 @@ impl BoundaryMesh {
             mesh.elements.push([base + i, base + i + 1]);
             mesh.element_names.push(names[i].clone());
         }
-        let (first, last) = ((pts[1] - pts[0]).normalize(), (pts[n - 1] - pts[n - 2]).normalize());
-        let span = pts[n - 1] - pts[0];
-        if first.dot(&last) < 1.0 - 1e-12 || first.perp(&span).abs() > 1e-9 * span.norm() {
+        if !bemdem_model::geometry::ends_collinear(&pts) {
             return Err(Error::Mesh {
                 problem: "free surface: its first and last elements must lie on one straight line \
                           (the surface goes on along it to infinity)"
@@ -163,17 +161,11 @@ impl BoundaryMesh {
         if self.region != Region::HalfPlane {
             return None;
         }
-        let (mut starts, mut ends) = (vec![false; self.nodes.len()], vec![false; self.nodes.len()]);
-        for &[a, b] in &self.elements {
-            starts[a] = true;
-            ends[b] = true;
-        }
-        let first = (0..self.nodes.len()).find(|&j| starts[j] && !ends[j])?;
-        let last = (0..self.nodes.len()).find(|&j| ends[j] && !starts[j])?;
-        let e_first = self.elements.iter().position(|e| e[0] == first)?;
-        let e_last = self.elements.iter().position(|e| e[1] == last)?;
+        let chain = self.surface_elements();
+        let (&e_first, &e_last) = (chain.first()?, chain.last()?);
         let dir = |e: usize| (self.nodes[self.elements[e][1]] - self.nodes[self.elements[e][0]]).normalize();
-        Some([(self.nodes[first], -dir(e_first)), (self.nodes[last], dir(e_last))])
+        let node = |e: usize, end: usize| self.nodes[self.elements[e][end]];
+        Some([(node(e_first, 0), -dir(e_first)), (node(e_last, 1), dir(e_last))])
     }
 
     /// The free surface's elements in order along it (a half-plane's open chain; none for

@@ -84,6 +84,10 @@ struct Geometry<'a> {
     stat: StaticOperators,
     n_mat: Mat<c64>,
     points: &'a [P2],
+    /// Where each point lies on a half-plane's free surface (element, local coordinate).
+    on_surface: Vec<Option<(usize, f64)>>,
+    /// The points not on it, whose rows come from eq. (35).
+    inner: Vec<P2>,
     waves: WaveBound,
 }
 
@@ -101,7 +105,10 @@ impl<'a> Geometry<'a> {
         let stat = static_operators(mesh, &ts, mat);
         let n_real = traction_to_force(mesh, &ts, thickness);
         let n_mat = Mat::<c64>::from_fn(n_real.nrows(), n_real.ncols(), |i, j| c64::new(n_real[(i, j)], 0.0));
-        (Self { mesh, ts, stat, n_mat, points, waves: WaveBound::of_contour(mat, contour) }, n_real)
+        let on_surface: Vec<_> = points.iter().map(|&q| mesh.surface_point(q)).collect();
+        let inner = points.iter().zip(&on_surface).filter(|(_, on)| on.is_none()).map(|(&q, _)| q).collect();
+        let waves = WaveBound::of_contour(mat, contour);
+        (Self { mesh, ts, stat, n_mat, points, on_surface, inner, waves }, n_real)
     }
 }
 
@@ -120,20 +127,19 @@ fn sample(geo: &Geometry<'_>, mat: &Elastic, s: C64, want: Wanted) -> Result<Sam
 /// a half-plane's free surface (where eq. (35) becomes the boundary equation itself).
 fn probe_transfer(geo: &Geometry<'_>, mat: &Elastic, s: C64, g_inv_h: &Mat<c64>) -> Result<Mat<c64>> {
     let mesh = geo.mesh;
-    let inner: Vec<P2> = geo.points.iter().copied().filter(|&q| mesh.surface_point(q).is_none()).collect();
-    let from_kernels = if inner.is_empty() {
+    let from_kernels = if geo.inner.is_empty() {
         Mat::zeros(0, 2 * mesh.node_count())
     } else {
-        let int = internal(mesh, &geo.ts, mat, s, &inner, &geo.waves)?;
+        let int = internal(mesh, &geo.ts, mat, s, &geo.inner, &geo.waves)?;
         &int.g * g_inv_h - &int.h
     };
-    if inner.len() == geo.points.len() {
+    if geo.inner.len() == geo.points.len() {
         return Ok(from_kernels);
     }
     let mut p = Mat::<c64>::zeros(2 * geo.points.len(), 2 * mesh.node_count());
     let mut k = 0;
-    for (i, &q) in geo.points.iter().enumerate() {
-        if let Some((e, t)) = mesh.surface_point(q) {
+    for (i, on) in geo.on_surface.iter().enumerate() {
+        if let &Some((e, t)) = on {
             let [a, b] = mesh.elements[e];
             for c in 0..2 {
                 p[(2 * i + c, 2 * a + c)] += c64::new(1.0 - t, 0.0);

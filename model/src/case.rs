@@ -1485,9 +1485,7 @@ fn check_surface(pts: &[[f64; 2]], names: &[String], key: &str, dem: Option<&[[f
     if let Some(k) = p.windows(2).position(|w| (w[1] - w[0]).norm() == 0.0) {
         return Err(Error::invalid(key, format!("edge {k} has zero length")));
     }
-    let (first, last) = ((p[1] - p[0]).normalize(), (p[p.len() - 1] - p[p.len() - 2]).normalize());
-    let span = p[p.len() - 1] - p[0];
-    if first.dot(&last) < 1.0 - 1e-12 || first.perp(&span).abs() > 1e-9 * span.norm() {
+    if !crate::geometry::ends_collinear(&p) {
         return Err(Error::invalid(
             key,
             "its first and last edges must lie on one straight line (the ground goes on along it past the mesh)",

@@ -281,6 +281,15 @@ fn segments_intersect(p: P2, q: P2, r: P2, s: P2) -> bool {
         || on(r, s, q)
 }
 
+/// Whether an open polyline's first and last edges lie on one straight line, in the same
+/// direction (a free surface goes on along it past its ends).
+pub fn ends_collinear(line: &[P2]) -> bool {
+    let n = line.len();
+    let (first, last) = ((line[1] - line[0]).normalize(), (line[n - 1] - line[n - 2]).normalize());
+    let span = line[n - 1] - line[0];
+    first.dot(&last) >= 1.0 - 1e-12 && first.perp(&span).abs() <= 1e-9 * span.norm()
+}
+
 /// Whether `q` is in the ground under a free surface: the open polyline `surface` with the
 /// ground on its right as it runs, its first and last edges on one line. A ray from q along
 /// the line's outward (left) normal crosses the surface an odd number of times (half-open rule
