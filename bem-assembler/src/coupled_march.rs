@@ -19,6 +19,7 @@
 use crate::coupled_problem::InterfaceSolver;
 use crate::coupled_problem::dem_inertia_diagonal;
 use crate::history::{History, Levels, SavedHistory, StackView, Term};
+use crate::history_tail::TailView;
 use crate::linalg::DenseLu;
 use crate::mortar::{InterfaceTransfer, MortarProjection};
 use crate::operators::Condensation;
@@ -149,6 +150,7 @@ impl<'a> FastCoupling<'a> {
     /// ([`crate::coupled_problem::CoupledProblem::solver`] for the same `force`).
     pub fn new(
         s: StackView<'a>,
+        tail: Option<TailView<'a>>,
         solver: InterfaceSolver,
         force: InterfaceForce,
         mortar: Option<&'a MortarProjection>,
@@ -170,7 +172,9 @@ impl<'a> FastCoupling<'a> {
                 ),
             });
         }
-        let mut history = History::new(vec![Term { weights: s, sign: 1.0 }], s.len());
+        // A tail serves any number of levels; direct weights end at the stack's.
+        let end = if tail.is_some() { usize::MAX } else { s.len() };
+        let mut history = History::new(vec![Term { weights: s, sign: 1.0, tail }], end);
         history.push(vec![vec![0.0; s.rows]]);
         let s0 = MatRef::from_row_major_slice(s.matrix(0), s.rows, s.cols);
         let levels = if mortar.is_some() { vec![vec![0.0; particle_dofs]] } else { vec![] };
@@ -313,8 +317,7 @@ impl<'a> PaperCoupling<'a> {
         let k = DenseLu::factor(k.as_ref())?;
         let rule = ForceRule::new(force, idof.len());
         let n_mat = n_ref.to_owned();
-        let mut history =
-            History::new(vec![Term { weights: h, sign: 1.0 }, Term { weights: g, sign: -1.0 }], g.len());
+        let mut history = History::new(vec![Term::direct(h, 1.0), Term::direct(g, -1.0)], g.len());
         history.push(vec![vec![0.0; m], vec![0.0; mt]]);
         Ok(Self {
             n_mat,
@@ -416,7 +419,7 @@ mod tests {
         (data[0], data[3]) = (kappa, kappa);
         let s = StackView { rows: 2, cols: 2, data: &data };
         let k = coupled_matrix(s.matrix(0), &[m], dt, force).unwrap();
-        let mut stepper = FastCoupling::new(s, InterfaceSolver::Dense(k), force, None).unwrap();
+        let mut stepper = FastCoupling::new(s, None, InterfaceSolver::Dense(k), force, None).unwrap();
         let kd = m / (dt * dt);
         let (mut prev, mut cur) = ([0.0; 2], [0.0; 2]);
         let mut out = vec![];

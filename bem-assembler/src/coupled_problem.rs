@@ -191,7 +191,19 @@ impl CoupledProblem {
         let step = bem_substeps(case, &mesh, &condensation.interface, material.c_p());
         let contour = contour_of(case, step.substeps)?;
         let truncation = truncation_times(case, &mesh, material.c_p());
-        let bem = BemProblem { mesh, material, thickness: case.model.thickness, contour, points, truncation };
+        let history = case.bem.fast_history().and_then(|spec| {
+            let nodes: Vec<P2> = condensation.interface.iter().map(|&k| mesh.nodes[k]).collect();
+            crate::history_tail::plan(spec, contour.steps, contour.dt, material.c_s(), &nodes, &points)
+        });
+        let bem = BemProblem {
+            mesh,
+            material,
+            thickness: case.model.thickness,
+            contour,
+            points,
+            truncation,
+            history,
+        };
         Ok(Self { bem, condensation, particles, masses, mortar, point_probes, step })
     }
 
@@ -270,7 +282,7 @@ impl CoupledProblem {
     /// Assembles the condensed sequences S_c^(k), P_c^(k) (and G^(k), H^(k) of the whole
     /// boundary when `want.g_and_h`, for the paper path).
     pub fn operators(&self, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Operators> {
-        self.target().build(want, progress)
+        crate::history_tail::build_operators(self.target(), self.bem.history, want, progress)
     }
 
     /// The CQ method name.

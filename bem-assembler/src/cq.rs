@@ -152,6 +152,13 @@ impl Contour {
         Self::with_points(method, dt, steps, eps, steps + 1)
     }
 
+    /// The same method, Δt and R^L for the first `steps` weights only (L = steps + 1): what a
+    /// fast history computes of a longer run's weights.
+    pub fn shortened(&self, steps: usize) -> Self {
+        let sqrt_eps = self.radius.powf(self.points as f64);
+        Self::with_points(self.method, self.dt, steps, sqrt_eps * sqrt_eps, steps + 1)
+    }
+
     /// The contour with L points (at least N + 1) and R^L = sqrt(eps).
     pub fn with_points(method: CqScheme, dt: f64, steps: usize, eps: f64, points: usize) -> Self {
         let points = points.max(steps + 1);

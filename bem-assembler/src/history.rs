@@ -12,6 +12,7 @@
 //! part) is summed level by level. Both sums run in a fixed order, so the results do not
 //! depend on the thread count.
 
+use crate::history_tail::TailView;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
@@ -67,10 +68,58 @@ pub(crate) fn gemv_rows(a: &[f64], cols: usize, rows: &[usize], x: &[f64], y: &m
 /// One convolution of a history: the weights A^(k) and the sign it enters with.
 #[derive(Debug, Clone, Copy)]
 pub struct Term<'a> {
-    /// A^(k), k = 0..; only lags k >= 1 enter the history.
+    /// A^(k), k = 0..=J; only lags k >= 1 enter the history. Without a tail, every lag the
+    /// march reaches.
     pub weights: StackView<'a>,
     /// +1 or -1.
     pub sign: f64,
+    /// The lags k > J as a sum of geometric sequences ([`crate::history_tail`]), or none.
+    pub tail: Option<TailView<'a>>,
+}
+
+impl<'a> Term<'a> {
+    /// A term of direct weights only.
+    pub fn direct(weights: StackView<'a>, sign: f64) -> Self {
+        Self { weights, sign, tail: None }
+    }
+}
+
+/// z_r^(n) = sum_{k > J} lambda_r^(k - J - 1) x^(n-k) of one term with a tail, one vector per
+/// pole, after folding in the inputs x^(0..folded).
+#[derive(Debug, Clone)]
+struct TailState {
+    z: Vec<Vec<f64>>,
+    folded: usize,
+}
+
+impl TailState {
+    fn new(tail: &TailView<'_>) -> Self {
+        Self { z: vec![vec![0.0; tail.coefficients.cols]; tail.poles.len()], folded: 0 }
+    }
+
+    /// Folds in the inputs up to x^(n-J-1), for the tail of level n (J = `window`).
+    fn advance(&mut self, tail: &TailView<'_>, input: &[Vec<f64>], n: usize, window: usize) {
+        while self.folded + window < n {
+            let x = &input[self.folded];
+            for (z, &lam) in self.z.iter_mut().zip(tail.poles) {
+                for (zi, xi) in z.iter_mut().zip(x) {
+                    *zi = lam * *zi + xi;
+                }
+            }
+            self.folded += 1;
+        }
+    }
+
+    /// out += sign sum_r B_r z_r at `rows`.
+    fn add(&self, tail: &TailView<'_>, rows: &[usize], sign: f64, out: &mut [f64]) {
+        let mut acc = vec![0.0; rows.len()];
+        for (r, z) in self.z.iter().enumerate() {
+            gemv_rows(tail.coefficients.matrix(r), tail.coefficients.cols, rows, z, &mut acc);
+        }
+        for (o, a) in out.iter_mut().zip(acc) {
+            *o += sign * a;
+        }
+    }
 }
 
 /// A [`History`] as a checkpoint keeps it ([`History::saved`], [`History::resume`]).
@@ -95,6 +144,8 @@ pub struct History<'a> {
     n0: usize,
     /// Levels that will be asked for: blocks end there.
     end: usize,
+    /// The tails' running sums, one per term (none for a direct term).
+    tails: Vec<Option<TailState>>,
 }
 
 impl<'a> History<'a> {
@@ -107,8 +158,9 @@ impl<'a> History<'a> {
         let rows = terms.first().expect("a history of at least one convolution").weights.rows;
         assert!(terms.iter().all(|t| t.weights.rows == rows), "every term has the same rows");
         // Not vec![..; n]: its clones would drop the capacity.
-        let inputs = (0..terms.len()).map(|_| Vec::with_capacity(end)).collect();
-        Self { terms, inputs, far: Mat::zeros(rows, 0), n0: 0, end }
+        let inputs = (0..terms.len()).map(|_| Vec::with_capacity(end.min(1 << 16))).collect();
+        let tails = terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
+        Self { terms, inputs, far: Mat::zeros(rows, 0), n0: 0, end, tails }
     }
 
     /// Levels pushed so far: the level n whose history [`Self::far`] gives next.
@@ -139,14 +191,43 @@ impl<'a> History<'a> {
     pub fn far(&mut self, rows: &[usize]) -> Vec<f64> {
         let n = self.levels();
         if n >= self.n0 + self.far.ncols() {
-            self.n0 = n;
-            let n1 = (n + BLOCK).min(self.end).max(n + 1);
-            self.far = Mat::zeros(self.far.nrows(), n1 - n);
-            for (term, input) in self.terms.iter().zip(&self.inputs) {
-                add_far(term.weights, input, n, n1, term.sign, &mut self.far);
+            self.compute_block(n);
+        }
+        let mut y: Vec<f64> = rows.iter().map(|&r| self.far[(r, n - self.n0)]).collect();
+        let block = self.far.ncols();
+        for ((term, input), state) in self.terms.iter().zip(&self.inputs).zip(&mut self.tails) {
+            if let (Some(tail), Some(state)) = (&term.tail, state)
+                && !tail_by_block(term, block)
+            {
+                state.advance(tail, input, n, term.weights.len() - 1);
+                state.add(tail, rows, term.sign, &mut y);
             }
         }
-        rows.iter().map(|&r| self.far[(r, n - self.n0)]).collect()
+        y
+    }
+
+    /// Starts the block at level `n0`: its far part from the levels before it, and the tails
+    /// of the terms whose window covers the block.
+    fn compute_block(&mut self, n0: usize) {
+        self.n0 = n0;
+        let n1 = (n0 + BLOCK).min(self.end).max(n0 + 1);
+        self.far = Mat::zeros(self.far.nrows(), n1 - n0);
+        for ((term, input), state) in self.terms.iter().zip(&self.inputs).zip(&mut self.tails) {
+            add_far(term.weights, input, n0, n1, term.sign, &mut self.far);
+            if let (Some(tail), Some(state)) = (&term.tail, state)
+                && tail_by_block(term, n1 - n0)
+            {
+                add_tail_block(
+                    tail,
+                    state,
+                    input,
+                    term.weights.len() - 1,
+                    (n0, n1),
+                    term.sign,
+                    &mut self.far,
+                );
+            }
+        }
     }
 
     /// out += the near part of y^(n) at `rows`: from the levels of the current block before n.
@@ -155,7 +236,8 @@ impl<'a> History<'a> {
         let n = self.levels();
         for (term, input) in self.terms.iter().zip(&self.inputs) {
             let mut acc = vec![0.0; rows.len()];
-            for (k, xk) in input.iter().enumerate().take(n).skip(self.n0) {
+            let from = self.n0.max((n + 1).saturating_sub(term.weights.len()));
+            for (k, xk) in input.iter().enumerate().take(n).skip(from) {
                 gemv_rows(term.weights.matrix(n - k), term.weights.cols, rows, xk, &mut acc);
             }
             for (o, a) in out.iter_mut().zip(acc) {
@@ -192,14 +274,12 @@ impl<'a> History<'a> {
             return Err(format!("the saved history is inconsistent ({n} levels, block at {block_start})"));
         }
         self.inputs = inputs;
+        // The tails' sums are folded again from the first input, in the same order.
+        self.tails = self.terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
         self.n0 = block_start;
         self.far = Mat::zeros(self.far.nrows(), 0);
         if block_computed {
-            let n1 = (block_start + BLOCK).min(self.end).max(block_start + 1);
-            self.far = Mat::zeros(self.far.nrows(), n1 - block_start);
-            for (term, input) in self.terms.iter().zip(&self.inputs) {
-                add_far(term.weights, input, block_start, n1, term.sign, &mut self.far);
-            }
+            self.compute_block(block_start);
         }
         Ok(())
     }
@@ -212,11 +292,50 @@ impl<'a> History<'a> {
     }
 }
 
-/// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels n - j < n0, for n in
-/// [n0, n1): one matrix product per lag j (A^(j) read once).
+/// Whether a term's tail is summed per block of `block` levels: when its window J covers the
+/// block, the tail of every level in it needs only inputs from before the block.
+fn tail_by_block(term: &Term<'_>, block: usize) -> bool {
+    term.tail.is_some() && block <= term.weights.len()
+}
+
+/// far[:, n - n0] += sign sum_r B_r z_r^(n) for the levels n in [n0, n1) (window J covering
+/// the block): the running sums z_r^(n) of the block as the columns of one matrix per pole, so
+/// that each B_r is read once per block. The state is left at level n0.
+fn add_tail_block(
+    tail: &TailView<'_>,
+    state: &mut TailState,
+    input: &[Vec<f64>],
+    window: usize,
+    (n0, n1): (usize, usize),
+    sign: f64,
+    far: &mut Mat<f64>,
+) {
+    state.advance(tail, input, n0, window);
+    let b = tail.coefficients;
+    for (r, (z0, &lam)) in state.z.iter().zip(tail.poles).enumerate() {
+        let mut z = Mat::<f64>::zeros(b.cols, n1 - n0);
+        let mut zi = z0.clone();
+        for i in 0..n1 - n0 {
+            if i > 0 && n0 + i > window {
+                let x = &input[n0 + i - 1 - window];
+                for (a, xv) in zi.iter_mut().zip(x) {
+                    *a = lam * *a + xv;
+                }
+            }
+            for (c, &a) in zi.iter().enumerate() {
+                z[(c, i)] = a;
+            }
+        }
+        let br = MatRef::from_row_major_slice(b.matrix(r), b.rows, b.cols);
+        matmul(far.as_mut(), Accum::Add, br, z.as_ref(), sign, Par::Seq);
+    }
+}
+
+/// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels n - j < n0 and the lags j
+/// the stack holds, for n in [n0, n1): one matrix product per lag j (A^(j) read once).
 fn add_far(stack: StackView<'_>, past: &[Vec<f64>], n0: usize, n1: usize, sign: f64, far: &mut Mat<f64>) {
     let (rows, cols) = (stack.rows, stack.cols);
-    for j in 1..n1 {
+    for j in 1..n1.min(stack.len()) {
         let (lo, hi) = (n0.max(j), n1.min(n0 + j));
         if lo >= hi {
             continue;
@@ -228,14 +347,21 @@ fn add_far(stack: StackView<'_>, past: &[Vec<f64>], n0: usize, n1: usize, sign: 
 }
 
 /// The full convolution sum_{k<=n} P^(n-k) u^(k) for every n (lag 0 included): the internal
-/// points of eq. (35), evaluated after a march from its whole history.
-pub fn full_convolution(p: StackView<'_>, u: &[Vec<f64>]) -> Levels {
+/// points of eq. (35), evaluated after a march from its whole history. With a tail, the lags
+/// beyond P's near window come from it.
+pub fn full_convolution(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f64>]) -> Levels {
     let rows: Vec<usize> = (0..p.rows).collect();
+    let mut state = tail.as_ref().map(TailState::new);
     (0..u.len())
         .map(|n| {
             let mut y = vec![0.0; p.rows];
-            for (k, uk) in u.iter().enumerate().take(n + 1) {
+            let from = (n + 1).saturating_sub(p.len());
+            for (k, uk) in u.iter().enumerate().take(n + 1).skip(from) {
                 gemv_rows(p.matrix(n - k), p.cols, &rows, uk, &mut y);
+            }
+            if let (Some(tail), Some(state)) = (&tail, &mut state) {
+                state.advance(tail, u, n, p.len() - 1);
+                state.add(tail, &rows, 1.0, &mut y);
             }
             y
         })
@@ -257,8 +383,7 @@ mod tests {
         let (va, vb) = (StackView { rows, cols, data: &a }, StackView { rows, cols, data: &b });
         let x = |n: usize, s: f64| vec![(n as f64 * s).cos(), (n as f64 * s * 1.3).sin()];
         let all: Vec<usize> = (0..rows).collect();
-        let mut h =
-            History::new(vec![Term { weights: va, sign: 1.0 }, Term { weights: vb, sign: -1.0 }], len);
+        let mut h = History::new(vec![Term::direct(va, 1.0), Term::direct(vb, -1.0)], len);
         let mut worst = 0.0f64;
         for n in 0..len {
             let got = h.sum(&all);
@@ -278,6 +403,90 @@ mod tests {
         assert_eq!(h.input(1).len(), len);
     }
 
+    /// A history whose weights end at a near window of J lags and go on as a tail equals the
+    /// naive double loop over the weights the tail stands for, across block boundaries and
+    /// for windows shorter and longer than a block; and so does the full convolution.
+    #[test]
+    fn a_history_with_a_tail_equals_the_naive_sum_of_its_weights() {
+        use crate::history_tail::{Tail, TailView};
+        use crate::operators::Stack;
+        let (rows, cols, len) = (3, 2, 4 * BLOCK + 7);
+        let poles = [0.5, 0.9, 0.99];
+        let b: Vec<f64> = (0..poles.len() * rows * cols).map(|q| (q as f64 * 0.73).cos()).collect();
+        let tail = Tail { poles: poles.to_vec(), coefficients: Stack { rows, cols, data: b } };
+        let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];
+        let all: Vec<usize> = (0..rows).collect();
+        for window in [3, BLOCK + 5] {
+            let near: Vec<f64> = (0..(window + 1) * rows * cols).map(|q| (q as f64 * 0.37).sin()).collect();
+            let near = StackView { rows, cols, data: &near };
+            let view = TailView { poles: &poles, coefficients: tail.coefficients.view() };
+            let weight =
+                |k: usize| if k <= window { near.matrix(k).to_vec() } else { view.weight(k - window - 1) };
+            let mut h = History::new(vec![Term { weights: near, sign: -1.0, tail: Some(view) }], len);
+            let mut worst = 0.0f64;
+            for n in 0..len {
+                let got = h.sum(&all);
+                for (r, g) in got.iter().enumerate() {
+                    let want: f64 = (0..n)
+                        .map(|k| (0..cols).map(|c| weight(n - k)[r * cols + c] * x(k)[c]).sum::<f64>())
+                        .sum();
+                    worst = worst.max((g + want).abs());
+                }
+                h.push(vec![x(n)]);
+            }
+            assert!(worst < 1e-11, "window {window}: tail vs naive {worst:e}");
+            let u: Vec<Vec<f64>> = (0..len).map(x).collect();
+            let full = full_convolution(near, Some(view), &u);
+            let mut worst = 0.0f64;
+            for (n, y) in full.iter().enumerate() {
+                for (r, g) in y.iter().enumerate() {
+                    let want: f64 = (0..=n)
+                        .map(|k| (0..cols).map(|c| weight(n - k)[r * cols + c] * u[k][c]).sum::<f64>())
+                        .sum();
+                    worst = worst.max((g - want).abs());
+                }
+            }
+            assert!(worst < 1e-11, "window {window}: full convolution vs naive {worst:e}");
+        }
+    }
+
+    /// A resumed history with a tail continues with the same bits, its tail summed per level
+    /// (window shorter than a block) or per block.
+    #[test]
+    fn a_resumed_history_with_a_tail_gives_the_same_bits() {
+        use crate::history_tail::TailView;
+        for window in [10, BLOCK + 2] {
+            let (rows, cols, len) = (2, 2, 4 * BLOCK);
+            let near: Vec<f64> = (0..(window + 1) * rows * cols).map(|q| (q as f64 * 0.37).sin()).collect();
+            let near = StackView { rows, cols, data: &near };
+            let b: Vec<f64> = (0..2 * rows * cols).map(|q| (q as f64 * 0.5).cos()).collect();
+            let poles = [0.7, 0.95];
+            let tail = TailView { poles: &poles, coefficients: StackView { rows, cols, data: &b } };
+            let term = Term { weights: near, sign: 1.0, tail: Some(tail) };
+            let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];
+            let all: Vec<usize> = (0..rows).collect();
+            for stop in [BLOCK + 3, 2 * BLOCK] {
+                let mut straight = History::new(vec![term], len);
+                let (mut sums, mut saved) = (vec![], None);
+                for n in 0..len {
+                    if n == stop {
+                        saved = Some(straight.saved());
+                    }
+                    sums.push(straight.sum(&all));
+                    straight.push(vec![x(n)]);
+                }
+                let mut resumed = History::new(vec![term], len);
+                resumed.resume(saved.unwrap()).unwrap();
+                for (n, want) in sums.iter().enumerate().skip(stop) {
+                    let got = resumed.sum(&all);
+                    let same = got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits());
+                    assert!(same, "window {window}, stop {stop}, level {n}");
+                    resumed.push(vec![x(n)]);
+                }
+            }
+        }
+    }
+
     #[test]
     fn a_resumed_history_gives_the_same_bits_mid_block_and_at_a_boundary() {
         let (rows, cols, len) = (3, 2, 3 * BLOCK + 5);
@@ -286,7 +495,7 @@ mod tests {
         let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];
         let all: Vec<usize> = (0..rows).collect();
         for stop in [0, 1, BLOCK / 2, BLOCK, BLOCK + 3, 2 * BLOCK] {
-            let mut straight = History::new(vec![Term { weights: va, sign: 1.0 }], len);
+            let mut straight = History::new(vec![Term::direct(va, 1.0)], len);
             let mut sums = vec![];
             let mut saved = None;
             for n in 0..len {
@@ -296,7 +505,7 @@ mod tests {
                 sums.push(straight.sum(&all));
                 straight.push(vec![x(n)]);
             }
-            let mut resumed = History::new(vec![Term { weights: va, sign: 1.0 }], len);
+            let mut resumed = History::new(vec![Term::direct(va, 1.0)], len);
             resumed.resume(saved.unwrap()).unwrap();
             for (n, want) in sums.iter().enumerate().skip(stop) {
                 let got = resumed.sum(&all);

@@ -13,6 +13,7 @@ pub mod cq;
 pub mod error;
 pub mod half_plane;
 pub mod history;
+pub mod history_tail;
 pub mod kernels;
 pub mod linalg;
 pub mod march;

@@ -8,6 +8,7 @@
 
 use crate::history::{History, Term, full_convolution, gemv_rows};
 pub use crate::history::{Levels, StackView};
+use crate::history_tail::TailView;
 use crate::linalg::DenseLu;
 use crate::{Error, Result};
 use faer::linalg::matmul::matmul;
@@ -50,7 +51,7 @@ pub fn march(
     let s0 = stiffness.matrix(0);
     let a = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| s0[free[i] * m + free[j]]);
     let lu = if free.is_empty() { None } else { Some(DenseLu::factor(a.as_ref())?) };
-    let mut history = History::new(vec![Term { weights: stiffness, sign: 1.0 }], steps + 1);
+    let mut history = History::new(vec![Term::direct(stiffness, 1.0)], steps + 1);
     let mut values = vec![0.0; m];
     for n in 0..=steps {
         prescribed(n, &mut values);
@@ -110,8 +111,7 @@ pub fn march_paper(
     let lu = if free.is_empty() { None } else { Some(DenseLu::factor(kff.as_ref())?) };
     let all: Vec<usize> = (0..mt).collect();
     // hist = sum_{k<n} (H^(n-k) u^(k) - G^(n-k) t^(k)): inputs u (term 0) and t (term 1).
-    let mut history =
-        History::new(vec![Term { weights: h, sign: 1.0 }, Term { weights: g, sign: -1.0 }], steps + 1);
+    let mut history = History::new(vec![Term::direct(h, 1.0), Term::direct(g, -1.0)], steps + 1);
     let mut values = vec![0.0; m];
     for n in 0..=steps {
         prescribed(n, &mut values);
@@ -144,8 +144,8 @@ pub fn march_paper(
 }
 
 /// Internal points, eq. (35): u_int^(n) = sum_{k<=n} P^(n-k) u^(k) for every n.
-pub fn internal_history(p: StackView<'_>, u: &[Vec<f64>]) -> Levels {
-    full_convolution(p, u)
+pub fn internal_history(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f64>]) -> Levels {
+    full_convolution(p, tail, u)
 }
 
 /// The values at the step ends of a Runge-Kutta march's stage levels (stiffly accurate: the

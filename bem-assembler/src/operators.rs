@@ -62,6 +62,8 @@ pub struct Operators {
     pub g_and_h: Option<(Stack, Stack)>,
     /// N, 2n x 2nt, row-major.
     pub traction_to_force: Vec<f64>,
+    /// A fast history's tails of S and P (their stacks then hold the near window only).
+    pub tails: Option<crate::history_tail::OperatorTails>,
 }
 
 /// The Laplace-domain operators at one contour point (stage blocks for a Runge-Kutta scheme):
@@ -252,7 +254,7 @@ fn finish(contour: &Contour, samples: &[Sample], cols: usize, want: Wanted, n_re
         .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
         .map(|(i, j)| n_real[(i, j)])
         .collect();
-    Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force }
+    Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force, tails: None }
 }
 
 /// The paper path's G^(k), H^(k) are stepped by a multistep march only: a Runge-Kutta scheme

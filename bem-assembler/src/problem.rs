@@ -2,6 +2,7 @@
 //! Shared by `bem-assembler build` and the runner, so both derive the same geometry.
 
 use crate::cq::{Contour, CqScheme};
+use crate::history_tail::HistoryPlan;
 use crate::kernels::Elastic;
 use crate::mesh::{BoundaryMesh, P2, Region};
 use crate::operators::{Condensation, Operators, Target, Wanted};
@@ -25,6 +26,8 @@ pub struct BemProblem {
     /// A half-plane's truncation: per point probe, when waves from the loads first come back
     /// to it from the mesh's ends ([`truncation_times`]); empty for other regions.
     pub truncation: Vec<(String, f64)>,
+    /// The fast history's settings (`bem.history = "fast"`), or None for the direct one.
+    pub history: Option<HistoryPlan>,
 }
 
 fn invalid(key: &str, problem: impl Into<String>) -> Error {
@@ -83,7 +86,21 @@ impl BemProblem {
             }
         }
         let truncation = truncation_times(case, &mesh, material.c_p());
-        Ok(Self { mesh, material, thickness: case.model.thickness, contour, points, truncation })
+        if !case.bem.history.is_direct() {
+            return Err(invalid(
+                "bem.history",
+                "\"fast\" serves coupled cases (the history of the interface); a BEM-only case sums its history directly: leave bem.history out",
+            ));
+        }
+        Ok(Self {
+            mesh,
+            material,
+            thickness: case.model.thickness,
+            contour,
+            points,
+            truncation,
+            history: None,
+        })
     }
 
     /// What its assembly samples, with `condensation` for a coupled case.

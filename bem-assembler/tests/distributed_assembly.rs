@@ -59,6 +59,16 @@ fn merged_parts_are_the_one_process_file_byte_for_byte() {
         (case("rod-coupled-regular-12.5cm.toml", &["time.duration=6e-5"]), true, 3),
         (case("cavity-bem.toml", &["time.duration=0.02"]), true, 4),
         (case("cavity-bem.toml", &["time.duration=0.02", "bem.cq=\"radau2\""]), false, 5),
+        // A fast history: the parts sample its fitted lags' contour, the merge fits the tails
+        // (the rod's bounded BEM region rings on: its tail is accepted here, not accurate).
+        (
+            case(
+                "rod-coupled-regular-12.5cm.toml",
+                &["time.duration=2e-3", "bem.history=\"fast\"", "bem.history_tol=10"],
+            ),
+            true,
+            3,
+        ),
     ];
     for (k, (case, g_and_h, count)) in cases.iter().enumerate() {
         let want = Wanted { g_and_h: *g_and_h };
@@ -71,6 +81,10 @@ fn merged_parts_are_the_one_process_file_byte_for_byte() {
         let out = sub.join("merged.h5");
         merged(&p, &out).unwrap();
         assert!(std::fs::read(&one).unwrap() == std::fs::read(&out).unwrap(), "case {k}: files differ");
+        if k == 3 {
+            let f = bem_assembler::store::operator_file::OperatorFile::open(&out).unwrap();
+            assert!(f.meta.fast_history.is_some() && f.g_and_h.is_none(), "case {k}: not a fast history");
+        }
     }
 }
 

@@ -435,6 +435,118 @@ pub struct BemSection {
     /// eq. (43). docs/multirate.md says why the default is not the paper's.
     #[serde(default)]
     pub interface_force: InterfaceForce,
+    /// The history the march sums (docs/fast-history.md): "direct" (default), every lag's
+    /// weight, or "fast", a near window of direct weights and a tail of geometric sequences.
+    #[serde(default, skip_serializing_if = "HistoryKind::is_direct")]
+    pub history: HistoryKind,
+    /// Fast history: the near window J of S, in BEM steps. Default: the time an S wave takes
+    /// to cross the interface, with a margin (`bem_assembler::history_tail::plan`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history_window: Option<usize>,
+    /// Fast history: the tail's real poles. Default 16.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history_poles: Option<usize>,
+    /// Fast history: the lags the tails are fitted over, the only ones the assembly computes.
+    /// Default min(N, 3 times the longer window).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history_fit_lags: Option<usize>,
+    /// Fast history: the fit error accepted (the sum over the fitted lags of the weights'
+    /// largest error, over the largest weight); the build fails above it. Default 0.5: the
+    /// radiating 20 cm cavity measures 0.037 at N = 2400 and 0.20 at 24000, the rod's bounded
+    /// BEM region, which rings on, 1.4 at N = 2000.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history_tol: Option<f64>,
+}
+
+/// `bem.history`: how the march sums the CQ history.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HistoryKind {
+    /// Every lag's weight: work per step grows with the step.
+    #[default]
+    Direct,
+    /// A near window plus a tail of geometric sequences: constant work per step.
+    Fast,
+}
+
+impl HistoryKind {
+    /// Whether it is the default, direct history.
+    pub fn is_direct(&self) -> bool {
+        *self == Self::Direct
+    }
+}
+
+/// A fast history's settings as the case gives them ([`BemSection::fast_history`]); the
+/// windows that follow from the geometry are chosen by the assembler.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FastHistory {
+    /// The near window J of S, when given.
+    pub window: Option<usize>,
+    /// The tail's poles.
+    pub poles: usize,
+    /// The lags the tail is fitted over, when given.
+    pub fit_lags: Option<usize>,
+    /// The fit error accepted.
+    pub tol: f64,
+}
+
+impl BemSection {
+    /// The fast history's settings, defaults filled in where they need no geometry; None for
+    /// a direct history.
+    pub fn fast_history(&self) -> Option<FastHistory> {
+        (!self.history.is_direct()).then_some(FastHistory {
+            window: self.history_window,
+            poles: self.history_poles.unwrap_or(16),
+            fit_lags: self.history_fit_lags,
+            tol: self.history_tol.unwrap_or(0.5),
+        })
+    }
+}
+
+impl Case {
+    /// The fast history's keys: only with `bem.history = "fast"`, and in range.
+    fn validate_history(&self) -> Result<()> {
+        let b = &self.bem;
+        let given = [
+            ("bem.history_window", b.history_window.is_some()),
+            ("bem.history_poles", b.history_poles.is_some()),
+            ("bem.history_fit_lags", b.history_fit_lags.is_some()),
+            ("bem.history_tol", b.history_tol.is_some()),
+        ];
+        if b.history.is_direct() {
+            if let Some((key, _)) = given.iter().find(|(_, g)| *g) {
+                return Err(Error::invalid(
+                    *key,
+                    "is a fast history's setting: give bem.history = \"fast\" too",
+                ));
+            }
+            return Ok(());
+        }
+        if b.history_window.is_some_and(|j| j == 0) {
+            return Err(Error::invalid("bem.history_window", "must be at least 1 step"));
+        }
+        if b.history_poles.is_some_and(|r| !(1..=64).contains(&r)) {
+            return Err(Error::invalid(
+                "bem.history_poles",
+                format!("must be in 1..=64, got {}", b.history_poles.unwrap_or(0)),
+            ));
+        }
+        let (window, poles) = (b.history_window.unwrap_or(0), b.history_poles.unwrap_or(16));
+        if let Some(m) = b.history_fit_lags
+            && m <= window + poles
+        {
+            return Err(Error::invalid(
+                "bem.history_fit_lags",
+                format!("must exceed the window plus the poles ({window} + {poles}), got {m}"),
+            ));
+        }
+        if let Some(t) = b.history_tol
+            && !(t > 0.0 && t.is_finite())
+        {
+            return Err(Error::invalid("bem.history_tol", format!("must be positive, got {t}")));
+        }
+        Ok(())
+    }
 }
 
 impl Default for BemSection {
@@ -445,6 +557,11 @@ impl Default for BemSection {
             cq_points: None,
             dt: BemStep::Auto,
             interface_force: InterfaceForce::default(),
+            history: HistoryKind::Direct,
+            history_window: None,
+            history_poles: None,
+            history_fit_lags: None,
+            history_tol: None,
         }
     }
 }
@@ -998,6 +1115,7 @@ impl Case {
                 format!("must be in [1e-16, 0.01), got {}", self.bem.cq_eps),
             ));
         }
+        self.validate_history()?;
         self.validate_geometry()?;
         if let Some(p) = &self.packing {
             within("packing.d_ref", p.d_ref, LENGTH, "m")?;

@@ -149,7 +149,7 @@ pub(super) fn describe(problem: &BemProblem, coupled: Option<&CoupledProblem>, s
         problem.mesh.elements.len(),
         c.steps,
         c.dt,
-        c.samples_needed(),
+        problem.history.map_or(c.samples_needed(), |f| c.shortened(f.fit_lags).samples_needed()),
         problem.beta()
     ));
     if let Some(cp) = coupled {
@@ -212,11 +212,28 @@ pub fn build_operators(
         }
     }
     describe(&problem, coupled.as_ref(), say);
+    let mut want = want;
+    if problem.history.is_some() && want.g_and_h {
+        say("notice: a fast history stores no G^(k), H^(k) (the paper's path sums its history directly)");
+        want.g_and_h = false;
+    }
     let c = &problem.contour;
-    let total = c.samples_needed();
+    let total = problem.history.map_or(c.samples_needed(), |f| c.shortened(f.fit_lags).samples_needed());
     let t0 = std::time::Instant::now();
     let built = assemble_problem(problem, coupled, id.clone(), want, &|done| progress(done, total))?;
     let seconds = t0.elapsed().as_secs_f64();
+    if let Some(t) = &built.ops.tails {
+        say(&format!(
+            "fast history: lags 0..={} direct, {} poles fitted over lags {}..={}: S off by {:.2e} (sum of the lags' largest errors over the largest weight; largest {:.2e}), P by {:.2e}",
+            t.window,
+            t.stiffness.tail.poles.len(),
+            t.window + 1,
+            t.fit_lags,
+            t.stiffness.sum_error,
+            t.stiffness.max_error,
+            t.probes.sum_error
+        ));
+    }
     built.write(&path, case)?;
     Ok(Built { id, path, reused: None, seconds })
 }

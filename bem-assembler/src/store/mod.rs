@@ -19,4 +19,4 @@ pub use mapped::{
 pub const DATA_ALIGNMENT: u64 = 64;
 
 /// Schema version of the operator store; bumped whenever the layout of a file changes.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;

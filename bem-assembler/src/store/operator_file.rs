@@ -3,13 +3,19 @@
 //! Layout (schema version [`SCHEMA_VERSION`]):
 //! - root attributes: `format` = "bemdem-operators", `schema_version`, `dt`, `steps`,
 //!   `cq_method`, `cq_radius`, `cq_points`, `young`, `poisson`, `density`,
-//!   `thickness`, `exterior`, `fingerprint`, `crate_version`, `case_toml` (the resolved case);
+//!   `thickness`, `exterior`, `fingerprint`, `crate_version`, `case_toml` (the resolved case),
+//!   `history` ("direct" or "fast"; schema 4);
 //! - `/mesh/nodes` (n x 2), `/mesh/elements` (ne x 2, node indices, u64),
 //!   attribute `/mesh` `element_names` (one per line);
 //! - `/probes/points` (p x 2);
 //! - `/cq/S` (N+1, 2n, 2n), `/cq/P` (N+1, 2p, 2n), `/cq/G` (N+1, 2nt, 2nt),
 //!   `/cq/H` (N+1, 2nt, 2n), `/N` (2n, 2nt), nt the traction nodes
 //!   ([`crate::traction_space`]): contiguous, unfiltered, 64-byte aligned f64;
+//! - a fast history (`history` = "fast", [`crate::history_tail`]): `/cq/S` and `/cq/P` hold
+//!   lags 0..=J only (J the attribute `history_window`), and `/cq/tail_poles` (R),
+//!   `/cq/S_tail` (R, 2n, 2n), `/cq/P_tail` (R, 2p, 2n) the rest; attributes
+//!   `history_fit_lags` and the fits' errors `history_error_S`, `history_error_P` (sum over
+//!   the fitted lags of the largest error, over the largest entry of lag 0);
 //! - coupled files: `/coupling/interface`, `fixed`, `particles`, `K_perm` (indices, u64),
 //!   `masses` (one per particle), `K_lu` (f64, on the particles' DOFs), and for a
 //!   non-conforming interface `/coupling/projection` (n_B x n_D, f64: u_B = P u_D,
@@ -23,6 +29,7 @@ use super::SCHEMA_VERSION;
 use super::mapped::{MappedF64, create_aligned, write_contiguous_f64, write_u64};
 use crate::coupled_problem::{CoupledProblem, CouplingData};
 use crate::cq::CqScheme;
+use crate::history_tail::TailView;
 use crate::linalg::DenseLu;
 use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2, Region};
@@ -77,6 +84,13 @@ fn fingerprint_with(
     }
     h.update(problem.mesh.element_names.join("\n").as_bytes());
     h.update([problem.mesh.region.code(), problem.contour.method as u8]);
+    // Absent for a direct history: those files keep their fingerprints.
+    if let Some(f) = &problem.history {
+        h.update(b"fast history");
+        for x in [f.window, f.probe_window, f.poles, f.fit_lags] {
+            h.update((x as u64).to_le_bytes());
+        }
+    }
     if let Some((c, mortar)) = cond {
         h.update(b"coupled");
         for list in [&c.interface, &c.fixed] {
@@ -187,6 +201,14 @@ fn write_inner(
         attr_f64(&file, path, name, v)?;
     }
     attr_str(&file, path, "cq_method", c.method.name())?;
+    attr_str(&file, path, "history", if ops.tails.is_some() { "fast" } else { "direct" })?;
+    if let Some(t) = &ops.tails {
+        attr_u64(&file, path, "history_window", t.window as u64)?;
+        attr_u64(&file, path, "history_window_P", t.probe_window as u64)?;
+        attr_u64(&file, path, "history_fit_lags", t.fit_lags as u64)?;
+        attr_f64(&file, path, "history_error_S", t.stiffness.sum_error)?;
+        attr_f64(&file, path, "history_error_P", t.probes.sum_error)?;
+    }
     let fp = match coupling {
         Some(c) => fingerprint_with(
             problem,
@@ -212,7 +234,7 @@ fn write_inner(
     let pts: Vec<f64> = problem.points.iter().flat_map(|p| [p.x, p.y]).collect();
     write_contiguous_f64(&probes_g, path, "points", &[problem.points.len(), 2], &pts)?;
     let cq = file.create_group("cq").map_err(h5err(path, "creating /cq"))?;
-    let steps = c.steps + 1;
+    let steps = ops.tails.as_ref().map_or(c.steps + 1, |t| t.window + 1);
     write_contiguous_f64(
         &cq,
         path,
@@ -220,7 +242,15 @@ fn write_inner(
         &[steps, ops.stiffness.rows, ops.stiffness.cols],
         &ops.stiffness.data,
     )?;
-    write_contiguous_f64(&cq, path, "P", &[steps, ops.probes.rows, ops.probes.cols], &ops.probes.data)?;
+    let probe_lags = ops.tails.as_ref().map_or(c.steps + 1, |t| t.probe_window + 1);
+    write_contiguous_f64(&cq, path, "P", &[probe_lags, ops.probes.rows, ops.probes.cols], &ops.probes.data)?;
+    if let Some(t) = &ops.tails {
+        let (s, p) = (&t.stiffness.tail.coefficients, &t.probes.tail.coefficients);
+        let r = t.stiffness.tail.poles.len();
+        write_contiguous_f64(&cq, path, "tail_poles", &[r], &t.stiffness.tail.poles)?;
+        write_contiguous_f64(&cq, path, "S_tail", &[r, s.rows, s.cols], &s.data)?;
+        write_contiguous_f64(&cq, path, "P_tail", &[r, p.rows, p.cols], &p.data)?;
+    }
     if let Some((g, h)) = &ops.g_and_h {
         write_contiguous_f64(&cq, path, "G", &[steps, g.rows, g.cols], &g.data)?;
         write_contiguous_f64(&cq, path, "H", &[steps, h.rows, h.cols], &h.data)?;
@@ -281,6 +311,8 @@ pub struct Metadata {
     pub case_toml: String,
     /// BEM-only or coupled.
     pub kind: FileKind,
+    /// The fast history's windows J of S and J_P of P, or None for a direct history.
+    pub fast_history: Option<(usize, usize)>,
 }
 
 /// The scalars an operator file and a case must share.
@@ -329,6 +361,8 @@ pub struct OperatorFile {
     pub traction_to_force: Vec<f64>,
     /// G^(k), H^(k), mapped, when the file has them (paper path).
     pub g_and_h: Option<(MappedF64, MappedF64)>,
+    /// A fast history's poles and the tails of S and P, mapped.
+    pub tails: Option<[MappedF64; 3]>,
     /// The coupling data of a coupled file.
     pub coupling: Option<CouplingData>,
     /// The file's identity when it was verified; [`OperatorFile::unchanged`] compares.
@@ -433,6 +467,14 @@ fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadat
         "coupled" => FileKind::Coupled,
         other => return Err(bad(format!("kind is \"{other}\", expected \"bem\" or \"coupled\""))),
     };
+    let fast_history = match read_attr_str(file, path, "history")?.as_str() {
+        "direct" => None,
+        "fast" => Some((
+            read_attr_f64(file, path, "history_window")? as usize,
+            read_attr_f64(file, path, "history_window_P")? as usize,
+        )),
+        other => return Err(bad(format!("history is \"{other}\", expected \"direct\" or \"fast\""))),
+    };
     Ok(Metadata {
         schema_version: version,
         dt: read_attr_f64(file, path, "dt")?,
@@ -448,6 +490,7 @@ fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadat
         crate_version: read_attr_str(file, path, "crate_version")?,
         case_toml: read_attr_str(file, path, "case_toml")?,
         kind,
+        fast_history,
     })
 }
 
@@ -559,7 +602,16 @@ impl OperatorFile {
         } else {
             None
         };
-        let steps = meta.steps + 1;
+        let tails = match meta.fast_history {
+            None => None,
+            Some(_) => Some([
+                MappedF64::open(path, "/cq/tail_poles")?,
+                MappedF64::open(path, "/cq/S_tail")?,
+                MappedF64::open(path, "/cq/P_tail")?,
+            ]),
+        };
+        let (steps, probe_steps) =
+            meta.fast_history.map_or((meta.steps + 1, meta.steps + 1), |(j, jp)| (j + 1, jp + 1));
         let meta_steps = meta.steps;
         // A Runge-Kutta CQ stores stage blocks: `stages` times the DOFs each way.
         let st = meta.cq_method.stages();
@@ -571,7 +623,7 @@ impl OperatorFile {
             return Err(bad(format!("G / H shapes {:?} / {:?} do not match the mesh", g.shape(), h.shape())));
         }
         if stiffness.shape() != [steps, dofs, dofs]
-            || probes.shape() != [steps, st * 2 * points.len(), dofs]
+            || probes.shape() != [probe_steps, st * 2 * points.len(), dofs]
             || traction_to_force.len() != 2 * n * nt2
         {
             return Err(bad(format!(
@@ -580,6 +632,17 @@ impl OperatorFile {
                 probes.shape(),
                 meta.steps
             )));
+        }
+        if let Some([poles, s, p]) = &tails {
+            let r = poles.shape().first().copied().unwrap_or(0);
+            if s.shape() != [r, dofs, dofs] || p.shape() != [r, st * 2 * points.len(), dofs] {
+                return Err(bad(format!(
+                    "tail shapes {:?} / {:?} do not match {} poles and {dofs} DOFs",
+                    s.shape(),
+                    p.shape(),
+                    r
+                )));
+            }
         }
         Ok(Self {
             path: path.to_path_buf(),
@@ -590,6 +653,7 @@ impl OperatorFile {
             probes,
             traction_to_force,
             g_and_h,
+            tails,
             coupling,
             identity,
             steps_used: meta_steps,
@@ -611,6 +675,10 @@ impl OperatorFile {
             });
         }
         self.check_scalars(Scalars::of(&cp.bem))?;
+        let (file_fast, case_fast) = (self.meta.fast_history.is_some(), cp.bem.history.is_some());
+        if file_fast != case_fast {
+            return Err(self.history_mismatch(file_fast, case_fast));
+        }
         self.check_fingerprint(
             coupled_fingerprint(cp),
             "geometry (interface nodes, mesh, probes or CQ options)",
@@ -629,6 +697,16 @@ impl OperatorFile {
         }
         self.check_scalars(Scalars::of(problem))?;
         self.check_fingerprint(fingerprint(problem), "geometry (mesh, probes or CQ options)")
+    }
+
+    fn history_mismatch(&self, file_fast: bool, case_fast: bool) -> Error {
+        let name = |fast: bool| if fast { "fast" } else { "direct" };
+        Error::Mismatch {
+            path: self.path.clone(),
+            field: "bem.history".into(),
+            file: name(file_fast).into(),
+            case: name(case_fast).into(),
+        }
     }
 
     fn check_fingerprint(&self, fp: String, field: &str) -> Result<()> {
@@ -664,6 +742,11 @@ impl OperatorFile {
             // k follows from the mesh: checked when the run builds its problem.
             (true, None) => (None, 0),
         };
+        // (A fast case may be served by a direct file: one too short for a tail to pay is built
+        // direct. The run's problem decides, [`Self::check_matches_coupled`].)
+        if case.bem.history.is_direct() && self.meta.fast_history.is_some() {
+            return Err(self.history_mismatch(true, false));
+        }
         self.check_scalars(Scalars {
             method: case.bem.cq.into(),
             dt,
@@ -719,7 +802,8 @@ impl OperatorFile {
     pub fn unchanged(&self) -> Result<()> {
         let faulted = self.stiffness.damaged()
             || self.probes.damaged()
-            || self.g_and_h.as_ref().is_some_and(|(g, h)| g.damaged() || h.damaged());
+            || self.g_and_h.as_ref().is_some_and(|(g, h)| g.damaged() || h.damaged())
+            || self.tails.as_ref().is_some_and(|t| t.iter().any(MappedF64::damaged));
         match super::verify::FileIdentity::of(&self.path) {
             Ok(now) if now == self.identity && !faulted => Ok(()),
             _ => Err(Error::Dataset {
@@ -761,6 +845,18 @@ impl OperatorFile {
                 StackView { rows: sg[1], cols: sg[2], data: g.as_slice() }.first(self.steps_used + 1),
                 StackView { rows: sh[1], cols: sh[2], data: h.as_slice() }.first(self.steps_used + 1),
             )
+        })
+    }
+
+    /// The tails of S and P of a fast history.
+    pub fn tail_views(&self) -> Option<(TailView<'_>, TailView<'_>)> {
+        self.tails.as_ref().map(|[poles, s, p]| {
+            fn view(m: &MappedF64) -> StackView<'_> {
+                let sh = m.shape();
+                StackView { rows: sh[1], cols: sh[2], data: m.as_slice() }
+            }
+            let poles = poles.as_slice();
+            (TailView { poles, coefficients: view(s) }, TailView { poles, coefficients: view(p) })
         })
     }
 

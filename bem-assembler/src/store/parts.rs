@@ -84,7 +84,10 @@ pub fn build_part(
     limits.check(&Estimate::of(case), Use::Build { g_and_h: want.g_and_h })?;
     let (problem, coupled, id) = problem_of(case)?;
     describe(&problem, coupled.as_ref(), say);
-    let total = problem.contour.samples_needed();
+    let want = fast_history_wants(&problem, want);
+    // A fast history samples the contour of its fitted lags only.
+    let contour = problem.history.map_or(problem.contour, |f| problem.contour.shortened(f.fit_lags));
+    let total = contour.samples_needed();
     let range = part.range(total);
     say(&format!(
         "part {}/{}: contour points {}..{} of {total}",
@@ -94,6 +97,7 @@ pub fn build_part(
         Some(cp) => cp.target(),
         None => problem.target(None),
     };
+    let target = crate::operators::Target { contour: &contour, ..target };
     let t0 = std::time::Instant::now();
     let n = range.len();
     let samples = target.samples(want, range.clone(), &|done| progress(done, n))?;
@@ -304,7 +308,8 @@ pub fn merge(paths: &[PathBuf], dest: Destination<'_>, say: &dyn Fn(&str)) -> Re
     let case = Case::from_toml(&head.case_toml, &[])
         .map_err(|e| bad(&parts[0].path, format!("its resolved case does not read back: {e}")))?;
     let (problem, coupled, id) = problem_of(&case)?;
-    if id != head.id || problem.contour.samples_needed() != head.total {
+    let contour = problem.history.map_or(problem.contour, |f| problem.contour.shortened(f.fit_lags));
+    if id != head.id || contour.samples_needed() != head.total {
         return Err(bad(
             &parts[0].path,
             "its case gives other operators with this build of bem-assembler (another version wrote the parts?)",
@@ -317,7 +322,11 @@ pub fn merge(paths: &[PathBuf], dest: Destination<'_>, say: &dyn Fn(&str)) -> Re
         Some(cp) => cp.target(),
         None => problem.target(None),
     };
-    let ops = target.operators(want, &samples);
+    let mut ops = crate::operators::Target { contour: &contour, ..target }.operators(want, &samples);
+    if let Some(plan) = problem.history {
+        ops.contour = problem.contour;
+        ops = crate::history_tail::with_tails(ops, plan)?;
+    }
     let coupling = match &coupled {
         Some(cp) => Some(cp.coupling_data(ops.stiffness.view().matrix(0))?),
         None => None,
@@ -325,6 +334,11 @@ pub fn merge(paths: &[PathBuf], dest: Destination<'_>, say: &dyn Fn(&str)) -> Re
     let path = destination_path(dest, &id)?;
     write(&path, &problem, coupling.as_ref(), &ops, &head.case_toml)?;
     Ok(Built { id, path, reused: None, seconds: t0.elapsed().as_secs_f64() })
+}
+
+/// A fast history stores no G^(k), H^(k) (the paper's path sums its history directly).
+fn fast_history_wants(problem: &crate::problem::BemProblem, want: Wanted) -> Wanted {
+    Wanted { g_and_h: want.g_and_h && problem.history.is_none() }
 }
 
 #[cfg(test)]

@@ -193,7 +193,7 @@ fn march_stages(
     })?;
     let u = stage_ends(&stages, m);
     let ui = if points {
-        stage_ends(&internal_history(ops.probes, &stages), ops.probes.rows / st)
+        stage_ends(&internal_history(ops.probes, None, &stages), ops.probes.rows / st)
     } else {
         vec![vec![]; steps + 1]
     };
@@ -294,8 +294,11 @@ pub fn run_bem_with(
     let scheme = problem.contour.method;
     let (u, ui) = if scheme.stages() == 1 {
         let u = march(ops.stiffness, &kinds, steps, |n, v| loads.fill(n as f64 * dt, &kinds, v))?;
-        let ui =
-            if problem.points.is_empty() { vec![vec![]; u.len()] } else { internal_history(ops.probes, &u) };
+        let ui = if problem.points.is_empty() {
+            vec![vec![]; u.len()]
+        } else {
+            internal_history(ops.probes, None, &u)
+        };
         (u, ui)
     } else {
         march_stages(scheme, ops, &kinds, &loads, steps, dt, !problem.points.is_empty())?

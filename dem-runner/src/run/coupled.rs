@@ -22,6 +22,7 @@ use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
 use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, PaperCoupling};
 use bem_assembler::coupled_problem::{CoupledProblem, InterfaceSolver, dem_inertia_diagonal};
+use bem_assembler::history_tail::TailView;
 use bem_assembler::march::{StackView, internal_history, stage_ends};
 use bem_assembler::mortar::InterfaceTransfer;
 use bem_assembler::operators::{Operators, Wanted};
@@ -44,6 +45,8 @@ struct Views<'a> {
     p: StackView<'a>,
     g_and_h: Option<(StackView<'a>, StackView<'a>)>,
     n_mat: &'a [f64],
+    /// A fast history's tails of S and P.
+    tails: Option<(TailView<'a>, TailView<'a>)>,
 }
 
 impl Source {
@@ -54,12 +57,14 @@ impl Source {
                 p: ops.probes.view(),
                 g_and_h: ops.g_and_h.as_ref().map(|(g, h)| (g.view(), h.view())),
                 n_mat: &ops.traction_to_force,
+                tails: ops.tails.as_ref().map(|t| (t.stiffness.tail.view(), t.probes.tail.view())),
             },
             Self::File(f) => Views {
                 s: f.stiffness_view(),
                 p: f.probes_view(),
                 g_and_h: f.g_and_h_views(),
                 n_mat: &f.traction_to_force,
+                tails: f.tail_views(),
             },
         }
     }
@@ -282,7 +287,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         let stats =
             BemStepStats { sensitivity_seconds: t_sens.elapsed().as_secs_f64(), ..bem_step_stats(&cp) };
         let st = sub.stages();
-        let mut bem = MultirateCoupling::new(views.s, sub, sens, stats, link)?;
+        let mut bem = MultirateCoupling::new(views.s, views.tails.map(|t| t.0), sub, sens, stats, link)?;
         let march = March {
             opts,
             iface,
@@ -299,7 +304,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         timings.bem = bem.total_seconds - bem.dem_seconds;
         if !cp.point_probes.is_empty() {
             let t_bem = Instant::now();
-            let stages = internal_history(views.p, bem.stage_levels());
+            let stages = internal_history(views.p, views.tails.map(|t| t.1), bem.stage_levels());
             fill_internal_points(&probes, &mut rows, &stage_ends(&stages, views.p.rows / st));
             timings.bem += t_bem.elapsed().as_secs_f64();
         }
@@ -321,7 +326,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let k = k.expect("the paper's step has its K");
     let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
         (CouplingPath::Fast, _) => {
-            Box::new(FastCoupling::new(views.s, k, case.bem.interface_force, cp.mortar.as_ref())?)
+            let tail = views.tails.map(|t| t.0);
+            Box::new(FastCoupling::new(views.s, tail, k, case.bem.interface_force, cp.mortar.as_ref())?)
         }
         (CouplingPath::Paper, Some((g, h))) => Box::new(PaperCoupling::new(
             g,
@@ -392,7 +398,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).
     if !cp.point_probes.is_empty() {
         let t_bem = Instant::now();
-        fill_internal_points(&probes, &mut rows, &internal_history(views.p, stepper.bem_levels()));
+        let u_int = internal_history(views.p, views.tails.map(|t| t.1), stepper.bem_levels());
+        fill_internal_points(&probes, &mut rows, &u_int);
         timings.bem += t_bem.elapsed().as_secs_f64();
     }
     let step_seconds = timings.dem + timings.bem;

@@ -22,6 +22,7 @@ use super::coupled::bem_work;
 use super::types::{BemStepStats, RunOptions};
 use crate::{Error, Result};
 use bem_assembler::history::{History, Levels, StackView, Term};
+use bem_assembler::history_tail::TailView;
 use bem_assembler::linalg::DenseLu;
 use bem_assembler::mortar::InterfaceTransfer;
 use bemdem_dem::{DemSystem, V2};
@@ -247,6 +248,7 @@ impl<'a> MultirateCoupling<'a> {
     /// sensitivity `sens` = d(P U)/dF (st 2m_B square, [`sensitivity`] through the same `link`).
     pub(crate) fn new(
         s: StackView<'a>,
+        tail: Option<TailView<'a>>,
         sub: Substeps,
         sens: Mat<f64>,
         stats: BemStepStats,
@@ -264,7 +266,8 @@ impl<'a> MultirateCoupling<'a> {
         let mut a = Mat::<f64>::identity(n, n);
         matmul(a.as_mut(), Accum::Add, sens.as_ref(), w0.as_ref(), -1.0, Par::Seq);
         let system = DenseLu::factor(a.as_ref())?;
-        let history = History::new(vec![Term { weights: s, sign: 1.0 }], s.len());
+        let end = if tail.is_some() { usize::MAX } else { s.len() };
+        let history = History::new(vec![Term { weights: s, sign: 1.0, tail }], end);
         Ok(Self {
             sub,
             m,

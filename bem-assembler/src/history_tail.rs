@@ -1,0 +1,332 @@
+//! The fast history's tail (issue 15, docs/fast-history.md): a weight sequence A^(k) kept
+//! directly for its near window k <= J and, beyond it, as a short sum of geometric sequences
+//!
+//! A^(k) ~ sum_r lambda_r^(k - J - 1) B_r,   k > J,   0 < lambda_r < 1 real,
+//!
+//! so that the history of the tail is sum_r B_r z_r^(n) with
+//! z_r^(n) = lambda_r z_r^(n-1) + x^(n-J-1): constant work and memory per step, however long
+//! the run ([`crate::history::History`] steps it). The poles are fixed, log-spaced time
+//! constants; the B_r are the least-squares fit over every lag the assembler computed.
+//!
+//! Why real poles: the tail of a 2D exterior problem is a smooth algebraic decay (its
+//! generating function has a branch point at zeta = 1), which real exponentials of
+//! log-spaced rates follow over many decades. What they do not follow is the band of the
+//! mesh's own waves near c_s / (2h), which rings on in the weights of long lags; the fit
+//! leaves it out, and the error it measures says how much that is (issue 15's note).
+
+use crate::Result;
+use crate::history::StackView;
+use crate::mesh::P2;
+use crate::operators::{Operators, Stack, Target, Wanted};
+use bemdem_model::case::FastHistory;
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par};
+
+/// A tail as the store keeps it: poles lambda_r and coefficients B_r (one matrix per pole,
+/// of the weights' shape, pole-major, row-major).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tail {
+    /// lambda_r, in (0, 1).
+    pub poles: Vec<f64>,
+    /// B_r.
+    pub coefficients: Stack,
+}
+
+impl Tail {
+    /// The tail as a borrowed view.
+    pub fn view(&self) -> TailView<'_> {
+        TailView { poles: &self.poles, coefficients: self.coefficients.view() }
+    }
+}
+
+/// A borrowed [`Tail`], in memory or memory-mapped.
+#[derive(Debug, Clone, Copy)]
+pub struct TailView<'a> {
+    /// lambda_r.
+    pub poles: &'a [f64],
+    /// B_r.
+    pub coefficients: StackView<'a>,
+}
+
+impl TailView<'_> {
+    /// The weight of lag k = J + 1 + m the tail stands for, row-major: sum_r lambda_r^m B_r.
+    pub fn weight(&self, m: usize) -> Vec<f64> {
+        let size = self.coefficients.rows * self.coefficients.cols;
+        let mut w = vec![0.0; size];
+        for (r, &lam) in self.poles.iter().enumerate() {
+            let f = lam.powi(m as i32);
+            for (wi, b) in w.iter_mut().zip(self.coefficients.matrix(r)) {
+                *wi += f * b;
+            }
+        }
+        w
+    }
+}
+
+/// `count` poles lambda = exp(-1 / tau) with time constants tau (in steps) log-spaced from
+/// 2 steps to four times the `lags` the fit covers: from the fastest change a tail of the
+/// near window still has to its slowest, past the fitted lags.
+pub fn log_spaced_poles(count: usize, lags: usize) -> Vec<f64> {
+    let (lo, hi) = (2.0f64, (4.0 * lags as f64).max(4.0));
+    (0..count)
+        .map(|r| {
+            let f = if count > 1 { r as f64 / (count - 1) as f64 } else { 1.0 };
+            (-1.0 / (lo * (hi / lo).powf(f))).exp()
+        })
+        .collect()
+}
+
+/// A fitted tail and how well it stands for the weights it replaces.
+#[derive(Debug, Clone)]
+pub struct TailFit {
+    /// The tail.
+    pub tail: Tail,
+    /// max over the fitted lags k > J and entries of |fit - A^(k)|, over max |A^(k)| of all lags.
+    pub max_error: f64,
+    /// sum over the fitted lags k > J of max_entry |fit - A^(k)|, over max |A^(k)| of all lags
+    /// (for S that is S^(0)'s): a bound on the history's error for inputs of size one, relative
+    /// to the largest single weight.
+    pub sum_error: f64,
+}
+
+/// Fits the tail of `stack` beyond its first `window + 1` weights (lags 0..=J) with `poles`,
+/// by least squares over every further lag of the stack (one fit for all entries: the poles
+/// are shared, so it is one small SVD and two passes over the weights).
+///
+/// # Panics
+/// If a stack with entries holds no lag beyond the window, or there are no poles.
+pub fn fit_tail(stack: StackView<'_>, window: usize, poles: &[f64]) -> TailFit {
+    let (rows, cols, size) = (stack.rows, stack.cols, stack.rows * stack.cols);
+    if size == 0 {
+        // P of a case without point probes in the BEM region.
+        let coefficients = Stack { rows, cols, data: vec![] };
+        return TailFit { tail: Tail { poles: poles.to_vec(), coefficients }, max_error: 0.0, sum_error: 0.0 };
+    }
+    let lags = stack.len().checked_sub(window + 1).filter(|&l| l > 0).expect("lags beyond the window");
+    assert!(!poles.is_empty(), "at least one pole");
+    let r = poles.len();
+    // V (lags x R): V[m][r] = lambda_r^m, m = k - J - 1.
+    let v = nalgebra::DMatrix::<f64>::from_fn(lags, r, |m, c| poles[c].powi(m as i32));
+    let svd = v.clone().svd(true, true);
+    let (u, vt) = (svd.u.expect("U"), svd.v_t.expect("V^T"));
+    let cut = svd.singular_values.max() * 1e-13;
+    // B = V^+ T = W diag(1/sigma) U^T T, T the tail's weights (lags x size, row-major).
+    let t = MatRef::from_row_major_slice(&stack.data[(window + 1) * size..], lags, size);
+    let ut = Mat::<f64>::from_fn(r, lags, |i, m| u[(m, i)]);
+    let mut utt = Mat::<f64>::zeros(r, size);
+    matmul(utt.as_mut(), Accum::Replace, ut.as_ref(), t, 1.0, Par::Seq);
+    let pinv = Mat::<f64>::from_fn(r, r, |i, j| {
+        let s = svd.singular_values[j];
+        if s > cut { vt[(j, i)] / s } else { 0.0 }
+    });
+    let mut b = Mat::<f64>::zeros(r, size);
+    matmul(b.as_mut(), Accum::Replace, pinv.as_ref(), utt.as_ref(), 1.0, Par::Seq);
+    let coefficients: Vec<f64> =
+        (0..r).flat_map(|i| (0..size).map(move |j| (i, j))).map(|(i, j)| b[(i, j)]).collect();
+    let tail = Tail { poles: poles.to_vec(), coefficients: Stack { rows, cols, data: coefficients } };
+    // The error, lag by lag (one lag's fit in memory at a time).
+    let largest = stack.data.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    let (mut max_err, mut sum_err) = (0.0f64, 0.0);
+    for m in 0..lags {
+        let fit = tail.view().weight(m);
+        let e = fit.iter().zip(stack.matrix(window + 1 + m)).map(|(f, t)| (f - t).abs()).fold(0.0, f64::max);
+        max_err = max_err.max(e);
+        sum_err += e;
+    }
+    let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { 0.0 };
+    TailFit { tail, max_error: ratio(max_err, largest), sum_error: ratio(sum_err, largest) }
+}
+
+/// A fast history's windows, poles and fitted lags for one geometry ([`plan`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HistoryPlan {
+    /// J of S.
+    pub window: usize,
+    /// J_P of P, at least J.
+    pub probe_window: usize,
+    /// Poles of both tails.
+    pub poles: usize,
+    /// The lags the tails are fitted over (more than either window plus the poles).
+    pub fit_lags: usize,
+    /// The fit error of S accepted.
+    pub tol: f64,
+    /// N, the steps the run marches (the fitted lags may be fewer).
+    pub steps: usize,
+}
+
+/// Steps an S wave takes over `distance`, with a fifth more and 20 steps of margin: what a near
+/// window must cover, for the direct arrivals are not a smooth tail.
+fn crossing_steps(distance: f64, c_s: f64, dt: f64) -> usize {
+    (1.2 * distance / (c_s * dt)).ceil() as usize + 20
+}
+
+/// The plan of a fast history for a march of `steps` BEM steps of `dt`: J the S wave's time
+/// across the `interface` nodes (unless the case gives it), J_P its time from the farthest
+/// interface node to the farthest probe `point`, the fit over every lag of the run unless
+/// `fit_lags` is given. None when N is too short for a tail to pay (the history is then
+/// direct).
+pub fn plan(
+    spec: FastHistory,
+    steps: usize,
+    dt: f64,
+    c_s: f64,
+    interface: &[P2],
+    points: &[P2],
+) -> Option<HistoryPlan> {
+    let farthest = |from: &[P2], to: &[P2]| {
+        from.iter().flat_map(|a| to.iter().map(move |b| (a - b).norm())).fold(0.0, f64::max)
+    };
+    let window = spec.window.unwrap_or_else(|| crossing_steps(farthest(interface, interface), c_s, dt));
+    let probe_window = window.max(crossing_steps(farthest(points, interface), c_s, dt));
+    let fit_lags = spec.fit_lags.unwrap_or(steps).min(steps);
+    (fit_lags > probe_window + spec.poles).then_some(HistoryPlan {
+        window,
+        probe_window,
+        poles: spec.poles,
+        fit_lags,
+        tol: spec.tol,
+        steps,
+    })
+}
+
+/// The tails of a fast history's operators: S kept for lags 0..=J, P for 0..=J_P, the rest
+/// fitted.
+#[derive(Debug, Clone)]
+pub struct OperatorTails {
+    /// The near window J of S.
+    pub window: usize,
+    /// The near window J_P of P.
+    pub probe_window: usize,
+    /// The lags the tails were fitted over (the weights the assembly computed).
+    pub fit_lags: usize,
+    /// S's tail.
+    pub stiffness: TailFit,
+    /// P's tail (no rows when the case has no point probes in the BEM region).
+    pub probes: TailFit,
+}
+
+/// The operators of `target`, with a fast history when `fast` is given: the weights of the
+/// first `fast.fit_lags` lags only (a contour of that length, [`crate::cq::Contour::shortened`]:
+/// the assembly's cost no longer grows with the run), their tails fitted beyond the window J
+/// and the stacks cut to lags 0..=J. Fails naming `bem.history_tol` when S's fit is worse.
+pub fn build_operators(
+    target: Target<'_>,
+    fast: Option<HistoryPlan>,
+    want: Wanted,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Operators> {
+    let Some(fast) = fast else { return target.build(want, progress) };
+    if want.g_and_h {
+        return Err(crate::Error::Case {
+            key: "bem.history".into(),
+            problem: "the paper's path (G^(k), H^(k)) sums its history directly: leave bem.history out for --g-h / --coupling paper".into(),
+        });
+    }
+    let contour = target.contour.shortened(fast.fit_lags);
+    let mut ops = Target { contour: &contour, ..target }.build(want, progress)?;
+    ops.contour = *target.contour;
+    with_tails(ops, fast)
+}
+
+/// Fits the tails of `ops` (weights of `fast.fit_lags` lags) and cuts the stacks to the window.
+pub fn with_tails(mut ops: Operators, fast: HistoryPlan) -> Result<Operators> {
+    let poles = log_spaced_poles(fast.poles, fast.fit_lags - fast.window);
+    let stiffness = fit_tail(ops.stiffness.view(), fast.window, &poles);
+    if stiffness.sum_error > fast.tol {
+        return Err(crate::Error::Case {
+            key: "bem.history_tol".into(),
+            problem: format!(
+                "the tail of S fitted with {} poles beyond a window of {} steps is off by {:.3e} (sum over the lags of the largest error, over the largest weight), above the tolerance {:.3e}: a BEM region that rings on (bounded, undamped) has no decaying tail; else widen bem.history_window or add bem.history_poles",
+                fast.poles, fast.window, stiffness.sum_error, fast.tol
+            ),
+        });
+    }
+    if fast.fit_lags < fast.steps {
+        check_extrapolation(&stiffness.tail.view(), ops.stiffness.view(), fast)?;
+    }
+    let probes = fit_tail(ops.probes.view(), fast.probe_window, &poles);
+    let keep = |s: &mut Stack, window: usize| s.data.truncate((window + 1) * s.rows * s.cols);
+    keep(&mut ops.stiffness, fast.window);
+    keep(&mut ops.probes, fast.probe_window);
+    ops.tails = Some(OperatorTails {
+        window: fast.window,
+        probe_window: fast.probe_window,
+        fit_lags: fast.fit_lags,
+        stiffness,
+        probes,
+    });
+    Ok(ops)
+}
+
+/// Refuses a tail that grows past the lags it was fitted over: its weights at 1, 2, 5 and 10
+/// times the fitted range, and at N, must stay below the largest fitted weight of the tail.
+/// Measured on the 20 cm cavity, whose tail is mostly the mesh's own band near c_s / (2h): the
+/// fit follows it inside the range and its extrapolation grew 1e4-fold, and the run diverged.
+fn check_extrapolation(tail: &TailView<'_>, stack: StackView<'_>, fast: HistoryPlan) -> Result<()> {
+    let size = stack.rows * stack.cols;
+    let fitted = stack.data[(fast.window + 1) * size..].iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    let range = fast.fit_lags - fast.window;
+    let far = [range, 2 * range, 5 * range, 10 * range, fast.steps - fast.window]
+        .into_iter()
+        .map(|m| (m, tail.weight(m).iter().fold(0.0f64, |a, x| a.max(x.abs()))))
+        .fold((0, 0.0f64), |a, b| if b.1 > a.1 { b } else { a });
+    if far.1 > fitted {
+        return Err(crate::Error::Case {
+            key: "bem.history_fit_lags".into(),
+            problem: format!(
+                "the tail fitted over lags {}..={} grows past them (largest entry {:.3e} at lag {}, against {:.3e} inside): it cannot stand for the lags up to N = {}; leave bem.history_fit_lags out to fit every lag",
+                fast.window + 1,
+                fast.fit_lags,
+                far.1,
+                fast.window + 1 + far.0,
+                fitted,
+                fast.steps
+            ),
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stack whose tail is exactly a sum of the poles' sequences is fitted to rounding, and
+    /// the fitted tail's weights are the stack's.
+    #[test]
+    fn a_tail_made_of_the_poles_is_recovered_to_rounding() {
+        let (rows, cols, window, lags) = (3, 2, 5, 400);
+        let poles = log_spaced_poles(6, lags);
+        let b = |r: usize, j: usize| ((r * 7 + j) as f64 * 0.61).sin();
+        let mut data = vec![];
+        for k in 0..=window + lags {
+            for j in 0..rows * cols {
+                data.push(if k <= window {
+                    (k + j) as f64
+                } else {
+                    (0..poles.len()).map(|r| poles[r].powi((k - window - 1) as i32) * b(r, j)).sum()
+                });
+            }
+        }
+        let fit = fit_tail(StackView { rows, cols, data: &data }, window, &poles);
+        assert!(fit.max_error < 1e-10, "max error {:e}", fit.max_error);
+        for m in [0, 17, lags - 1] {
+            let w = fit.tail.view().weight(m);
+            let want = &data[(window + 1 + m) * rows * cols..][..rows * cols];
+            let err = w.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            assert!(err < 1e-10, "lag {m}: {err:e}");
+        }
+    }
+
+    /// An algebraic tail, (k + 1)^-2 as a 2D wake decays, is followed to a small fraction of
+    /// its size by 16 log-spaced poles, and more poles follow it better.
+    #[test]
+    fn an_algebraic_tail_is_followed_by_log_spaced_poles() {
+        let (window, lags) = (50, 2000);
+        let data: Vec<f64> = (0..=window + lags).map(|k| ((k + 1) as f64).powi(-2)).collect();
+        let view = StackView { rows: 1, cols: 1, data: &data };
+        let e8 = fit_tail(view, window, &log_spaced_poles(8, lags)).sum_error;
+        let e16 = fit_tail(view, window, &log_spaced_poles(16, lags)).sum_error;
+        assert!(e16 < 1e-4 && e16 < e8 / 10.0, "8 poles {e8:e}, 16 poles {e16:e}");
+    }
+}

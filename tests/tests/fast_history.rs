@@ -1,0 +1,97 @@
+//! The fast history (issue 15, docs/fast-history.md): a near window of direct weights and a
+//! tail of geometric sequences against the direct history of the same coupled cavity, from
+//! operator files; the file says which history it holds and a case of the other is refused;
+//! the history's keys are checked.
+
+mod common;
+
+use bem_assembler::operators::Wanted;
+use bem_assembler::store::build::assemble;
+use bem_assembler::store::operator_file::OperatorFile;
+use bemdem_model::case::Case;
+use common::{case, error};
+use dem_runner::run::{RunOptions, RunResult, run_dem};
+use std::path::{Path, PathBuf};
+
+fn build(case: &Case, dir: &Path, name: &str) -> PathBuf {
+    let built = assemble(case, Wanted { g_and_h: false }, &|_| {}).unwrap();
+    let path = dir.join(name);
+    built.write(&path, case).unwrap();
+    path
+}
+
+fn run(case: &Case, ops: &Path) -> dem_runner::Result<RunResult> {
+    run_dem(case, &RunOptions { operators: Some(ops.to_path_buf()), ..Default::default() })
+}
+
+/// The 35 cm cavity over 1.5 s (N = 1500): long enough for a tail beyond the windows, which
+/// are the S wave's time across the interface (J) and from it to probe C (J_P).
+const LONG: [&str; 2] = ["time.duration=1.5", "output.frames=0"];
+const FAST: &str = "bem.history=\"fast\"";
+
+#[test]
+fn a_fast_history_follows_the_direct_one_from_a_smaller_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let direct_case = case("cavity-coupled-35cm.toml", &LONG);
+    let fast_case = case("cavity-coupled-35cm.toml", &[LONG[0], LONG[1], FAST]);
+    let (direct_ops, fast_ops) =
+        (build(&direct_case, dir.path(), "d.h5"), build(&fast_case, dir.path(), "f.h5"));
+    let file = OperatorFile::open(&fast_ops).unwrap();
+    let (window, probe_window) = file.meta.fast_history.expect("a fast file");
+    assert!(window < 1500 && probe_window < 1500 && file.tail_views().is_some(), "{window} {probe_window}");
+    drop(file);
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len() as f64;
+    let smaller = size(&direct_ops) / size(&fast_ops);
+    let (d, f) = (run(&direct_case, &direct_ops).unwrap(), run(&fast_case, &fast_ops).unwrap());
+    for col in ["A.ur", "B.ur", "C.ux"] {
+        let k = d.columns.iter().position(|c| c == col).unwrap();
+        let scale = d.rows.iter().map(|r| r[k].abs()).fold(0.0, f64::max);
+        let diff = d.rows.iter().zip(&f.rows).map(|(a, b)| (a[k] - b[k]).abs()).fold(0.0, f64::max) / scale;
+        let (ed, ef) = (error(&d, col), error(&f, col));
+        eprintln!(
+            "{col}: fast vs direct {diff:.2e} of the largest value; against the analytic solution RMS {:.3} / {:.3} %, max {:.3} / {:.3} % (direct / fast); file {smaller:.2}x smaller (J = {window}, J_P = {probe_window})",
+            100.0 * ed.0,
+            100.0 * ef.0,
+            100.0 * ed.1,
+            100.0 * ef.1
+        );
+        // The tail leaves out the mesh's band near c_s / (2h) (docs/fast-history.md): measured
+        // 1.5e-3 to 6e-3 here; the errors against the analytic solution move by less than
+        // 0.05 % of the static displacement.
+        assert!(diff < 1e-2, "{col}: {diff:e}");
+        assert!((ef.0 - ed.0).abs() < 5e-4 && (ef.1 - ed.1).abs() < 5e-4, "{col}: {ed:?} vs {ef:?}");
+    }
+    assert!(smaller > 1.3, "{smaller}");
+    // A file of one history serves no case of the other, and says so.
+    for (c, ops) in [(&fast_case, &direct_ops), (&direct_case, &fast_ops)] {
+        let Err(e) = run(c, ops) else { panic!("not refused") };
+        assert!(e.to_string().contains("bem.history"), "{e}");
+    }
+}
+
+#[test]
+fn fast_history_keys_are_checked() {
+    let refused = |set: &[&str], key: &str| {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-35cm.toml");
+        let o: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        let Err(e) = Case::load(&path, &o) else { panic!("{key}: not refused") };
+        assert!(format!("{e:#}").contains(key), "{key}: {e:#}");
+    };
+    refused(&["bem.history_window=50"], "bem.history_window");
+    refused(&[FAST, "bem.history_poles=0"], "bem.history_poles");
+    refused(&[FAST, "bem.history_window=100", "bem.history_fit_lags=110"], "bem.history_fit_lags");
+    refused(&[FAST, "bem.history_tol=-1"], "bem.history_tol");
+    // A BEM-only case sums its history directly.
+    let bem = case("cavity-bem.toml", &[FAST]);
+    let Err(e) = dem_runner::run::bem::run_bem(&bem) else { panic!("not refused") };
+    assert!(e.to_string().contains("bem.history"), "{e}");
+}
+
+#[test]
+fn a_tail_that_grows_past_its_fitted_lags_is_refused() {
+    // Fitted over fewer lags than the run: the tail of this cavity is mostly the mesh's band,
+    // which real poles do not extrapolate (docs/fast-history.md).
+    let c = case("cavity-coupled-35cm.toml", &["time.duration=3.0", FAST, "bem.history_fit_lags=1300"]);
+    let Err(e) = assemble(&c, Wanted { g_and_h: false }, &|_| {}) else { panic!("not refused") };
+    assert!(e.to_string().contains("bem.history_fit_lags"), "{e}");
+}
