@@ -27,6 +27,8 @@ enum Command {
     BenchDem(bench::Args),
     /// Size and write time of one ParaView frame (particles and bonds), binary against ASCII.
     BenchFrames(bench::FrameArgs),
+    /// History sum per step of a coupled march, direct against fast, over N.
+    BenchHistory(bench::HistoryArgs),
     /// Find the value of one parameter (e.g. contact.f_e) in LO..HI that minimises the RMS
     /// error of a probe against the case's analytic solution (golden-section search); the
     /// value is printed last.
@@ -59,6 +61,7 @@ fn dispatch(cli: Cli) -> Result<()> {
         Command::Packing(args) => packing::run(args),
         Command::BenchDem(args) => bench::run(args),
         Command::BenchFrames(args) => bench::frames(args),
+        Command::BenchHistory(args) => bench::history(args),
         Command::Calibrate(args) => calibrate::run(args),
         Command::Sweep(args) => sweep::run(args),
         #[cfg(feature = "server")]

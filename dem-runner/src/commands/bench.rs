@@ -135,3 +135,82 @@ fn peak_rss_mib() -> f64 {
         })
         .map_or(0.0, |kib| kib / 1024.0)
 }
+
+/// Arguments of `dem-runner bench-history`.
+#[derive(clap::Args)]
+pub(crate) struct HistoryArgs {
+    /// Interface DOFs (the 20 cm cavity's: 126).
+    #[arg(long, default_value_t = 126)]
+    pub(crate) dofs: usize,
+    /// Step counts N to march, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "600,1200,2400,4800")]
+    pub(crate) steps: Vec<usize>,
+    /// The fast history's near window J.
+    #[arg(long, default_value_t = 700)]
+    pub(crate) window: usize,
+    /// The fast history's poles.
+    #[arg(long, default_value_t = 16)]
+    pub(crate) poles: usize,
+    /// Direct histories only up to this N (their weights take N (2m)^2 doubles of memory).
+    #[arg(long, default_value_t = 4800)]
+    pub(crate) direct_up_to: usize,
+    /// Marches of each kind per N (the median is printed).
+    #[arg(long, default_value_t = 3)]
+    pub(crate) repeats: usize,
+}
+
+/// Time per step of the history sum of a coupled march (docs/fast-history.md), direct against
+/// fast, side by side for each N and interleaved: synthetic weights of the interface's size,
+/// the march's own [`History`] type, one sum and one push per step.
+pub(crate) fn history(args: HistoryArgs) -> Result<()> {
+    use bem_assembler::history::{History, StackView, Term};
+    use bem_assembler::history_tail::TailView;
+    let HistoryArgs { dofs, steps, window, poles, direct_up_to, repeats } = args;
+    let size = dofs * dofs;
+    let weight = |k: usize, q: usize| ((k * 31 + q) as f64 * 0.37).sin() / (1.0 + k as f64);
+    let rows: Vec<usize> = (0..dofs).collect();
+    let march = |terms: Vec<Term<'_>>, n: usize| {
+        let mut h = History::new(terms, n + 1);
+        let t0 = std::time::Instant::now();
+        let mut check = 0.0;
+        for level in 0..n {
+            let y = h.sum(&rows);
+            check += y[level % dofs];
+            h.push(vec![(0..dofs).map(|i| ((level + i) as f64 * 0.1).sin() * 1e-9).collect()]);
+        }
+        (t0.elapsed().as_secs_f64() / n as f64, check)
+    };
+    let near: Vec<f64> = (0..(window + 1) * size).map(|x| weight(x / size, x % size)).collect();
+    let b: Vec<f64> = (0..poles * size).map(|x| weight(window + x / size, x % size)).collect();
+    let lam = bem_assembler::history_tail::log_spaced_poles(poles, 10 * window);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    for &n in &steps {
+        let full: Vec<f64> = if n <= direct_up_to {
+            (0..(n + 1) * size).map(|x| weight(x / size, x % size)).collect()
+        } else {
+            vec![]
+        };
+        let (mut direct, mut fast) = (vec![], vec![]);
+        for _ in 0..repeats.max(1) {
+            if !full.is_empty() {
+                let s = StackView { rows: dofs, cols: dofs, data: &full };
+                direct.push(march(vec![Term::direct(s, 1.0)], n).0);
+            }
+            let s = StackView { rows: dofs, cols: dofs, data: &near };
+            let tail = TailView { poles: &lam, coefficients: StackView { rows: dofs, cols: dofs, data: &b } };
+            fast.push(march(vec![Term { weights: s, sign: 1.0, tail: Some(tail) }], n).0);
+        }
+        let d = if direct.is_empty() { "-".to_string() } else { format!("{:.3}", 1e3 * median(direct)) };
+        println!(
+            "BENCH history dofs={dofs} N={n} window={window} poles={poles} direct_ms_per_step={d} fast_ms_per_step={:.3} direct_weights_mib={:.1} fast_weights_mib={:.1}",
+            1e3 * median(fast),
+            (full.len() * 8) as f64 / 1048576.0,
+            ((near.len() + b.len()) * 8) as f64 / 1048576.0
+        );
+    }
+    println!("peak_rss_mib={:.1}", peak_rss_mib());
+    Ok(())
+}
