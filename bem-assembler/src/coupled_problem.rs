@@ -191,10 +191,14 @@ impl CoupledProblem {
         let step = bem_substeps(case, &mesh, &condensation.interface, material.c_p());
         let contour = contour_of(case, step.substeps)?;
         let truncation = truncation_times(case, &mesh, material.c_p());
-        let history = case.bem.fast_history().and_then(|spec| {
-            let nodes: Vec<P2> = condensation.interface.iter().map(|&k| mesh.nodes[k]).collect();
-            crate::history_tail::plan(spec, contour.steps, contour.dt, material.c_s(), &nodes, &points)
-        });
+        let history = match case.bem.fast_history() {
+            Some(spec) => {
+                crate::history_tail::radiates(mesh.region)?;
+                let nodes: Vec<P2> = condensation.interface.iter().map(|&k| mesh.nodes[k]).collect();
+                crate::history_tail::plan(spec, contour.steps, contour.dt, material.c_s(), &nodes, &points)
+            }
+            None => None,
+        };
         let bem = BemProblem {
             mesh,
             material,

@@ -16,7 +16,7 @@
 
 use crate::Result;
 use crate::history::StackView;
-use crate::mesh::P2;
+use crate::mesh::{P2, Region};
 use crate::operators::{Operators, Stack, Target, Wanted};
 use bemdem_model::case::FastHistory;
 use faer::linalg::matmul::matmul;
@@ -100,7 +100,11 @@ pub fn fit_tail(stack: StackView<'_>, window: usize, poles: &[f64]) -> TailFit {
     if size == 0 {
         // P of a case without point probes in the BEM region.
         let coefficients = Stack { rows, cols, data: vec![] };
-        return TailFit { tail: Tail { poles: poles.to_vec(), coefficients }, max_error: 0.0, sum_error: 0.0 };
+        return TailFit {
+            tail: Tail { poles: poles.to_vec(), coefficients },
+            max_error: 0.0,
+            sum_error: 0.0,
+        };
     }
     let lags = stack.len().checked_sub(window + 1).filter(|&l| l > 0).expect("lags beyond the window");
     assert!(!poles.is_empty(), "at least one pole");
@@ -152,6 +156,20 @@ pub struct HistoryPlan {
     pub tol: f64,
     /// N, the steps the run marches (the fitted lags may be fewer).
     pub steps: usize,
+}
+
+/// Refuses a fast history for a bounded BEM region: its weights ring on undamped (its energy
+/// stays in it), so no decaying tail stands for them. Measured on rod-bem.toml at Δt = 1e-5 s:
+/// the fit passed `history_tol` (it cannot see the ringing), and the tip's RMS error went from
+/// 2.4 % to 372 %.
+pub fn radiates(region: Region) -> Result<()> {
+    if region == Region::Bounded {
+        return Err(crate::Error::Case {
+            key: "bem.history".into(),
+            problem: "\"fast\" needs a BEM region that radiates (exterior or half-plane): a bounded one rings on undamped and its weights have no decaying tail; leave bem.history out".into(),
+        });
+    }
+    Ok(())
 }
 
 /// Steps an S wave takes over `distance`, with a fifth more and 20 steps of margin: what a near

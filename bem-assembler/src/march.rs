@@ -29,12 +29,14 @@ pub enum Prescribed {
 /// The history sum is a [`History`] (blocked, in a fixed order whatever the thread count).
 pub fn march(
     stiffness: StackView<'_>,
+    tail: Option<TailView<'_>>,
     kinds: &[Prescribed],
     steps: usize,
     mut prescribed: impl FnMut(usize, &mut [f64]),
 ) -> Result<Vec<Vec<f64>>> {
     let m = kinds.len();
-    if stiffness.rows != m || stiffness.cols != m || stiffness.len() < steps + 1 {
+    // With a tail (a fast history), the stack is its near window only.
+    if stiffness.rows != m || stiffness.cols != m || (tail.is_none() && stiffness.len() < steps + 1) {
         return Err(Error::Shape {
             what: "stiffness sequence",
             expected: format!(
@@ -51,7 +53,7 @@ pub fn march(
     let s0 = stiffness.matrix(0);
     let a = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| s0[free[i] * m + free[j]]);
     let lu = if free.is_empty() { None } else { Some(DenseLu::factor(a.as_ref())?) };
-    let mut history = History::new(vec![Term::direct(stiffness, 1.0)], steps + 1);
+    let mut history = History::new(vec![Term { weights: stiffness, sign: 1.0, tail }], steps + 1);
     let mut values = vec![0.0; m];
     for n in 0..=steps {
         prescribed(n, &mut values);
@@ -180,7 +182,7 @@ mod tests {
                 data[n * 4 + 3] = x;
             }
             let view = StackView { rows: 2, cols: 2, data: &data };
-            let u = march(view, &[Prescribed::Force, Prescribed::Displacement], steps, |n, v| {
+            let u = march(view, None, &[Prescribed::Force, Prescribed::Displacement], steps, |n, v| {
                 let t = n as f64 * dt;
                 v[0] = (2.0 * t + 3.0 * t * t) * (-t).exp();
                 v[1] = 0.0;
@@ -258,7 +260,7 @@ mod paper_path_tests {
             v[0] = (3.0 * t).sin() * t;
             v[1] = 0.1 * t * t;
         };
-        let fast = march(view(&ss), &kinds, steps, load).unwrap();
+        let fast = march(view(&ss), None, &kinds, steps, load).unwrap();
         let (paper, _) =
             march_paper(view(&gs), view(&hs), &[2.0, 0.0, 0.0, 3.0], &kinds, steps, load).unwrap();
         let scale = fast.iter().flatten().fold(0.0f64, |a, &b| a.max(b.abs()));

@@ -86,21 +86,23 @@ impl BemProblem {
             }
         }
         let truncation = truncation_times(case, &mesh, material.c_p());
-        if !case.bem.history.is_direct() {
-            return Err(invalid(
-                "bem.history",
-                "\"fast\" serves coupled cases (the history of the interface); a BEM-only case sums its history directly: leave bem.history out",
-            ));
-        }
-        Ok(Self {
-            mesh,
-            material,
-            thickness: case.model.thickness,
-            contour,
-            points,
-            truncation,
-            history: None,
-        })
+        // The history couples every boundary node with every other: J covers the S wave's time
+        // across the whole boundary.
+        let history = match case.bem.fast_history() {
+            Some(spec) => {
+                crate::history_tail::radiates(mesh.region)?;
+                crate::history_tail::plan(
+                    spec,
+                    contour.steps,
+                    contour.dt,
+                    material.c_s(),
+                    &mesh.nodes,
+                    &points,
+                )
+            }
+            None => None,
+        };
+        Ok(Self { mesh, material, thickness: case.model.thickness, contour, points, truncation, history })
     }
 
     /// What its assembly samples, with `condensation` for a coupled case.
@@ -117,7 +119,7 @@ impl BemProblem {
 
     /// Assembles this problem's CQ operators (see [`Target::build`]).
     pub fn operators(&self, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Operators> {
-        self.target(None).build(want, progress)
+        crate::history_tail::build_operators(self.target(None), self.history, want, progress)
     }
 
     /// beta = c_p Δt / (smallest element length): CQ-BEM accuracy degrades for small beta

@@ -59,12 +59,11 @@ fn merged_parts_are_the_one_process_file_byte_for_byte() {
         (case("rod-coupled-regular-12.5cm.toml", &["time.duration=6e-5"]), true, 3),
         (case("cavity-bem.toml", &["time.duration=0.02"]), true, 4),
         (case("cavity-bem.toml", &["time.duration=0.02", "bem.cq=\"radau2\""]), false, 5),
-        // A fast history: the parts sample its fitted lags' contour, the merge fits the tails
-        // (the rod's bounded BEM region rings on: its tail is accepted here, not accurate).
+        // A fast history: the parts sample its fitted lags' contour, the merge fits the tails.
         (
             case(
-                "rod-coupled-regular-12.5cm.toml",
-                &["time.duration=2e-3", "bem.history=\"fast\"", "bem.history_tol=10"],
+                "cavity-coupled-35cm.toml",
+                &["time.dt=4e-3", "time.duration=1.6", "bem.dt=\"dem\"", "bem.history=\"fast\""],
             ),
             true,
             3,

@@ -81,10 +81,37 @@ fn fast_history_keys_are_checked() {
     refused(&[FAST, "bem.history_poles=0"], "bem.history_poles");
     refused(&[FAST, "bem.history_window=100", "bem.history_fit_lags=110"], "bem.history_fit_lags");
     refused(&[FAST, "bem.history_tol=-1"], "bem.history_tol");
-    // A BEM-only case sums its history directly.
-    let bem = case("cavity-bem.toml", &[FAST]);
-    let Err(e) = dem_runner::run::bem::run_bem(&bem) else { panic!("not refused") };
-    assert!(e.to_string().contains("bem.history"), "{e}");
+}
+
+#[test]
+fn a_bem_only_cavity_with_a_fast_history_keeps_its_accuracy_and_a_ringing_rod_is_refused() {
+    use dem_runner::run::bem::run_bem;
+    // 1.2 s at Δt = 2 ms (N = 600): J = 190 (the boundary's diameter) and J_P = 444 (to C).
+    let set = ["time.dt=2e-3", "time.duration=1.2", "geometry.element_length=0.1"];
+    let direct = run_bem(&case("cavity-bem.toml", &set)).unwrap();
+    let fast = run_bem(&case("cavity-bem.toml", &[set[0], set[1], set[2], FAST])).unwrap();
+    for col in ["A.ur", "C.ux"] {
+        let k = direct.columns.iter().position(|c| c == col).unwrap();
+        let scale = direct.rows.iter().map(|r| r[k].abs()).fold(0.0, f64::max);
+        let diff =
+            direct.rows.iter().zip(&fast.rows).map(|(a, b)| (a[k] - b[k]).abs()).fold(0.0, f64::max) / scale;
+        let (ed, ef) = (error(&direct, col), error(&fast, col));
+        eprintln!(
+            "BEM-only cavity {col}: fast vs direct {diff:.2e}; RMS {:.3} / {:.3} %, max {:.3} / {:.3} % (direct / fast)",
+            100.0 * ed.0,
+            100.0 * ef.0,
+            100.0 * ed.1,
+            100.0 * ef.1
+        );
+        assert!(diff < 1e-2, "{col}: {diff:e}");
+        assert!((ef.0 - ed.0).abs() < 5e-4 && (ef.1 - ed.1).abs() < 1e-3, "{col}: {ed:?} vs {ef:?}");
+    }
+    // The rod's bounded BEM region rings on: no decaying tail stands for its weights (a fit
+    // at Δt = 1e-5 s passed the tolerance and took the tip's RMS error from 2.4 to 372 %).
+    for rod in [case("rod-bem.toml", &[FAST]), case("rod-coupled-regular-12.5cm.toml", &[FAST])] {
+        let Err(e) = bem_assembler::store::build::problem_of(&rod) else { panic!("not refused") };
+        assert!(e.to_string().contains("bem.history") && e.to_string().contains("bounded"), "{e}");
+    }
 }
 
 #[test]

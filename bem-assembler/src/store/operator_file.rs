@@ -696,6 +696,10 @@ impl OperatorFile {
             });
         }
         self.check_scalars(Scalars::of(problem))?;
+        let (file_fast, case_fast) = (self.meta.fast_history.is_some(), problem.history.is_some());
+        if file_fast != case_fast {
+            return Err(self.history_mismatch(file_fast, case_fast));
+        }
         self.check_fingerprint(fingerprint(problem), "geometry (mesh, probes or CQ options)")
     }
 

@@ -6,6 +6,7 @@ use super::checks::Recorded;
 use super::types::OperatorFileUse;
 use super::types::{RunResult, RunStats};
 use crate::{Error, Result};
+use bem_assembler::history_tail::TailView;
 use bem_assembler::march::{Levels, Prescribed, StackView, internal_history, march, stage_ends};
 use bem_assembler::mesh::BoundaryMesh;
 use bem_assembler::operators::{Operators, Wanted};
@@ -186,14 +187,14 @@ fn march_stages(
     let (st, m) = (scheme.stages(), kinds.len());
     let (_, nodes) = scheme.butcher();
     let stage_kinds: Vec<Prescribed> = (0..st).flat_map(|_| kinds.iter().copied()).collect();
-    let stages = march(ops.stiffness, &stage_kinds, steps - 1, |n, v| {
+    let stages = march(ops.stiffness, ops.tails.map(|t| t.0), &stage_kinds, steps - 1, |n, v| {
         for (i, &c) in nodes.iter().enumerate() {
             loads.fill((n as f64 + c) * dt, kinds, &mut v[i * m..(i + 1) * m]);
         }
     })?;
     let u = stage_ends(&stages, m);
     let ui = if points {
-        stage_ends(&internal_history(ops.probes, None, &stages), ops.probes.rows / st)
+        stage_ends(&internal_history(ops.probes, ops.tails.map(|t| t.1), &stages), ops.probes.rows / st)
     } else {
         vec![vec![]; steps + 1]
     };
@@ -234,6 +235,8 @@ pub struct OperatorViews<'a> {
     pub probes: StackView<'a>,
     /// N, row-major.
     pub traction_to_force: &'a [f64],
+    /// A fast history's tails of S and P.
+    pub tails: Option<(TailView<'a>, TailView<'a>)>,
 }
 
 impl<'a> From<&'a Operators> for OperatorViews<'a> {
@@ -242,6 +245,7 @@ impl<'a> From<&'a Operators> for OperatorViews<'a> {
             stiffness: o.stiffness.view(),
             probes: o.probes.view(),
             traction_to_force: &o.traction_to_force,
+            tails: o.tails.as_ref().map(|t| (t.stiffness.tail.view(), t.probes.tail.view())),
         }
     }
 }
@@ -252,6 +256,7 @@ impl<'a> From<&'a OperatorFile> for OperatorViews<'a> {
             stiffness: o.stiffness_view(),
             probes: o.probes_view(),
             traction_to_force: &o.traction_to_force,
+            tails: o.tail_views(),
         }
     }
 }
@@ -293,11 +298,13 @@ pub fn run_bem_with(
     let (dt, steps) = (case.time.dt, case.time.steps());
     let scheme = problem.contour.method;
     let (u, ui) = if scheme.stages() == 1 {
-        let u = march(ops.stiffness, &kinds, steps, |n, v| loads.fill(n as f64 * dt, &kinds, v))?;
+        let u = march(ops.stiffness, ops.tails.map(|t| t.0), &kinds, steps, |n, v| {
+            loads.fill(n as f64 * dt, &kinds, v)
+        })?;
         let ui = if problem.points.is_empty() {
             vec![vec![]; u.len()]
         } else {
-            internal_history(ops.probes, None, &u)
+            internal_history(ops.probes, ops.tails.map(|t| t.1), &u)
         };
         (u, ui)
     } else {
