@@ -286,7 +286,7 @@ impl CoupledProblem {
     /// Assembles the condensed sequences S_c^(k), P_c^(k) (and G^(k), H^(k) of the whole
     /// boundary when `want.g_and_h`, for the paper path).
     pub fn operators(&self, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Operators> {
-        crate::history_tail::build_operators(self.target(), self.bem.history, want, progress)
+        crate::fast_history::build_operators(self.target(), self.bem.history, want, progress)
     }
 
     /// The CQ method name.

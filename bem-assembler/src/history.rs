@@ -12,7 +12,6 @@
 //! part) is summed level by level. Both sums run in a fixed order, so the results do not
 //! depend on the thread count.
 
-use crate::history_tail::TailView;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
@@ -54,6 +53,49 @@ impl<'a> StackView<'a> {
     pub fn matrix(&self, k: usize) -> &'a [f64] {
         let m = self.rows * self.cols;
         &self.data[k * m..(k + 1) * m]
+    }
+}
+
+/// A borrowed [`crate::history_tail::Tail`], in memory or memory-mapped.
+#[derive(Debug, Clone, Copy)]
+pub struct TailView<'a> {
+    /// lambda_r.
+    pub poles: &'a [f64],
+    /// B_r.
+    pub coefficients: StackView<'a>,
+}
+
+impl TailView<'_> {
+    /// The weight of lag k = J + 1 + m the tail stands for, row-major: sum_r lambda_r^m B_r.
+    pub fn weight(&self, m: usize) -> Vec<f64> {
+        let size = self.coefficients.rows * self.coefficients.cols;
+        let mut w = vec![0.0; size];
+        for (r, &lam) in self.poles.iter().enumerate() {
+            let f = lam.powi(m as i32);
+            for (wi, b) in w.iter_mut().zip(self.coefficients.matrix(r)) {
+                *wi += f * b;
+            }
+        }
+        w
+    }
+}
+
+/// A stack of N+1 real matrices, k-major, each row-major: entry (k, i, j) at
+/// `data[(k * rows + i) * cols + j]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stack {
+    /// Rows of each matrix.
+    pub rows: usize,
+    /// Columns of each matrix.
+    pub cols: usize,
+    /// The values.
+    pub data: Vec<f64>,
+}
+
+impl Stack {
+    /// The stack as a borrowed view.
+    pub fn view(&self) -> StackView<'_> {
+        StackView { rows: self.rows, cols: self.cols, data: &self.data }
     }
 }
 
@@ -454,7 +496,6 @@ mod tests {
     /// (window shorter than a block) or per block.
     #[test]
     fn a_resumed_history_with_a_tail_gives_the_same_bits() {
-        use crate::history_tail::TailView;
         for window in [10, BLOCK + 2] {
             let (rows, cols, len) = (2, 2, 4 * BLOCK);
             let near: Vec<f64> = (0..(window + 1) * rows * cols).map(|q| (q as f64 * 0.37).sin()).collect();

@@ -11,6 +11,7 @@ pub mod coupled_march;
 pub mod coupled_problem;
 pub mod cq;
 pub mod error;
+pub mod fast_history;
 pub mod half_plane;
 pub mod history;
 pub mod history_tail;

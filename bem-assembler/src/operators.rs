@@ -14,7 +14,6 @@ use crate::assembly::{StaticOperators, WaveBound, assemble, internal, static_ope
 use crate::cq::Contour;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
-use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2};
 use crate::traction_space::TractionSpace;
 use faer::{Mat, c64};
@@ -23,24 +22,7 @@ use rayon::prelude::{IntoParallelIterator, ParallelIterator};
 use rustfft::FftPlanner;
 use std::ops::Range;
 
-/// A stack of N+1 real matrices, k-major, each row-major: entry (k, i, j) at
-/// `data[(k * rows + i) * cols + j]`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Stack {
-    /// Rows of each matrix.
-    pub rows: usize,
-    /// Columns of each matrix.
-    pub cols: usize,
-    /// The values.
-    pub data: Vec<f64>,
-}
-
-impl Stack {
-    /// The stack as a borrowed view.
-    pub fn view(&self) -> StackView<'_> {
-        StackView { rows: self.rows, cols: self.cols, data: &self.data }
-    }
-}
+pub use crate::history::Stack;
 
 /// Which operators to build.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -119,7 +119,7 @@ impl BemProblem {
 
     /// Assembles this problem's CQ operators (see [`Target::build`]).
     pub fn operators(&self, want: Wanted, progress: &(dyn Fn(usize) + Sync)) -> Result<Operators> {
-        crate::history_tail::build_operators(self.target(None), self.history, want, progress)
+        crate::fast_history::build_operators(self.target(None), self.history, want, progress)
     }
 
     /// beta = c_p Δt / (smallest element length): CQ-BEM accuracy degrades for small beta

@@ -325,7 +325,7 @@ pub fn merge(paths: &[PathBuf], dest: Destination<'_>, say: &dyn Fn(&str)) -> Re
     let mut ops = crate::operators::Target { contour: &contour, ..target }.operators(want, &samples);
     if let Some(plan) = problem.history {
         ops.contour = problem.contour;
-        ops = crate::history_tail::with_tails(ops, plan)?;
+        ops = crate::fast_history::with_tails(ops, plan)?;
     }
     let coupling = match &coupled {
         Some(cp) => Some(cp.coupling_data(ops.stiffness.view().matrix(0))?),
