@@ -191,14 +191,8 @@ impl CoupledProblem {
         let step = bem_substeps(case, &mesh, &condensation.interface, material.c_p());
         let contour = contour_of(case, step.substeps)?;
         let truncation = truncation_times(case, &mesh, material.c_p());
-        let history = match case.bem.fast_history() {
-            Some(spec) => {
-                crate::history_tail::radiates(mesh.region)?;
-                let nodes: Vec<P2> = condensation.interface.iter().map(|&k| mesh.nodes[k]).collect();
-                crate::history_tail::plan(spec, contour.steps, contour.dt, material.c_s(), &nodes, &points)
-            }
-            None => None,
-        };
+        let nodes: Vec<P2> = condensation.interface.iter().map(|&k| mesh.nodes[k]).collect();
+        let history = crate::history_tail::plan_of(case, &mesh, &contour, material.c_s(), &nodes, &points)?;
         let bem = BemProblem {
             mesh,
             material,

@@ -134,6 +134,21 @@ pub struct HistoryPlan {
     pub steps: usize,
 }
 
+/// The fast history of `case` on `mesh` ([`plan`] of its settings, `coupled` the nodes the
+/// history couples), or None for a direct one; a bounded region is refused ([`radiates`]).
+pub fn plan_of(
+    case: &bemdem_model::case::Case,
+    mesh: &crate::mesh::BoundaryMesh,
+    contour: &crate::cq::Contour,
+    c_s: f64,
+    coupled: &[P2],
+    points: &[P2],
+) -> Result<Option<HistoryPlan>> {
+    let Some(spec) = case.bem.fast_history() else { return Ok(None) };
+    radiates(mesh.region)?;
+    Ok(plan(spec, contour.steps, contour.dt, c_s, coupled, points))
+}
+
 /// Refuses a fast history for a bounded BEM region: its weights ring on undamped (its energy
 /// stays in it), so no decaying tail stands for them. Measured on rod-bem.toml at Δt = 1e-5 s:
 /// the fit passed `history_tol` (it cannot see the ringing), and the tip's RMS error went from

@@ -88,20 +88,8 @@ impl BemProblem {
         let truncation = truncation_times(case, &mesh, material.c_p());
         // The history couples every boundary node with every other: J covers the S wave's time
         // across the whole boundary.
-        let history = match case.bem.fast_history() {
-            Some(spec) => {
-                crate::history_tail::radiates(mesh.region)?;
-                crate::history_tail::plan(
-                    spec,
-                    contour.steps,
-                    contour.dt,
-                    material.c_s(),
-                    &mesh.nodes,
-                    &points,
-                )
-            }
-            None => None,
-        };
+        let history =
+            crate::history_tail::plan_of(case, &mesh, &contour, material.c_s(), &mesh.nodes, &points)?;
         Ok(Self { mesh, material, thickness: case.model.thickness, contour, points, truncation, history })
     }
 

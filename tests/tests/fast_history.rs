@@ -20,6 +20,13 @@ fn build(case: &Case, dir: &Path, name: &str) -> PathBuf {
     path
 }
 
+/// Largest difference of column `col` between two runs, over its largest value in `a`.
+fn difference(a: &RunResult, b: &RunResult, col: &str) -> f64 {
+    let k = a.columns.iter().position(|c| c == col).unwrap();
+    let scale = a.rows.iter().map(|r| r[k].abs()).fold(0.0, f64::max);
+    a.rows.iter().zip(&b.rows).map(|(x, y)| (x[k] - y[k]).abs()).fold(0.0, f64::max) / scale
+}
+
 fn run(case: &Case, ops: &Path) -> dem_runner::Result<RunResult> {
     run_dem(case, &RunOptions { operators: Some(ops.to_path_buf()), ..Default::default() })
 }
@@ -44,9 +51,7 @@ fn a_fast_history_follows_the_direct_one_from_a_smaller_file() {
     let smaller = size(&direct_ops) / size(&fast_ops);
     let (d, f) = (run(&direct_case, &direct_ops).unwrap(), run(&fast_case, &fast_ops).unwrap());
     for col in ["A.ur", "B.ur", "C.ux"] {
-        let k = d.columns.iter().position(|c| c == col).unwrap();
-        let scale = d.rows.iter().map(|r| r[k].abs()).fold(0.0, f64::max);
-        let diff = d.rows.iter().zip(&f.rows).map(|(a, b)| (a[k] - b[k]).abs()).fold(0.0, f64::max) / scale;
+        let diff = difference(&d, &f, col);
         let (ed, ef) = (error(&d, col), error(&f, col));
         eprintln!(
             "{col}: fast vs direct {diff:.2e} of the largest value; against the analytic solution RMS {:.3} / {:.3} %, max {:.3} / {:.3} % (direct / fast); file {smaller:.2}x smaller (J = {window}, J_P = {probe_window})",
@@ -91,10 +96,7 @@ fn a_bem_only_cavity_with_a_fast_history_keeps_its_accuracy_and_a_ringing_rod_is
     let direct = run_bem(&case("cavity-bem.toml", &set)).unwrap();
     let fast = run_bem(&case("cavity-bem.toml", &[set[0], set[1], set[2], FAST])).unwrap();
     for col in ["A.ur", "C.ux"] {
-        let k = direct.columns.iter().position(|c| c == col).unwrap();
-        let scale = direct.rows.iter().map(|r| r[k].abs()).fold(0.0, f64::max);
-        let diff =
-            direct.rows.iter().zip(&fast.rows).map(|(a, b)| (a[k] - b[k]).abs()).fold(0.0, f64::max) / scale;
+        let diff = difference(&direct, &fast, col);
         let (ed, ef) = (error(&direct, col), error(&fast, col));
         eprintln!(
             "BEM-only cavity {col}: fast vs direct {diff:.2e}; RMS {:.3} / {:.3} %, max {:.3} / {:.3} % (direct / fast)",
