@@ -17,8 +17,8 @@
 //! the traction of the stress of U*: sigma = lambda div(u) I + mu (grad u + grad u^T).
 //! Matrices are indexed (load direction, component).
 
+use crate::bessel_k::RayBessel;
 use crate::{Error, Result};
-use complex_bessel::{Scaling, besselk_seq_into};
 use nalgebra::{Matrix2, Vector2};
 use num_complex::Complex64 as C64;
 use std::f64::consts::PI;
@@ -32,9 +32,6 @@ const DECAYED: f64 = 50.0;
 pub(crate) fn decayed(re_k1: f64, r: f64) -> bool {
     re_k1 * r > DECAYED
 }
-
-/// Euler-Mascheroni constant.
-const EULER_GAMMA: f64 = 0.577_215_664_901_532_9;
 
 /// Elastic constants of an isotropic medium in plane strain.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -72,45 +69,21 @@ impl Elastic {
     }
 }
 
-/// K0(z), K1(z) and f(z) = K1(z)/z - 1/z^2 for Re z > 0.
+/// K0(z), K1(z) and f(z) = K1(z)/z - 1/z^2 at one z, without a table: the fallback should a
+/// [`RayBessel`] fail to build.
 fn k0_k1_f(z: C64) -> Result<(C64, C64, C64)> {
-    let mut k = [C64::new(0.0, 0.0); 2];
-    besselk_seq_into(0.0, z, Scaling::Exponential, &mut k)
-        .map_err(|e| Error::Kernel { what: format!("K0/K1 at z = {z}: {e}") })?;
-    let decay = (-z).exp(); // underflows to 0 gracefully where K is negligible
-    let (k0, k1) = (k[0] * decay, k[1] * decay);
-    let f = if z.norm() < 1.0 {
-        // K1(z) = 1/z + sum_k (z/2)^{2k+1} / (k!(k+1)!) [ln(z/2) - (dg(k+1) + dg(k+2))/2],
-        // dg the digamma function: dg(k+1) = -gamma + H_k.
-        let half = z * 0.5;
-        let ln = half.ln();
-        let q = half * half;
-        let (mut term, mut sum) = (C64::new(0.5, 0.0), C64::new(0.0, 0.0));
-        let mut h_k = 0.0; // harmonic number H_k
-        for kk in 0..30 {
-            let h_k1 = h_k + 1.0 / (kk as f64 + 1.0);
-            let c = ln + EULER_GAMMA - 0.5 * (h_k + h_k1);
-            sum += term * c;
-            term *= q / ((kk as f64 + 1.0) * (kk as f64 + 2.0));
-            h_k = h_k1;
-            if term.norm() < 1e-18 {
-                break;
-            }
-        }
-        sum
-    } else {
-        k1 / z - (z * z).inv()
-    };
-    Ok((k0, k1, f))
+    crate::bessel_k::k0_k1_f_at(z).ok_or_else(|| Error::Kernel { what: format!("K0/K1 at z = {z}") })
 }
 
 /// The kernels at one Laplace parameter s (Re s > 0).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct LaplaceKernel {
     mat: Elastic,
     k1: C64,
     k2: C64,
     beta2: f64,
+    /// K0, K1 along arg s, for both waves ([`RayBessel`]; None: Amos at every point).
+    ray: Option<RayBessel>,
 }
 
 /// U* and T* at one point pair.
@@ -126,7 +99,7 @@ impl LaplaceKernel {
     /// Kernels of `mat` at s.
     pub fn new(mat: Elastic, s: C64) -> Self {
         let (cp, cs) = (mat.c_p(), mat.c_s());
-        Self { mat, k1: s / cp, k2: s / cs, beta2: (cs / cp).powi(2) }
+        Self { mat, k1: s / cp, k2: s / cs, beta2: (cs / cp).powi(2), ray: RayBessel::new(s) }
     }
 
     /// psi, psi', chi, chi' at distance r. Where even the slower wave has decayed by e^-50
@@ -137,8 +110,10 @@ impl LaplaceKernel {
             let zero = C64::new(0.0, 0.0);
             return Ok((zero, zero, zero, zero));
         }
-        let (a0, a1, fa) = k0_k1_f(self.k2 * r)?;
-        let (b0, b1, fb) = k0_k1_f(self.k1 * r)?;
+        let ((a0, a1, fa), (b0, b1, fb)) = match &self.ray {
+            Some(ray) => (ray.k0_k1_f(self.k2.norm() * r), ray.k0_k1_f(self.k1.norm() * r)),
+            None => (k0_k1_f(self.k2 * r)?, k0_k1_f(self.k1 * r)?),
+        };
         let b2 = self.beta2;
         let psi = a0 + fa - fb * b2;
         let chi = (a0 + fa * 2.0) - (b0 + fb * 2.0) * b2;

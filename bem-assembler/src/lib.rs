@@ -6,6 +6,7 @@
 //! slices or matrices and return `Result`; files are touched only in [`store`].
 
 pub mod assembly;
+pub mod bessel_k;
 pub mod cli;
 pub mod coupled_march;
 pub mod coupled_problem;

@@ -32,6 +32,8 @@ enum Command {
     /// Manage a store directory: list, rm, gc, verify.
     #[command(subcommand)]
     Store(StoreCommand),
+    /// Time the kernels' K0/K1 (`bessel_k::RayBessel`) against the Amos routine, side by side.
+    BenchKernels(BenchKernelsArgs),
 }
 
 /// `bem-assembler store ...`.
@@ -148,6 +150,13 @@ struct MergeArgs {
 
 /// Arguments of `bem-assembler info`.
 #[derive(clap::Args)]
+struct BenchKernelsArgs {
+    /// Timed passes of each routine, interleaved (the median is printed).
+    #[arg(long, default_value_t = 7)]
+    repeats: usize,
+}
+
+#[derive(clap::Args)]
 struct InfoArgs {
     /// The operator file (HDF5).
     operators: PathBuf,
@@ -161,6 +170,7 @@ fn main() -> std::process::ExitCode {
         Command::Info(args) => info(args),
         Command::Verify(args) => verify(args),
         Command::Store(c) => store(c),
+        Command::BenchKernels(args) => bench_kernels(args),
     };
     // Errors are for users: the message chain, not a backtrace.
     match done {
@@ -454,4 +464,72 @@ fn store(c: StoreCommand) -> Result<()> {
             verify(VerifyArgs { operators: files })
         }
     }
+}
+
+/// The K0/K1 pairs the coupled cavity's assembly asks for (cavity-coupled-10cm.toml: c_p = 10,
+/// c_s = 7.07 m/s; BDF2, Δt = 1 ms, N = 600, eps 1e-10): k = s / c_p and s / c_s at every
+/// contour point, r at 2000 distances from 1 mm to 4 m (the assembly asks for 40 000 to
+/// 230 000 per contour point there), less the pairs the kernels skip as decayed
+/// (Re k1 r > 50). Prints the median time per pair of `RayBessel` (its table built
+/// once per contour point, as the assembly does, and counted) and of Amos.
+fn bench_kernels(args: BenchKernelsArgs) -> Result<()> {
+    use bem_assembler::bessel_k::{RayBessel, amos_k0_k1};
+    use num_complex::Complex64 as C64;
+    let (cp, cs, dt, steps, eps) = (10.0, 10.0 / 2f64.sqrt(), 1e-3, 600usize, 1e-10f64);
+    let points = steps + 1;
+    let rho = eps.powf(0.5 / points as f64);
+    let mut cases: Vec<(C64, Vec<f64>)> = vec![];
+    for l in 0..=points / 2 {
+        let zeta = C64::from_polar(rho, 2.0 * std::f64::consts::PI * l as f64 / points as f64);
+        let s = (zeta * zeta * 0.5 - zeta * 2.0 + 1.5) / dt;
+        let rs = (0..2000).map(|i| 1e-3 * 4000f64.powf(i as f64 / 1999.0)).filter(|r| s.re / cp * r <= 50.0);
+        cases.push((s, rs.collect()));
+    }
+    let pairs: usize = cases.iter().map(|(_, r)| 2 * r.len()).sum();
+    let time = |f: &dyn Fn(C64, &[f64]) -> C64| {
+        let t0 = Instant::now();
+        let mut acc = C64::new(0.0, 0.0);
+        for (s, rs) in &cases {
+            acc += f(std::hint::black_box(*s), rs);
+        }
+        std::hint::black_box(acc);
+        t0.elapsed().as_secs_f64() * 1e9 / pairs as f64
+    };
+    let table = |s: C64, rs: &[f64]| {
+        let ray = RayBessel::new(s).expect("Re s > 0");
+        let mut acc = C64::new(0.0, 0.0);
+        for &r in rs {
+            for c in [cp, cs] {
+                let (k0, k1, _) = ray.k0_k1_f(s.norm() / c * r);
+                acc += k0 + k1;
+            }
+        }
+        acc
+    };
+    let amos = |s: C64, rs: &[f64]| {
+        let mut acc = C64::new(0.0, 0.0);
+        for &r in rs {
+            for c in [cp, cs] {
+                let (k0, k1) = amos_k0_k1(s / c * r).expect("Re s > 0");
+                acc += k0 + k1;
+            }
+        }
+        acc
+    };
+    let (mut ours, mut theirs) = (vec![], vec![]);
+    for _ in 0..args.repeats.max(1) {
+        ours.push(time(&table));
+        theirs.push(time(&amos));
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (a, b) = (median(&mut ours), median(&mut theirs));
+    println!(
+        "BENCH kernels pairs={pairs} repeats={} ray_bessel_ns={a:.1} amos_ns={b:.1} speedup={:.2}",
+        args.repeats.max(1),
+        b / a
+    );
+    Ok(())
 }
