@@ -225,6 +225,53 @@ impl Contour {
         planner: &mut FftPlanner<f64>,
         scratch: &mut Vec<C64>,
     ) -> Vec<f64> {
+        let mut out = vec![0.0; self.steps + 1];
+        self.weights_into(samples, planner, scratch, &mut out);
+        out
+    }
+
+    /// The weights of two scalar entries at once (into `out_a`, `out_b`, N + 1 values each) from
+    /// one FFT: the Hermitian extensions of both sets of samples have real transforms, so the
+    /// transform of a + i b holds A in its real part and B in its imaginary part.
+    pub fn weights_of_two_into(
+        &self,
+        (a, b): (&[C64], &[C64]),
+        planner: &mut FftPlanner<f64>,
+        scratch: &mut Vec<C64>,
+        (out_a, out_b): (&mut [f64], &mut [f64]),
+    ) {
+        let l_pts = self.points;
+        let i = C64::new(0.0, 1.0);
+        scratch.clear();
+        scratch.resize(l_pts, C64::new(0.0, 0.0));
+        for (l, (&x, &y)) in a.iter().zip(b).enumerate().take(self.samples_needed()) {
+            if l > 0 && l < l_pts - l {
+                scratch[l] = x + i * y;
+                scratch[l_pts - l] = x.conj() + i * y.conj();
+            } else {
+                // zeta real (l = 0, and l = L/2 for even L): the samples of a real sequence are
+                // real there; their round-off imaginary parts would leak into the other entry.
+                scratch[l] = C64::new(x.re, y.re);
+            }
+        }
+        planner.plan_fft_forward(l_pts).process(scratch);
+        let inv_r = self.radius.recip();
+        let mut scale = 1.0 / l_pts as f64;
+        for ((wa, wb), x) in out_a.iter_mut().zip(out_b.iter_mut()).zip(&scratch[..=self.steps]) {
+            *wa = x.re * scale;
+            *wb = x.im * scale;
+            scale *= inv_r;
+        }
+    }
+
+    /// [`Self::weights`] into `out` (N + 1 values).
+    pub fn weights_into(
+        &self,
+        samples: &[C64],
+        planner: &mut FftPlanner<f64>,
+        scratch: &mut Vec<C64>,
+        out: &mut [f64],
+    ) {
         let l_pts = self.points;
         scratch.clear();
         scratch.resize(l_pts, C64::new(0.0, 0.0));
@@ -237,13 +284,10 @@ impl Contour {
         planner.plan_fft_forward(l_pts).process(scratch);
         let inv_r = self.radius.recip();
         let mut scale = 1.0 / l_pts as f64;
-        (0..=self.steps)
-            .map(|n| {
-                let w = scratch[n].re * scale;
-                scale *= inv_r;
-                w
-            })
-            .collect()
+        for (w, x) in out.iter_mut().zip(&scratch[..=self.steps]) {
+            *w = x.re * scale;
+            scale *= inv_r;
+        }
     }
 }
 

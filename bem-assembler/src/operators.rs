@@ -18,7 +18,7 @@ use crate::mesh::{BoundaryMesh, P2};
 use crate::traction_space::TractionSpace;
 use faer::{Mat, c64};
 use num_complex::Complex64 as C64;
-use rayon::prelude::{IntoParallelIterator, ParallelIterator};
+use rayon::prelude::{IndexedParallelIterator, IntoParallelIterator, ParallelIterator, ParallelSliceMut};
 use rustfft::FftPlanner;
 use std::ops::Range;
 
@@ -66,7 +66,9 @@ struct Geometry<'a> {
     mesh: &'a BoundaryMesh,
     ts: TractionSpace,
     stat: StaticOperators,
-    n_mat: Mat<c64>,
+    /// N by rows: (column, value) of each nonzero (at most four per row: N couples a node with
+    /// the traction nodes of its two elements).
+    n_rows: Vec<Vec<(usize, f64)>>,
     points: &'a [P2],
     /// Where each point lies on a half-plane's free surface (element, local coordinate).
     on_surface: Vec<Option<(usize, f64)>>,
@@ -88,20 +90,30 @@ impl<'a> Geometry<'a> {
         let ts = TractionSpace::new(mesh);
         let stat = static_operators(mesh, &ts, mat);
         let n_real = traction_to_force(mesh, &ts, thickness);
-        let n_mat = Mat::<c64>::from_fn(n_real.nrows(), n_real.ncols(), |i, j| c64::new(n_real[(i, j)], 0.0));
+        let n_rows = (0..n_real.nrows())
+            .map(|i| {
+                (0..n_real.ncols()).filter(|&j| n_real[(i, j)] != 0.0).map(|j| (j, n_real[(i, j)])).collect()
+            })
+            .collect();
         let on_surface: Vec<_> = points.iter().map(|&q| mesh.surface_point(q)).collect();
         let inner = points.iter().zip(&on_surface).filter(|(_, on)| on.is_none()).map(|(&q, _)| q).collect();
         let waves = WaveBound::of_contour(mat, contour);
-        (Self { mesh, ts, stat, n_mat, points, on_surface, inner, waves }, n_real)
+        (Self { mesh, ts, stat, n_rows, points, on_surface, inner, waves }, n_real)
     }
 }
 
 fn sample(geo: &Geometry<'_>, mat: &Elastic, s: C64, want: Wanted) -> Result<Sample> {
-    let (mesh, ts, n_mat) = (geo.mesh, &geo.ts, &geo.n_mat);
+    let (mesh, ts) = (geo.mesh, &geo.ts);
     let inf = assemble(mesh, ts, mat, s, &geo.stat, &geo.waves)?;
     let lu = DenseLu::factor(inf.g.as_ref())?;
     let g_inv_h = lu.solve(inf.h.as_ref()); // tractions per unit nodal displacement
-    let stiff = n_mat * &g_inv_h;
+    // N G^-1 H with N sparse: a dense product would cost as much as the factorisation.
+    let stiff = Mat::<c64>::from_fn(geo.n_rows.len(), g_inv_h.ncols(), |r, c| {
+        geo.n_rows[r].iter().fold(c64::new(0.0, 0.0), |acc, &(k, w)| {
+            let x = g_inv_h[(k, c)];
+            acc + c64::new(x.re * w, x.im * w)
+        })
+    });
     let p = probe_transfer(geo, mat, s, &g_inv_h)?;
     Ok(Sample { s: stiff, p, gh: want.g_and_h.then_some((inf.g, inf.h)) })
 }
@@ -141,26 +153,44 @@ fn probe_transfer(geo: &Geometry<'_>, mat: &Elastic, s: C64, g_inv_h: &Mat<c64>)
     Ok(p)
 }
 
-/// Weights of every entry of a matrix-valued function from its samples (l = 0..=L/2).
+/// Weights of every entry of a matrix-valued function from its samples (l = 0..=L/2): one FFT
+/// per pair of entries ([`Contour::weights_of_two_into`]), in parallel, into a buffer entry by
+/// entry, then transposed to the stack's lag-major layout eight lags at a time (so each entry's
+/// weights are read a cache line at a time).
 fn to_stack(contour: &Contour, samples: &[&Mat<c64>]) -> Stack {
+    const LAGS_PER_PASS: usize = 8;
     let (rows, cols) = (samples[0].nrows(), samples[0].ncols());
-    let steps = contour.steps + 1;
-    let entries: Vec<Vec<f64>> = (0..rows * cols)
-        .into_par_iter()
-        .map_init(
-            || (FftPlanner::new(), Vec::new()),
-            |(planner, scratch), idx| {
-                let (i, j) = (idx / cols, idx % cols);
-                let v: Vec<C64> = samples.iter().map(|m| C64::new(m[(i, j)].re, m[(i, j)].im)).collect();
-                contour.weights(&v, planner, scratch)
-            },
-        )
-        .collect();
-    let mut data = vec![0.0; steps * rows * cols];
-    for (idx, w) in entries.iter().enumerate() {
-        for (k, &x) in w.iter().enumerate() {
-            data[k * rows * cols + idx] = x;
+    let (steps, entries) = (contour.steps + 1, rows * cols);
+    let mut by_entry = vec![0.0; entries * steps];
+    let values = |idx: usize, out: &mut Vec<C64>| {
+        out.clear();
+        if idx < entries {
+            let (i, j) = (idx / cols, idx % cols);
+            out.extend(samples.iter().map(|m| C64::new(m[(i, j)].re, m[(i, j)].im)));
+        } else {
+            out.resize(samples.len(), C64::new(0.0, 0.0));
         }
+    };
+    by_entry.par_chunks_mut(2 * steps).enumerate().for_each_init(
+        || (FftPlanner::new(), Vec::new(), Vec::new(), Vec::new(), vec![0.0; steps]),
+        |(planner, scratch, a, b, spare), (pair, out)| {
+            values(2 * pair, a);
+            values(2 * pair + 1, b);
+            let (out_a, out_b) = out.split_at_mut(steps);
+            let out_b = if out_b.is_empty() { &mut spare[..] } else { out_b };
+            contour.weights_of_two_into((a, b), planner, scratch, (out_a, out_b));
+        },
+    );
+    let mut data = vec![0.0; steps * entries];
+    if entries > 0 {
+        data.par_chunks_mut(LAGS_PER_PASS * entries).enumerate().for_each(|(pass, block)| {
+            let (k0, lags) = (pass * LAGS_PER_PASS, block.len() / entries);
+            for (idx, w) in by_entry.chunks_exact(steps).enumerate() {
+                for (dk, &x) in w[k0..k0 + lags].iter().enumerate() {
+                    block[dk * entries + idx] = x;
+                }
+            }
+        });
     }
     Stack { rows, cols, data }
 }
@@ -204,21 +234,35 @@ fn sample_all(
 /// sum_k V_ik K(s_k)_ab V^-1_kj, for S and P (G, H are not built for Runge-Kutta schemes).
 fn stage_blocks(freqs: &crate::cq::StageFrequencies, at: &[Sample]) -> Sample {
     let st = freqs.s.len();
-    let block = |pick: &dyn Fn(&Sample) -> &Mat<c64>| {
-        let (rows, cols) = (pick(&at[0]).nrows(), pick(&at[0]).ncols());
-        Mat::<c64>::from_fn(st * rows, st * cols, |r, c| {
-            let (i, a, j, b) = (r / rows.max(1), r % rows.max(1), c / cols.max(1), c % cols.max(1));
-            // At most 3 stages: the values of entry (a, b) at each s_k, on the stack.
-            let mut vals = [C64::new(0.0, 0.0); 3];
-            for (k, x) in at.iter().enumerate() {
-                let v = pick(x)[(a, b)];
-                vals[k] = C64::new(v.re, v.im);
+    let block = |parts: Vec<&Mat<c64>>| {
+        let (rows, cols) = (parts[0].nrows(), parts[0].ncols());
+        let mut out = Mat::<c64>::zeros(st * rows, st * cols);
+        for i in 0..st {
+            for j in 0..st {
+                let (vi, vj) = (&freqs.v[i * st..(i + 1) * st], |k: usize| freqs.v_inv[k * st + j]);
+                for b in 0..cols {
+                    let dest = &mut out.col_mut(j * cols + b).try_as_col_major_mut().unwrap().as_slice_mut()
+                        [i * rows..(i + 1) * rows];
+                    for (a, d) in dest.iter_mut().enumerate() {
+                        // sum_k (V_ik K_k) V^-1_kj, in the order of StageFrequencies::combine.
+                        let v: C64 = (0..st)
+                            .map(|k| {
+                                let x = parts[k][(a, b)];
+                                vi[k] * C64::new(x.re, x.im) * vj(k)
+                            })
+                            .sum();
+                        *d = c64::new(v.re, v.im);
+                    }
+                }
             }
-            let v = freqs.combine(i, j, &vals[..st]);
-            c64::new(v.re, v.im)
-        })
+        }
+        out
     };
-    Sample { s: block(&|x| &x.s), p: block(&|x| &x.p), gh: None }
+    Sample {
+        s: block(at.iter().map(|x| &x.s).collect()),
+        p: block(at.iter().map(|x| &x.p).collect()),
+        gh: None,
+    }
 }
 
 /// The weight stacks of the per-frequency samples; `cols` is the column count of S and P
@@ -332,5 +376,92 @@ impl Target<'_> {
         let n_real = traction_to_force(self.mesh, &TractionSpace::new(self.mesh), self.thickness);
         let cols = self.condensation.map_or(2 * self.mesh.node_count(), |c| 2 * c.interface.len());
         finish(self.contour, samples, cols, want, &n_real)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cq::CqScheme;
+
+    /// Deterministic test matrices of `rows` x `cols` for contour point `l`.
+    fn sample_matrix(rows: usize, cols: usize, l: usize) -> Mat<c64> {
+        Mat::from_fn(rows, cols, |i, j| {
+            let x = (i * 7 + j * 13 + l * 3) as f64;
+            c64::new((0.37 * x).sin(), (0.11 * x).cos() / (1.0 + l as f64))
+        })
+    }
+
+    #[test]
+    fn the_sparse_rows_of_n_hold_every_nonzero_of_n() {
+        let mesh = BoundaryMesh::rectangle(0.0, 2.0, 0.5, 0.25, ["b", "r", "t", "l"]).unwrap();
+        let mat = Elastic::from_young(1.0e5, 0.3, 1000.0);
+        let contour = Contour::new(CqScheme::Bdf2, 1e-3, 8, 1e-10);
+        let (geo, n_real) = Geometry::new(&mesh, &mat, 0.7, &[], &contour);
+        assert_eq!(geo.n_rows.len(), n_real.nrows());
+        for (i, row) in geo.n_rows.iter().enumerate() {
+            assert!(row.len() <= 4, "row {i}: {} nonzeros", row.len());
+            for j in 0..n_real.ncols() {
+                let sparse = row.iter().find(|&&(k, _)| k == j).map_or(0.0, |&(_, w)| w);
+                assert_eq!(sparse, n_real[(i, j)], "({i}, {j})");
+            }
+        }
+    }
+
+    #[test]
+    fn to_stack_holds_each_entrys_weights_at_each_lag() {
+        // Entries transformed in pairs agree with one at a time to round-off (amplified by the
+        // contour's R^-k, about 1e5 here), also for the unpaired last entry (15 entries).
+        let contour = Contour::new(CqScheme::Bdf2, 1e-3, 37, 1e-10);
+        let (rows, cols) = (5, 3);
+        let mats: Vec<Mat<c64>> =
+            (0..contour.samples_needed()).map(|l| sample_matrix(rows, cols, l)).collect();
+        let stack = to_stack(&contour, &mats.iter().collect::<Vec<_>>());
+        assert_eq!(stack.data.len(), (contour.steps + 1) * rows * cols);
+        let (mut planner, mut scratch) = (FftPlanner::new(), Vec::new());
+        let mut worst: f64 = 0.0;
+        for i in 0..rows {
+            for j in 0..cols {
+                let v: Vec<C64> = mats.iter().map(|m| C64::new(m[(i, j)].re, m[(i, j)].im)).collect();
+                let w = contour.weights(&v, &mut planner, &mut scratch);
+                let scale = w.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+                for (k, &x) in w.iter().enumerate() {
+                    worst = worst.max((stack.data[k * rows * cols + i * cols + j] - x).abs() / scale);
+                }
+            }
+        }
+        assert!(worst < 1e-10, "paired weights off by {worst:e} of each entry's largest");
+    }
+
+    #[test]
+    fn stage_blocks_are_the_combination_of_each_entry() {
+        let contour = Contour::new(CqScheme::Radau3, 4e-3, 20, 1e-10);
+        let freqs = contour.stage_frequencies(3);
+        let st = freqs.s.len();
+        let at: Vec<Sample> = (0..st)
+            .map(|k| Sample { s: sample_matrix(4, 4, k), p: sample_matrix(2, 4, k + 5), gh: None })
+            .collect();
+        let blocks = stage_blocks(&freqs, &at);
+        for (got, pick) in [(&blocks.s, 0), (&blocks.p, 1)] {
+            let (rows, cols) = if pick == 0 { (4, 4) } else { (2, 4) };
+            for r in 0..st * rows {
+                for c in 0..st * cols {
+                    let vals: Vec<C64> = at
+                        .iter()
+                        .map(|x| {
+                            let m = if pick == 0 { &x.s } else { &x.p };
+                            C64::new(m[(r % rows, c % cols)].re, m[(r % rows, c % cols)].im)
+                        })
+                        .collect();
+                    let want = freqs.combine(r / rows, c / cols, &vals);
+                    let g = got[(r, c)];
+                    assert_eq!(
+                        (g.re.to_bits(), g.im.to_bits()),
+                        (want.re.to_bits(), want.im.to_bits()),
+                        "({r}, {c})"
+                    );
+                }
+            }
+        }
     }
 }
