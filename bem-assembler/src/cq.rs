@@ -225,9 +225,25 @@ impl Contour {
         planner: &mut FftPlanner<f64>,
         scratch: &mut Vec<C64>,
     ) -> Vec<f64> {
-        let mut out = vec![0.0; self.steps + 1];
-        self.weights_into(samples, planner, scratch, &mut out);
-        out
+        let l_pts = self.points;
+        scratch.clear();
+        scratch.resize(l_pts, C64::new(0.0, 0.0));
+        for (l, &v) in samples.iter().enumerate().take(self.samples_needed()) {
+            scratch[l] = v;
+            if l > 0 && l < l_pts - l {
+                scratch[l_pts - l] = v.conj();
+            }
+        }
+        planner.plan_fft_forward(l_pts).process(scratch);
+        let inv_r = self.radius.recip();
+        let mut scale = 1.0 / l_pts as f64;
+        (0..=self.steps)
+            .map(|n| {
+                let w = scratch[n].re * scale;
+                scale *= inv_r;
+                w
+            })
+            .collect()
     }
 
     /// The weights of two scalar entries at once (into `out_a`, `out_b`, N + 1 values each) from
@@ -260,32 +276,6 @@ impl Contour {
         for ((wa, wb), x) in out_a.iter_mut().zip(out_b.iter_mut()).zip(&scratch[..=self.steps]) {
             *wa = x.re * scale;
             *wb = x.im * scale;
-            scale *= inv_r;
-        }
-    }
-
-    /// [`Self::weights`] into `out` (N + 1 values).
-    pub fn weights_into(
-        &self,
-        samples: &[C64],
-        planner: &mut FftPlanner<f64>,
-        scratch: &mut Vec<C64>,
-        out: &mut [f64],
-    ) {
-        let l_pts = self.points;
-        scratch.clear();
-        scratch.resize(l_pts, C64::new(0.0, 0.0));
-        for (l, &v) in samples.iter().enumerate().take(self.samples_needed()) {
-            scratch[l] = v;
-            if l > 0 && l < l_pts - l {
-                scratch[l_pts - l] = v.conj();
-            }
-        }
-        planner.plan_fft_forward(l_pts).process(scratch);
-        let inv_r = self.radius.recip();
-        let mut scale = 1.0 / l_pts as f64;
-        for (w, x) in out.iter_mut().zip(&scratch[..=self.steps]) {
-            *w = x.re * scale;
             scale *= inv_r;
         }
     }

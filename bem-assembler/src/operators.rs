@@ -237,21 +237,18 @@ fn stage_blocks(freqs: &crate::cq::StageFrequencies, at: &[Sample]) -> Sample {
     let block = |parts: Vec<&Mat<c64>>| {
         let (rows, cols) = (parts[0].nrows(), parts[0].ncols());
         let mut out = Mat::<c64>::zeros(st * rows, st * cols);
-        for i in 0..st {
-            for j in 0..st {
-                let (vi, vj) = (&freqs.v[i * st..(i + 1) * st], |k: usize| freqs.v_inv[k * st + j]);
-                for b in 0..cols {
-                    let dest = &mut out.col_mut(j * cols + b).try_as_col_major_mut().unwrap().as_slice_mut()
-                        [i * rows..(i + 1) * rows];
-                    for (a, d) in dest.iter_mut().enumerate() {
-                        // sum_k (V_ik K_k) V^-1_kj, in the order of StageFrequencies::combine.
-                        let v: C64 = (0..st)
-                            .map(|k| {
-                                let x = parts[k][(a, b)];
-                                vi[k] * C64::new(x.re, x.im) * vj(k)
-                            })
-                            .sum();
-                        *d = c64::new(v.re, v.im);
+        // At most 3 stages: the values of entry (a, b) at each s_k, on the stack.
+        let mut vals = [C64::new(0.0, 0.0); 3];
+        for b in 0..cols {
+            for a in 0..rows {
+                for (v, part) in vals.iter_mut().zip(&parts) {
+                    let x = part[(a, b)];
+                    *v = C64::new(x.re, x.im);
+                }
+                for i in 0..st {
+                    for j in 0..st {
+                        let v = freqs.combine(i, j, &vals[..st]);
+                        out[(i * rows + a, j * cols + b)] = c64::new(v.re, v.im);
                     }
                 }
             }
