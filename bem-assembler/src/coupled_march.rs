@@ -128,6 +128,33 @@ fn resumed(history: &mut History<'_>, saved: SavedHistory) -> Result<()> {
     history.resume(saved).map_err(|problem| Error::Case { key: "(checkpoint)".into(), problem })
 }
 
+/// What the loads on the BEM side of a coupled case add to the interface's history sums:
+/// q^(n) = sum_{j<=n} L^(n-j) p^(j) ([`crate::operators::LoadResponse`], p^(j) the loads at
+/// history level j, [`crate::boundary_load::load_levels`]), known before the march. A stepper
+/// whose history holds `levels` inputs adds q at `levels + offset`: 0 when its level 0 is t = 0
+/// (the paper's step, Runge-Kutta stages), 1 when its level 0 is already t_1 (a sub-stepped
+/// multistep march, whose levels are the step ends).
+#[derive(Debug, Clone, Default)]
+pub struct LoadForcing {
+    levels: Levels,
+    offset: usize,
+}
+
+impl LoadForcing {
+    /// q^(n) for the response `l` (rows: the interface DOFs, per stage) and the loads `p`.
+    pub fn new(l: StackView<'_>, p: &[Vec<f64>], offset: usize) -> Self {
+        Self { levels: crate::history::full_convolution(l, None, p), offset }
+    }
+
+    /// Adds q at the level after `levels` history inputs to the history sum `h` (nothing
+    /// without loads, or past the last level).
+    pub fn add_to(&self, levels: usize, h: &mut [f64]) {
+        if let Some(q) = self.levels.get(levels + self.offset) {
+            h.iter_mut().zip(q).for_each(|(a, b)| *a += b);
+        }
+    }
+}
+
 /// The fast path: interface-sized S^(k). On a non-conforming interface the history is summed
 /// on the BEM nodes (S^(k) P u^(k)) and its force reaches the particles through P^T.
 pub struct FastCoupling<'a> {
@@ -142,6 +169,8 @@ pub struct FastCoupling<'a> {
     link: InterfaceTransfer<'a>,
     /// The particles' levels u^(k) of a non-conforming interface.
     levels: Levels,
+    /// The loads on the BEM side.
+    forcing: LoadForcing,
 }
 
 impl<'a> FastCoupling<'a> {
@@ -186,13 +215,20 @@ impl<'a> FastCoupling<'a> {
             rows: (0..s.rows).collect(),
             link: InterfaceTransfer(mortar),
             levels,
+            forcing: LoadForcing::default(),
         })
+    }
+
+    /// With the loads on the BEM side.
+    pub fn with_loads(self, forcing: LoadForcing) -> Self {
+        Self { forcing, ..self }
     }
 }
 
 impl InterfaceStepper for FastCoupling<'_> {
     fn step(&mut self, h_d: &[f64]) -> Vec<f64> {
-        let hist_b = self.history.sum(&self.rows);
+        let mut hist_b = self.history.sum(&self.rows);
+        self.forcing.add_to(self.history.levels(), &mut hist_b);
         let hist_d = self.link.0.map(|m| m.to_particles(&hist_b));
         let hist = hist_d.as_deref().unwrap_or(&hist_b);
         let next = self.solver.solve(self.link.0, &self.rule.rhs(h_d, hist));

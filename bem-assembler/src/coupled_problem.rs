@@ -41,6 +41,20 @@ pub struct CoupledProblem {
     pub point_probes: Vec<usize>,
     /// The BEM's step: k DEM steps.
     pub step: BemStepChoice,
+    /// The loads on the BEM side (the free surface), in case order.
+    pub loads: Vec<BemLoad>,
+    /// Their unit nodal forces, one vector of 2n per load (what the assembly's target takes).
+    pub load_forces: Vec<Vec<f64>>,
+}
+
+/// A load of a coupled case that acts on the BEM region (on its free surface): the BEM
+/// carries it to the interface through [`crate::operators::LoadResponse`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BemLoad {
+    /// Its key in the case (`load`, `load[i]`), for errors.
+    pub key: String,
+    /// Index in the case's loads.
+    pub index: usize,
 }
 
 /// The BEM step of a coupled case (`bem.dt`): Δt_B = k Δt_D.
@@ -136,6 +150,8 @@ pub struct CouplingData {
     /// LU factors of K = S^(0) + K_D (eq. 49) on the particles' DOFs, or when non-conforming
     /// of the capacitance matrix of K = P^T S^(0) P + K_D ([`ProjectedSolve`], BEM-sized).
     pub k_lu: DenseLu<f64>,
+    /// The unit nodal forces of the loads on the BEM side ([`CoupledProblem::load_forces`]).
+    pub load_forces: Vec<Vec<f64>>,
 }
 
 /// The DEM's inertia seen by the interface, K_D = diag(m_p / Δt^2) (eq. 43): one entry per
@@ -193,6 +209,7 @@ impl CoupledProblem {
         let truncation = truncation_times(case, &mesh, material.c_p());
         let nodes: Vec<P2> = condensation.interface.iter().map(|&k| mesh.nodes[k]).collect();
         let history = crate::history_tail::plan_of(case, &mesh, &contour, material.c_s(), &nodes, &points)?;
+        let (loads, load_forces) = bem_loads(case, &mesh, history)?;
         let bem = BemProblem {
             mesh,
             material,
@@ -202,7 +219,7 @@ impl CoupledProblem {
             truncation,
             history,
         };
-        Ok(Self { bem, condensation, particles, masses, mortar, point_probes, step })
+        Ok(Self { bem, condensation, particles, masses, mortar, point_probes, step, loads, load_forces })
     }
 
     /// Packs the case's DEM region and derives its BEM region.
@@ -225,6 +242,7 @@ impl CoupledProblem {
             masses: self.masses.clone(),
             mortar: self.mortar.clone(),
             k_lu: self.k1_matrix(s0)?,
+            load_forces: self.load_forces.clone(),
         })
     }
 
@@ -274,7 +292,7 @@ impl CoupledProblem {
 
     /// What its assembly samples: the BEM region condensed onto the interface.
     pub fn target(&self) -> Target<'_> {
-        self.bem.target(Some(&self.condensation))
+        Target { loads: &self.load_forces, ..self.bem.target(Some(&self.condensation)) }
     }
 
     /// Assembles the condensed sequences S_c^(k), P_c^(k) (and G^(k), H^(k) of the whole
@@ -287,6 +305,41 @@ impl CoupledProblem {
     pub fn method(&self) -> CqScheme {
         self.bem.contour.method
     }
+}
+
+/// The loads of `case` on the free surface of `mesh` and their unit nodal forces. Their
+/// response is assembled over every lag, so a fast history that fits fewer lags than the run
+/// has is refused.
+fn bem_loads(
+    case: &Case,
+    mesh: &BoundaryMesh,
+    history: Option<crate::history_tail::HistoryPlan>,
+) -> Result<(Vec<BemLoad>, Vec<Vec<f64>>)> {
+    let on_bem: Vec<(usize, (String, &bemdem_model::case::LoadSection))> =
+        case.load.keyed().enumerate().filter(|(_, (_, l))| case.load_on_bem_side(l)).collect();
+    if on_bem.is_empty() {
+        return Ok((vec![], vec![]));
+    }
+    if let Some(plan) = history.filter(|p| p.fit_lags < p.steps) {
+        return Err(invalid(
+            "bem.history_fit_lags",
+            format!(
+                "{} is on the free surface, whose response the assembly needs at every lag (the run's {}, not {}): leave bem.history_fit_lags out",
+                on_bem[0].1.0, plan.steps, plan.fit_lags
+            ),
+        ));
+    }
+    let ts = crate::traction_space::TractionSpace::new(mesh);
+    let n = crate::assembly::traction_to_force(mesh, &ts, case.model.thickness);
+    let n_mat: Vec<f64> =
+        (0..n.nrows()).flat_map(|i| (0..n.ncols()).map(move |j| (i, j))).map(|(i, j)| n[(i, j)]).collect();
+    let mut loads = vec![];
+    let mut forces = vec![];
+    for (index, (key, l)) in on_bem {
+        forces.push(crate::boundary_load::unit_nodal_forces(mesh, &n_mat, case.model.thickness, l, &key)?);
+        loads.push(BemLoad { key, index });
+    }
+    Ok((loads, forces))
 }
 
 /// The BEM mesh, its interface particles and condensation, and the projection of a

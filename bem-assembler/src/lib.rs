@@ -7,6 +7,7 @@
 
 pub mod assembly;
 pub mod bessel_k;
+pub mod boundary_load;
 pub mod cli;
 pub mod coupled_march;
 pub mod coupled_problem;

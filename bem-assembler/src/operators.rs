@@ -46,6 +46,23 @@ pub struct Operators {
     pub traction_to_force: Vec<f64>,
     /// A fast history's tails of S and P (their stacks then hold the near window only).
     pub tails: Option<crate::history_tail::OperatorTails>,
+    /// The response to the loads on the BEM side of a coupled case, when it has any.
+    pub loads: Option<LoadResponse>,
+}
+
+/// The response of a coupled case's BEM region to the loads on its free surface (issue 14),
+/// with the interface held at rest: for load l of unit nodal forces b_l on the free DOFs F,
+/// u_F = S_FF^-1 b_l, so the interface force is L_l(s) = S_IF S_FF^-1 b_l and the probes move
+/// by Q_l(s) = P_F S_FF^-1 b_l. The interface equation becomes f_I = S_c u_I + L p (p the
+/// loads' magnitude times history), and the probes u = P_c u_I + Q p: the runner adds the
+/// convolutions of L^(k) and Q^(k) with the loads to the history sums. Stage blocks for a
+/// Runge-Kutta scheme, as S and P.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadResponse {
+    /// L^(k): 2m x loads (st 2m x st loads with stages), every lag 0..=N.
+    pub stiffness: Stack,
+    /// Q^(k): 2p x loads, every lag.
+    pub probes: Stack,
 }
 
 /// The Laplace-domain operators at one contour point (stage blocks for a Runge-Kutta scheme):
@@ -53,9 +70,10 @@ pub struct Operators {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sample {
     /// S(s): displacements -> equivalent nodal forces (condensed onto the interface when the
-    /// target has a condensation).
+    /// target has a condensation), followed by the columns of L(s) ([`LoadResponse`]) when it
+    /// has loads (in each stage block).
     pub s: Mat<c64>,
-    /// P(s): displacements -> internal-point displacements.
+    /// P(s): displacements -> internal-point displacements, followed by the columns of Q(s).
     pub p: Mat<c64>,
     /// G(s), H(s) of the whole boundary (paper path), when asked for.
     pub gh: Option<(Mat<c64>, Mat<c64>)>,
@@ -265,19 +283,53 @@ fn stage_blocks(freqs: &crate::cq::StageFrequencies, at: &[Sample]) -> Sample {
 /// The weight stacks of the per-frequency samples; `cols` is the column count of S and P
 /// (all boundary DOFs, or the interface DOFs when condensed).
 fn finish(contour: &Contour, samples: &[Sample], cols: usize, want: Wanted, n_real: &Mat<f64>) -> Operators {
-    let cols = cols * contour.method.stages();
-    let stiffness = to_stack(contour, &samples.iter().map(|x| &x.s).collect::<Vec<_>>());
-    let probes = if samples[0].p.nrows() == 0 {
-        Stack { rows: 0, cols, data: vec![] }
+    let st = contour.method.stages();
+    let loads = samples[0].s.ncols() / st - cols;
+    // With loads, each sample split into S, P and the loads' L, Q ([`LoadResponse`]).
+    let split: Vec<[Mat<c64>; 4]> = if loads == 0 {
+        vec![]
     } else {
-        to_stack(contour, &samples.iter().map(|x| &x.p).collect::<Vec<_>>())
+        samples
+            .iter()
+            .map(|x| {
+                let ((s, l), (p, q)) =
+                    (split_load_columns(&x.s, st, cols), split_load_columns(&x.p, st, cols));
+                [s, p, l, q]
+            })
+            .collect()
     };
+    let part = |i: usize| -> Vec<&Mat<c64>> {
+        match (loads, i) {
+            (0, 0) => samples.iter().map(|x| &x.s).collect(),
+            (0, _) => samples.iter().map(|x| &x.p).collect(),
+            _ => split.iter().map(|x| &x[i]).collect(),
+        }
+    };
+    let stacked = |m: Vec<&Mat<c64>>, cols: usize| {
+        if m[0].nrows() == 0 { Stack { rows: 0, cols, data: vec![] } } else { to_stack(contour, &m) }
+    };
+    let stiffness = to_stack(contour, &part(0));
+    let probes = stacked(part(1), cols * st);
+    let loads = (loads > 0).then(|| LoadResponse {
+        stiffness: to_stack(contour, &part(2)),
+        probes: stacked(part(3), loads * st),
+    });
     let g_and_h = g_and_h_stacks(contour, samples, want);
     let traction_to_force = (0..n_real.nrows())
         .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
         .map(|(i, j)| n_real[(i, j)])
         .collect();
-    Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force, tails: None }
+    Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force, tails: None, loads }
+}
+
+/// A sample's matrix whose stage blocks each hold `cols` operator columns followed by load
+/// columns, split into the operator's stage blocks and the loads'.
+fn split_load_columns(m: &Mat<c64>, stages: usize, cols: usize) -> (Mat<c64>, Mat<c64>) {
+    let width = m.ncols() / stages;
+    let loads = width - cols;
+    let op = Mat::from_fn(m.nrows(), stages * cols, |i, j| m[(i, (j / cols) * width + j % cols)]);
+    let ld = Mat::from_fn(m.nrows(), stages * loads, |i, j| m[(i, (j / loads) * width + cols + j % loads)]);
+    (op, ld)
 }
 
 /// The paper path's G^(k), H^(k) are stepped by a multistep march only: a Runge-Kutta scheme
@@ -312,6 +364,9 @@ pub struct Target<'a> {
     pub points: &'a [P2],
     /// Interface condensation (coupled cases); `None`: S and P of all boundary DOFs.
     pub condensation: Option<&'a Condensation>,
+    /// The unit nodal forces (2n each) of the loads on the free DOFs of a condensed target,
+    /// whose response [`LoadResponse`] is assembled with S and P; none otherwise.
+    pub loads: &'a [Vec<f64>],
 }
 
 impl Target<'_> {
@@ -356,13 +411,32 @@ impl Target<'_> {
             };
             let all_p: Vec<usize> = (0..smp.p.nrows()).collect();
             let (s_ii, p_i) = (pick(&smp.s, &idof, &idof), pick(&smp.p, &all_p, &idof));
-            let (s, p) = if fdof.is_empty() {
-                (s_ii, p_i)
-            } else {
-                let lu = DenseLu::factor(pick(&smp.s, &fdof, &fdof).as_ref())?;
-                let x = lu.solve(pick(&smp.s, &fdof, &idof).as_ref()); // S_FF^-1 S_FI
-                (&s_ii - pick(&smp.s, &idof, &fdof) * &x, &p_i - pick(&smp.p, &all_p, &fdof) * &x)
-            };
+            let loads = self.loads.len();
+            let (s, p) =
+                if fdof.is_empty() {
+                    (s_ii, p_i)
+                } else {
+                    let lu = DenseLu::factor(pick(&smp.s, &fdof, &fdof).as_ref())?;
+                    // S_FF^-1 [S_FI | b]: the condensation and the loads' free motion.
+                    let rhs = Mat::<c64>::from_fn(fdof.len(), idof.len() + loads, |i, j| {
+                        match j.checked_sub(idof.len()) {
+                            None => smp.s[(fdof[i], idof[j])],
+                            Some(l) => c64::new(self.loads[l][fdof[i]], 0.0),
+                        }
+                    });
+                    let x = lu.solve(rhs.as_ref());
+                    let (s_if, p_f) = (pick(&smp.s, &idof, &fdof), pick(&smp.p, &all_p, &fdof));
+                    let (sx, px) = (&s_if * &x, &p_f * &x);
+                    // [S_c | L] and [P_c | Q] (L = S_IF S_FF^-1 b, Q = P_F S_FF^-1 b).
+                    let ni = idof.len();
+                    let s = Mat::from_fn(ni, ni + loads, |i, j| {
+                        if j < ni { s_ii[(i, j)] - sx[(i, j)] } else { sx[(i, j)] }
+                    });
+                    let p = Mat::from_fn(px.nrows(), ni + loads, |i, j| {
+                        if j < ni { p_i[(i, j)] - px[(i, j)] } else { px[(i, j)] }
+                    });
+                    (s, p)
+                };
             Ok(Sample { s, p, gh: smp.gh })
         })
     }

@@ -102,6 +102,7 @@ impl BemProblem {
             contour: &self.contour,
             points: &self.points,
             condensation,
+            loads: &[],
         }
     }
 

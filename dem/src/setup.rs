@@ -84,7 +84,8 @@ pub fn build_system(case: &Case, packing: &Packing) -> Result<DemSystem> {
 /// length along the outward normal (positive pulls).
 fn external_load(case: &Case, packing: &Packing) -> Result<ExternalLoad> {
     let mut terms = vec![];
-    for (key, load) in case.load.keyed() {
+    // Loads on the free surface of a coupled case act on the BEM, through its operators.
+    for (key, load) in case.load.keyed().filter(|(_, l)| !case.load_on_bem_side(l)) {
         let name = load.boundary.as_str();
         let mut unit_force = vec![V2::zeros(); packing.len()];
         let total: f64 = packing
@@ -113,6 +114,14 @@ fn external_load(case: &Case, packing: &Packing) -> Result<ExternalLoad> {
             }
         }
         terms.push(LoadTerm { unit_force, magnitude: load.magnitude, history: load.history_at(&key)? });
+    }
+    if terms.is_empty() {
+        // Every load is on the BEM side: the DEM's external load is zero (one term, as always).
+        terms.push(LoadTerm {
+            unit_force: vec![V2::zeros(); packing.len()],
+            magnitude: 0.0,
+            history: bemdem_model::history::History::Step,
+        });
     }
     Ok(ExternalLoad { terms })
 }

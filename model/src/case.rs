@@ -1491,6 +1491,12 @@ impl Case {
         }
     }
 
+    /// Whether load `l` acts on the BEM side of a coupled case: on an edge of its free surface
+    /// (the BEM region's only boundary besides the interface). The DEM applies the others.
+    pub fn load_on_bem_side(&self, l: &LoadSection) -> bool {
+        self.has_dem() && self.surface_edge_names().contains(&l.boundary)
+    }
+
     /// Whether the case names a mesh file that has not been read yet ([`Case::load`] reads it).
     pub fn mesh_unread(&self) -> bool {
         matches!(&self.geometry, Geometry::Domain { mesh: Some(_), holes, outer: None, surface: None, .. } if holes.is_empty())

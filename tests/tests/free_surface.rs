@@ -10,6 +10,8 @@ use dem_runner::run::bem::run_bem;
 use dem_runner::run::{RunOptions, run_dem};
 use std::path::Path;
 
+mod common;
+
 fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
@@ -122,40 +124,14 @@ fn surfaces_the_half_plane_cannot_be_are_refused_with_their_key() {
     assert!(holed(-5.0).is_ok());
 }
 
-/// A tunnel of radius 1 m with its axis 4 m under the surface y = 0 (|x| < 6 m meshed,
-/// elements 0.3 m), a 1 kPa step on its wall, the cavity's material (E = 1e5 Pa, ν = 0,
-/// ρ = 1000 kg/m³), 0-0.6 s at Δt = 1 ms; probes on the surface above the axis and 3 m aside,
-/// and 3 m below the tunnel. `dem`: the rock out to r = 2 m is an irregular pack of 20 cm with
-/// the f_e calibrated for the cavity's (data/cases/cavity-coupled-20cm.toml), else BEM only.
+/// The shallow tunnel of [`common::shallow_tunnel`] under the surface |x| < 6 m, a 1 kPa step
+/// on its wall, 0-0.6 s.
 fn shallow_tunnel(dem: bool) -> String {
-    let gon = |r: f64| {
-        let v: Vec<String> = (0..64)
-            .map(|k| {
-                let a = std::f64::consts::TAU * k as f64 / 64.0;
-                format!("[{}, {}]", r * a.cos(), -4.0 + r * a.sin())
-            })
-            .collect();
-        format!("[{}]", v.join(", "))
-    };
-    let region = if dem {
-        format!(
-            "outer = {}\n[packing]\nkind = \"irregular\"\nd_ref = 0.2\nseed = 1\n[contact]\nf_e = 10.892\neta = 1.0\nfriction_angle = 30.0\n\
-             normal_cohesion = \"inf\"\nshear_cohesion = \"inf\"\n[bem]\ndt = \"dem\"\ninterface_force = \"end\"",
-            gon(2.0)
-        )
-    } else {
-        "element_length = 0.2".to_owned()
-    };
-    let probes: String = [("top", 0.0, 0.0), ("side", 3.0, 0.0), ("deep", 0.0, -7.0)]
-        .iter()
-        .map(|(n, x, y)| format!("[[probe]]\nname = \"{n}\"\nkind = \"point\"\nat = [{x:?}, {y:?}]\n"))
-        .collect();
-    format!(
-        "[model]\nname = \"shallow\"\n[material]\nyoung = 1.0e5\npoisson = 0.0\ndensity = 1000.0\n\
-         [time]\ndt = 1.0e-3\nduration = 0.6\n[load]\nkind = \"pressure\"\nboundary = \"wall\"\nmagnitude = 1.0e3\n\
-         history = \"step\"\n{probes}[geometry]\nkind = \"domain\"\nsurface = [[-6.0, 0.0], [6.0, 0.0]]\n\
-         surface_element_length = 0.3\nholes = [{}]\nhole_names = [\"wall\"]\n{region}\n",
-        gon(1.0)
+    common::shallow_tunnel(
+        dem,
+        0.6,
+        "surface = [[-6.0, 0.0], [6.0, 0.0]]",
+        "kind = \"pressure\"\nboundary = \"wall\"\nmagnitude = 1.0e3\nhistory = \"step\"",
     )
 }
 

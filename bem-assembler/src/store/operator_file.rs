@@ -19,7 +19,12 @@
 //! - coupled files: `/coupling/interface`, `fixed`, `particles`, `K_perm` (indices, u64),
 //!   `masses` (one per particle), `K_lu` (f64, on the particles' DOFs), and for a
 //!   non-conforming interface `/coupling/projection` (n_B x n_D, f64: u_B = P u_D,
-//!   [`crate::mortar`]); without it the interface is conforming, one particle per node.
+//!   [`crate::mortar`]); without it the interface is conforming, one particle per node;
+//! - loads on the free surface of a coupled case ([`crate::operators::LoadResponse`]):
+//!   `/coupling/load_forces` (loads x 2n, their unit nodal forces) and `/cq/L_S` (N+1, 2m,
+//!   loads), `/cq/L_P` (N+1, 2p, loads), every lag even with a fast history (stage blocks as S).
+//!   Files without them keep their fingerprints; a file with them gets another, so a build that
+//!   does not know them refuses it.
 //!
 //! Every dataset has the attribute `xxh3` (XXH3-64 of its bytes) and the root `meta_xxh3`
 //! (of every attribute), checked before first use ([`super::verify`]). The file is written as
@@ -56,13 +61,13 @@ pub fn fingerprint(problem: &BemProblem) -> String {
 
 /// The fingerprint of a coupled problem: that of its BEM region and its condensation.
 pub fn coupled_fingerprint(cp: &CoupledProblem) -> String {
-    fingerprint_with(&cp.bem, Some((&cp.condensation, cp.mortar.as_ref())))
+    fingerprint_with(&cp.bem, Some((&cp.condensation, cp.mortar.as_ref(), &cp.load_forces)))
 }
 
-fn fingerprint_with(
-    problem: &BemProblem,
-    cond: Option<(&Condensation, Option<&MortarProjection>)>,
-) -> String {
+/// A coupled file's condensation, projection and loads on the BEM side.
+type CouplingKey<'a> = (&'a Condensation, Option<&'a MortarProjection>, &'a [Vec<f64>]);
+
+fn fingerprint_with(problem: &BemProblem, cond: Option<CouplingKey<'_>>) -> String {
     use sha2::{Digest, Sha256};
     let mut h = Sha256::new();
     let mut f = |x: f64| h.update(x.to_bits().to_le_bytes());
@@ -91,7 +96,7 @@ fn fingerprint_with(
             h.update((x as u64).to_le_bytes());
         }
     }
-    if let Some((c, mortar)) = cond {
+    if let Some((c, mortar, loads)) = cond {
         h.update(b"coupled");
         for list in [&c.interface, &c.fixed] {
             h.update((list.len() as u64).to_le_bytes());
@@ -104,6 +109,13 @@ fn fingerprint_with(
             h.update(b"mortar");
             h.update((m.particles as u64).to_le_bytes());
             for x in &m.p {
+                h.update(x.to_bits().to_le_bytes());
+            }
+        }
+        // Absent without loads on the BEM side: those files keep their fingerprints.
+        if !loads.is_empty() {
+            h.update(b"loads");
+            for x in loads.iter().flatten() {
                 h.update(x.to_bits().to_le_bytes());
             }
         }
@@ -215,6 +227,7 @@ fn write_inner(
             Some((
                 &Condensation { interface: c.interface.clone(), fixed: c.fixed.clone() },
                 c.mortar.as_ref(),
+                &c.load_forces,
             )),
         ),
         None => fingerprint(problem),
@@ -251,6 +264,11 @@ fn write_inner(
         write_contiguous_f64(&cq, path, "S_tail", &[r, s.rows, s.cols], &s.data)?;
         write_contiguous_f64(&cq, path, "P_tail", &[r, p.rows, p.cols], &p.data)?;
     }
+    if let Some(l) = &ops.loads {
+        let (s, p) = (&l.stiffness, &l.probes);
+        write_contiguous_f64(&cq, path, "L_S", &[c.steps + 1, s.rows, s.cols], &s.data)?;
+        write_contiguous_f64(&cq, path, "L_P", &[c.steps + 1, p.rows, p.cols], &p.data)?;
+    }
     if let Some((g, h)) = &ops.g_and_h {
         write_contiguous_f64(&cq, path, "G", &[steps, g.rows, g.cols], &g.data)?;
         write_contiguous_f64(&cq, path, "H", &[steps, h.rows, h.cols], &h.data)?;
@@ -277,6 +295,10 @@ fn write_inner(
         write_u64(&g, path, "K_perm", &as_u64(c.k_lu.row_perm()))?;
         if let Some(m) = &c.mortar {
             write_contiguous_f64(&g, path, "projection", &[m.bem_nodes, m.particles], &m.p)?;
+        }
+        if !c.load_forces.is_empty() {
+            let flat: Vec<f64> = c.load_forces.iter().flatten().copied().collect();
+            write_contiguous_f64(&g, path, "load_forces", &[c.load_forces.len(), dofs], &flat)?;
         }
     }
     let meta = super::verify::meta_digest(&file, path)?;
@@ -363,6 +385,8 @@ pub struct OperatorFile {
     pub g_and_h: Option<(MappedF64, MappedF64)>,
     /// A fast history's poles and the tails of S and P, mapped.
     pub tails: Option<[MappedF64; 3]>,
+    /// The response L^(k), Q^(k) to the loads on the BEM side of a coupled case, mapped.
+    pub loads: Option<[MappedF64; 2]>,
     /// The coupling data of a coupled file.
     pub coupling: Option<CouplingData>,
     /// The file's identity when it was verified; [`OperatorFile::unchanged`] compares.
@@ -566,7 +590,16 @@ fn read_coupling(
     }
     let packed = faer::Mat::<f64>::from_fn(m2, m2, |i, j| packed[i * m2 + j]);
     let k_lu = DenseLu::from_parts(packed, perm).map_err(|e| bad(format!("/coupling/K_lu: {e}")))?;
-    Ok(CouplingData { interface, fixed, particles, masses, mortar, k_lu })
+    let load_forces = if file.link_exists("/coupling/load_forces") {
+        let flat = read_f64(file, path, "/coupling/load_forces")?;
+        if flat.is_empty() || !flat.len().is_multiple_of(2 * nodes) {
+            return Err(bad("/coupling/load_forces does not match the mesh".into()));
+        }
+        flat.chunks_exact(2 * nodes).map(<[f64]>::to_vec).collect()
+    } else {
+        vec![]
+    };
+    Ok(CouplingData { interface, fixed, particles, masses, mortar, k_lu, load_forces })
 }
 
 impl OperatorFile {
@@ -610,6 +643,11 @@ impl OperatorFile {
                 MappedF64::open(path, "/cq/P_tail")?,
             ]),
         };
+        let loads = if coupling.as_ref().is_some_and(|c| !c.load_forces.is_empty()) {
+            Some([MappedF64::open(path, "/cq/L_S")?, MappedF64::open(path, "/cq/L_P")?])
+        } else {
+            None
+        };
         let (steps, probe_steps) =
             meta.fast_history.map_or((meta.steps + 1, meta.steps + 1), |(j, jp)| (j + 1, jp + 1));
         let meta_steps = meta.steps;
@@ -644,6 +682,18 @@ impl OperatorFile {
                 )));
             }
         }
+        if let Some([ls, lp]) = &loads {
+            let nl = st * coupling.as_ref().map_or(0, |c| c.load_forces.len());
+            if ls.shape() != [meta_steps + 1, dofs, nl]
+                || lp.shape() != [meta_steps + 1, st * 2 * points.len(), nl]
+            {
+                return Err(bad(format!(
+                    "load response shapes {:?} / {:?} do not match {dofs} DOFs, {nl} loads and N = {meta_steps}",
+                    ls.shape(),
+                    lp.shape()
+                )));
+            }
+        }
         Ok(Self {
             path: path.to_path_buf(),
             meta,
@@ -654,6 +704,7 @@ impl OperatorFile {
             traction_to_force,
             g_and_h,
             tails,
+            loads,
             coupling,
             identity,
             steps_used: meta_steps,
@@ -678,6 +729,16 @@ impl OperatorFile {
         let (file_fast, case_fast) = (self.meta.fast_history.is_some(), cp.bem.history.is_some());
         if file_fast != case_fast {
             return Err(self.history_mismatch(file_fast, case_fast));
+        }
+        let stored = self.coupling.as_ref().map_or(0, |c| c.load_forces.len());
+        let same_loads = self.coupling.as_ref().is_some_and(|c| c.load_forces == cp.load_forces);
+        if !same_loads {
+            return Err(Error::Mismatch {
+                path: self.path.clone(),
+                field: "load (on the free surface: boundary, kind or count)".into(),
+                file: format!("{stored} loads on the BEM side"),
+                case: format!("{} loads on the BEM side", cp.load_forces.len()),
+            });
         }
         self.check_fingerprint(
             coupled_fingerprint(cp),
@@ -807,7 +868,8 @@ impl OperatorFile {
         let faulted = self.stiffness.damaged()
             || self.probes.damaged()
             || self.g_and_h.as_ref().is_some_and(|(g, h)| g.damaged() || h.damaged())
-            || self.tails.as_ref().is_some_and(|t| t.iter().any(MappedF64::damaged));
+            || self.tails.as_ref().is_some_and(|t| t.iter().any(MappedF64::damaged))
+            || self.loads.as_ref().is_some_and(|t| t.iter().any(MappedF64::damaged));
         match super::verify::FileIdentity::of(&self.path) {
             Ok(now) if now == self.identity && !faulted => Ok(()),
             _ => Err(Error::Dataset {
@@ -862,6 +924,15 @@ impl OperatorFile {
             let poles = poles.as_slice();
             (TailView { poles, coefficients: view(s) }, TailView { poles, coefficients: view(p) })
         })
+    }
+
+    /// The response L^(k), Q^(k) to the loads on the BEM side, when the case has any.
+    pub fn load_views(&self) -> Option<(StackView<'_>, StackView<'_>)> {
+        fn view(m: &MappedF64, steps: usize) -> StackView<'_> {
+            let sh = m.shape();
+            StackView { rows: sh[1], cols: sh[2], data: m.as_slice() }.first(steps + 1)
+        }
+        self.loads.as_ref().map(|[ls, lp]| (view(ls, self.steps_used), view(lp, self.steps_used)))
     }
 
     /// The probe sequence.

@@ -6,14 +6,14 @@ use super::checks::Recorded;
 use super::types::OperatorFileUse;
 use super::types::{RunResult, RunStats};
 use crate::{Error, Result};
+use bem_assembler::boundary_load::unit_nodal_forces;
 use bem_assembler::history_tail::TailView;
 use bem_assembler::march::{Levels, Prescribed, StackView, internal_history, march, stage_ends};
 use bem_assembler::mesh::BoundaryMesh;
 use bem_assembler::operators::{Operators, Wanted};
 use bem_assembler::problem::BemProblem;
 use bem_assembler::store::operator_file::OperatorFile;
-use bem_assembler::traction_space::TractionSpace;
-use bemdem_model::case::{At, Case, LoadKind, LoadSection, ProbeKind};
+use bemdem_model::case::{At, Case, ProbeKind};
 use bemdem_model::history::History;
 use std::time::Instant;
 
@@ -57,7 +57,13 @@ impl BoundaryLoads {
         let terms = case
             .load
             .keyed()
-            .map(|(key, l)| Ok((unit_forces(case, l, &key, mesh, n_mat)?, l.magnitude, l.history_at(&key)?)))
+            .map(|(key, l)| {
+                Ok((
+                    unit_nodal_forces(mesh, n_mat, case.model.thickness, l, &key)?,
+                    l.magnitude,
+                    l.history_at(&key)?,
+                ))
+            })
             .collect::<Result<_>>()?;
         Ok(Self { terms })
     }
@@ -78,46 +84,6 @@ impl BoundaryLoads {
             };
         }
     }
-}
-
-/// The nodal forces of `load` (named `key` in errors) for a unit magnitude.
-fn unit_forces(
-    case: &Case,
-    load: &LoadSection,
-    key: &str,
-    mesh: &BoundaryMesh,
-    n_mat: &[f64],
-) -> Result<Vec<f64>> {
-    let name = load.boundary.as_str();
-    let loaded: Vec<usize> = (0..mesh.elements.len()).filter(|&e| mesh.element_names[e] == name).collect();
-    if loaded.is_empty() {
-        let mut names = mesh.element_names.clone();
-        names.sort();
-        names.dedup();
-        return Err(Error::case(
-            format!("{key}.boundary"),
-            format!("no boundary called \"{name}\"; this geometry has {}", names.join(", ")),
-        ));
-    }
-    let total: f64 = loaded.iter().map(|&e| mesh.length(e)).sum();
-    // Traction nodes take the traction of their element (the load's ends are corners of the
-    // traction space, so no node is shared by a loaded and an unloaded element).
-    let ts = TractionSpace::new(mesh);
-    let mut t = vec![0.0; 2 * ts.len()];
-    for (k, &e) in ts.owner.iter().enumerate() {
-        if mesh.element_names[e] != name {
-            continue;
-        }
-        let n = ts.normal(mesh, k);
-        let v = match load.kind {
-            LoadKind::Pressure => -n,
-            LoadKind::Force => n / (total * case.model.thickness),
-        };
-        t[2 * k] = v.x;
-        t[2 * k + 1] = v.y;
-    }
-    let cols = t.len();
-    Ok((0..2 * mesh.node_count()).map(|i| (0..cols).map(|j| n_mat[i * cols + j] * t[j]).sum()).collect())
 }
 
 fn probes(case: &Case, mesh: &BoundaryMesh) -> Result<(Vec<String>, Vec<BemProbe>)> {

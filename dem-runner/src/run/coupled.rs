@@ -20,7 +20,8 @@ use super::types::{
 };
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
-use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, PaperCoupling};
+use bem_assembler::boundary_load::load_levels;
+use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, LoadForcing, PaperCoupling};
 use bem_assembler::coupled_problem::{CoupledProblem, InterfaceSolver, dem_inertia_diagonal};
 use bem_assembler::history_tail::TailView;
 use bem_assembler::march::{StackView, internal_history, stage_ends};
@@ -47,6 +48,8 @@ struct Views<'a> {
     n_mat: &'a [f64],
     /// A fast history's tails of S and P.
     tails: Option<(TailView<'a>, TailView<'a>)>,
+    /// The response L^(k), Q^(k) to the loads on the BEM side.
+    loads: Option<(StackView<'a>, StackView<'a>)>,
 }
 
 impl Source {
@@ -58,6 +61,7 @@ impl Source {
                 g_and_h: ops.g_and_h.as_ref().map(|(g, h)| (g.view(), h.view())),
                 n_mat: &ops.traction_to_force,
                 tails: ops.tails.as_ref().map(|t| (t.stiffness.tail.view(), t.probes.tail.view())),
+                loads: ops.loads.as_ref().map(|l| (l.stiffness.view(), l.probes.view())),
             },
             Self::File(f) => Views {
                 s: f.stiffness_view(),
@@ -65,6 +69,7 @@ impl Source {
                 g_and_h: f.g_and_h_views(),
                 n_mat: &f.traction_to_force,
                 tails: f.tail_views(),
+                loads: f.load_views(),
             },
         }
     }
@@ -82,6 +87,15 @@ fn operators(
         return Err(Error::case(
             "--coupling paper",
             "the paper's path couples one particle to each BEM node; this case's interface is non-conforming (geometry.element_length): use the fast path",
+        ));
+    }
+    if opts.coupling == CouplingPath::Paper && !cp.loads.is_empty() {
+        return Err(Error::case(
+            "--coupling paper",
+            format!(
+                "the paper's path has no loads on the BEM side; {} is on the free surface: use the fast path",
+                cp.loads[0].key
+            ),
         ));
     }
     // A sub-stepped or staged march builds its own system (multirate.rs).
@@ -192,6 +206,13 @@ fn interface_load(sys: &DemSystem, iface: &[usize], kd: &[f64], un: &[f64], u_pr
     h_d
 }
 
+/// a += b, level by level (the levels of `b` past those of `a` are left out).
+fn add_levels(a: &mut [Vec<f64>], b: &[Vec<f64>]) {
+    for (x, y) in a.iter_mut().zip(b) {
+        x.iter_mut().zip(y).for_each(|(x, y)| *x += y);
+    }
+}
+
 /// Writes the internal-point displacements `u_int` (one row per level) into the probe columns
 /// of the BEM point probes.
 fn fill_internal_points(probes: &[CoupledProbe], rows: &mut [Vec<f64>], u_int: &[Vec<f64>]) {
@@ -208,6 +229,23 @@ fn fill_internal_points(probes: &[CoupledProbe], rows: &mut [Vec<f64>], u_int: &
             }
         }
     }
+}
+
+/// The loads on the BEM side at the levels of the BEM's history
+/// ([`bem_assembler::boundary_load::load_levels`]), none without such loads.
+fn bem_load_levels(case: &Case, cp: &CoupledProblem) -> Result<Vec<Vec<f64>>> {
+    if cp.loads.is_empty() {
+        return Ok(vec![]);
+    }
+    let all = case.load.all();
+    let terms: Vec<(f64, bemdem_model::history::History)> = cp
+        .loads
+        .iter()
+        .map(|l| Ok((all[l.index].magnitude, all[l.index].history_at(&l.key)?)))
+        .collect::<Result<_>>()?;
+    let factors = |t: f64| terms.iter().map(|(m, h)| m * h.factor(t)).collect::<Vec<f64>>();
+    let c = &cp.bem.contour;
+    Ok(load_levels(factors, c.dt, &cp.method().butcher().1, c.steps))
 }
 
 /// Whether the run sub-steps the DEM or marches stages (else it is the paper's step).
@@ -287,7 +325,12 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         let stats =
             BemStepStats { sensitivity_seconds: t_sens.elapsed().as_secs_f64(), ..bem_step_stats(&cp) };
         let st = sub.stages();
-        let mut bem = MultirateCoupling::new(views.s, views.tails.map(|t| t.0), sub, sens, stats, link)?;
+        // A multistep march's levels are the step ends (t_1 first); its loads start at t_0.
+        let offset = usize::from(st == 1);
+        let p_levels = bem_load_levels(case, &cp)?;
+        let forcing = views.loads.map(|(l, _)| LoadForcing::new(l, &p_levels, offset)).unwrap_or_default();
+        let mut bem = MultirateCoupling::new(views.s, views.tails.map(|t| t.0), sub, sens, stats, link)?
+            .with_loads(forcing);
         let march = March {
             opts,
             iface,
@@ -305,7 +348,13 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         if !cp.point_probes.is_empty() {
             let t_bem = Instant::now();
             let stages = internal_history(views.p, views.tails.map(|t| t.1), bem.stage_levels());
-            fill_internal_points(&probes, &mut rows, &stage_ends(&stages, views.p.rows / st));
+            let mut u_int = stage_ends(&stages, views.p.rows / st);
+            if let Some((_, q)) = views.loads {
+                let from_loads = internal_history(q, None, &p_levels);
+                let from_loads = if st == 1 { from_loads } else { stage_ends(&from_loads, q.rows / st) };
+                add_levels(&mut u_int, &from_loads);
+            }
+            fill_internal_points(&probes, &mut rows, &u_int);
             timings.bem += t_bem.elapsed().as_secs_f64();
         }
         let step_seconds = timings.dem + timings.bem;
@@ -324,10 +373,13 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         return finish(case, &sys, &frame, &source, stats, (columns, times, rows, frames), notices);
     }
     let k = k.expect("the paper's step has its K");
+    let p_levels = bem_load_levels(case, &cp)?;
     let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
         (CouplingPath::Fast, _) => {
             let tail = views.tails.map(|t| t.0);
-            Box::new(FastCoupling::new(views.s, tail, k, case.bem.interface_force, cp.mortar.as_ref())?)
+            let forcing = views.loads.map(|(l, _)| LoadForcing::new(l, &p_levels, 0)).unwrap_or_default();
+            let stepper = FastCoupling::new(views.s, tail, k, case.bem.interface_force, cp.mortar.as_ref())?;
+            Box::new(stepper.with_loads(forcing))
         }
         (CouplingPath::Paper, Some((g, h))) => Box::new(PaperCoupling::new(
             g,
@@ -398,7 +450,10 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).
     if !cp.point_probes.is_empty() {
         let t_bem = Instant::now();
-        let u_int = internal_history(views.p, views.tails.map(|t| t.1), stepper.bem_levels());
+        let mut u_int = internal_history(views.p, views.tails.map(|t| t.1), stepper.bem_levels());
+        if let Some((_, q)) = views.loads {
+            add_levels(&mut u_int, &internal_history(q, None, &p_levels));
+        }
         fill_internal_points(&probes, &mut rows, &u_int);
         timings.bem += t_bem.elapsed().as_secs_f64();
     }

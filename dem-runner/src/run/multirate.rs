@@ -21,6 +21,7 @@ use super::checks::{FrameSchedule, FrameTaker, LoadWork, check_finite, checkpoin
 use super::coupled::bem_work;
 use super::types::{BemStepStats, RunOptions};
 use crate::{Error, Result};
+use bem_assembler::coupled_march::LoadForcing;
 use bem_assembler::history::{History, Levels, StackView, Term};
 use bem_assembler::history_tail::TailView;
 use bem_assembler::linalg::DenseLu;
@@ -234,6 +235,8 @@ pub(crate) struct MultirateCoupling<'a> {
     /// Seconds in BEM steps, and of them in the DEM's sub-steps.
     pub(crate) total_seconds: f64,
     pub(crate) dem_seconds: f64,
+    /// The loads on the BEM side.
+    forcing: LoadForcing,
 }
 
 fn mat_vec(a: MatRef<'_, f64>, x: &[f64]) -> Vec<f64> {
@@ -284,7 +287,13 @@ impl<'a> MultirateCoupling<'a> {
             stats,
             total_seconds: 0.0,
             dem_seconds: 0.0,
+            forcing: LoadForcing::default(),
         })
+    }
+
+    /// With the loads on the BEM side.
+    pub(crate) fn with_loads(self, forcing: LoadForcing) -> Self {
+        Self { forcing, ..self }
     }
 
     /// One BEM step: the k sub-steps of `sys` from its current state, repeated until the
@@ -299,7 +308,8 @@ impl<'a> MultirateCoupling<'a> {
         each: &mut dyn Observer,
     ) -> Result<()> {
         let t = Instant::now();
-        let h = self.history.sum(&self.rows);
+        let mut h = self.history.sum(&self.rows);
+        self.forcing.add_to(self.history.levels(), &mut h);
         let (st, m) = (self.sub.stages(), self.m);
         // Predicted stage forces: F extrapolated linearly from the last two step ends.
         let mut f: Vec<f64> = (0..st * m)
