@@ -55,6 +55,8 @@ pub struct BemLoad {
     pub key: String,
     /// Index in the case's loads.
     pub index: usize,
+    /// The surface edge it acts on.
+    pub boundary: String,
 }
 
 /// The BEM step of a coupled case (`bem.dt`): Δt_B = k Δt_D.
@@ -337,7 +339,7 @@ fn bem_loads(
     let mut forces = vec![];
     for (index, (key, l)) in on_bem {
         forces.push(crate::boundary_load::unit_nodal_forces(mesh, &n_mat, case.model.thickness, l, &key)?);
-        loads.push(BemLoad { key, index });
+        loads.push(BemLoad { key, index, boundary: l.boundary.clone() });
     }
     Ok((loads, forces))
 }

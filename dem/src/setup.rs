@@ -96,8 +96,15 @@ fn external_load(case: &Case, packing: &Packing) -> Result<ExternalLoad> {
             .map(|t| t.half_length)
             .sum();
         if total == 0.0 {
-            let mut names: Vec<&str> =
-                packing.lining.iter().flat_map(|n| &n.tributaries).map(|t| t.boundary.as_str()).collect();
+            // The free surface's edges are loadable too (by the BEM).
+            let surface = case.surface_edge_names();
+            let mut names: Vec<&str> = packing
+                .lining
+                .iter()
+                .flat_map(|n| &n.tributaries)
+                .map(|t| t.boundary.as_str())
+                .chain(surface.iter().map(String::as_str))
+                .collect();
             names.sort_unstable();
             names.dedup();
             return Err(Error::case(

@@ -7,6 +7,14 @@
 //! circle's, so its bound here is 0.4 % and the 0.3 % is not met there. At the f_e
 //! calibrated for the circle's pack (17.792) the 64-gon's A error is also at its minimum
 //! (a scan over f_e = 14..21.5; 17.0: 3.9 %, 18.5: 2.8 %).
+//!
+//! One pack against another is below the packs' own spread: over seeds 1-4 at this f_e, the
+//! circle's C.ux max error is 1.75, 2.42, 1.92, 3.92 % (a range of 2.2 %, seven times the
+//! issue's 0.3 %). Averaged over those four packs each, the 64-gon is within 0.3 % of the
+//! circle on every column (RMS / max, mean of four: A -0.27 / -0.34, B +0.03 / -0.05,
+//! C.ux +0.24 / +0.06, C.uy +0.03 / +0.30 %): `study_64_gon_against_the_circle_over_four_packs`
+//! (ignored: eight coupled runs, about 3 minutes; `cargo test --release --test polygon_cavity
+//! -- --ignored`).
 
 use bemdem_model::case::Case;
 use dem_runner::analytic::{case_solution, normalised_errors};
@@ -105,4 +113,34 @@ fn a_load_on_a_boundary_the_domain_lacks_names_those_it_has() {
     let c = case("cavity-bem-64gon.toml", &["time.duration=0.004", "load.boundary=\"wall\""]);
     let e = run_bem(&c).unwrap_err().to_string();
     assert!(e.contains("load.boundary") && e.contains("\"wall\"") && e.contains("inner"), "{e}");
+}
+
+#[test]
+#[ignore = "a study: eight coupled runs (about 3 minutes)"]
+fn study_64_gon_against_the_circle_over_four_packs() {
+    let mut sums: Vec<(String, f64, f64)> = vec![];
+    for seed in 1..=4 {
+        let s = format!("packing.seed={seed}");
+        let set = ["output.frames=0", s.as_str()];
+        let circle = case("cavity-coupled-10cm.toml", &set);
+        let round = errors_against_circle(&run_dem(&circle, &RunOptions::default()).unwrap(), &circle);
+        let polygon = run_dem(&case("cavity-coupled-10cm-64gon.toml", &set), &RunOptions::default()).unwrap();
+        let polygon = errors_against_circle(&polygon, &circle);
+        compare(&format!("seed {seed}"), &polygon, &round, &|_| f64::INFINITY);
+        for (k, ((col, rms, max), (_, rms_c, max_c))) in polygon.iter().zip(&round).enumerate() {
+            if sums.len() <= k {
+                sums.push((col.clone(), 0.0, 0.0));
+            }
+            sums[k].1 += (rms - rms_c) / 4.0;
+            sums[k].2 += (max - max_c) / 4.0;
+        }
+    }
+    for (col, rms, max) in &sums {
+        eprintln!(
+            "mean over four packs, {col}: 64-gon minus circle RMS {:+.3} %, max {:+.3} %",
+            100.0 * rms,
+            100.0 * max
+        );
+        assert!(*rms <= 0.003 && *max <= 0.003, "{col}: {rms}, {max}");
+    }
 }

@@ -230,3 +230,15 @@ fn an_operator_file_holds_the_load_response_and_refuses_other_surface_loads() {
         assert!(e.contains(field), "{set}: {e}");
     }
 }
+
+#[test]
+fn a_load_on_no_edge_names_the_surface_edges_among_the_choices() {
+    let case =
+        Case::from_toml(&strip_over_tunnel(true, &[]).to_toml(), &["load.boundary=nowhere".to_owned()])
+            .unwrap();
+    let e = run_dem(&case, &RunOptions::default()).unwrap_err().to_string();
+    assert!(
+        e.contains("load.boundary") && e.contains("nowhere") && e.contains("strip") && e.contains("wall"),
+        "{e}"
+    );
+}

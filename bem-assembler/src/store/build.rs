@@ -166,6 +166,14 @@ pub(super) fn describe(problem: &BemProblem, coupled: Option<&CoupledProblem>, s
                 cp.condensation.fixed.len()
             )),
         }
+        if !cp.loads.is_empty() {
+            let keys: Vec<String> =
+                cp.loads.iter().map(|l| format!("{} on \"{}\"", l.key, l.boundary)).collect();
+            say(&format!(
+                "on the free surface: {} (their response reaches the interface through the BEM; any magnitude and history)",
+                keys.join(", ")
+            ));
+        }
     }
     for (probe, t) in &problem.truncation {
         say(&format!(
