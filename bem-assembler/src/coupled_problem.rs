@@ -209,7 +209,15 @@ impl CoupledProblem {
         let step = bem_substeps(case, &mesh, &condensation.interface, material.c_p());
         let contour = contour_of(case, step.substeps)?;
         let truncation = truncation_times(case, &mesh, material.c_p());
-        let nodes: Vec<P2> = condensation.interface.iter().map(|&k| mesh.nodes[k]).collect();
+        // The nodes the history couples: the interface's, and under a free surface every node
+        // (the condensed S carries the surface's echoes and those of its mesh's ends, which a
+        // window over the interface alone leaves to the tail: measured on a shallow tunnel at
+        // N = 2400, probes 7 to 17 % off the direct history).
+        let nodes: Vec<P2> = if mesh.region == crate::mesh::Region::HalfPlane {
+            mesh.nodes.clone()
+        } else {
+            condensation.interface.iter().map(|&k| mesh.nodes[k]).collect()
+        };
         let history = crate::history_tail::plan_of(case, &mesh, &contour, material.c_s(), &nodes, &points)?;
         let (loads, load_forces) = bem_loads(case, &mesh, history)?;
         let bem = BemProblem {

@@ -242,3 +242,20 @@ fn a_load_on_no_edge_names_the_surface_edges_among_the_choices() {
         "{e}"
     );
 }
+
+#[test]
+fn a_fast_history_under_a_free_surface_windows_the_whole_mesh() {
+    // The condensed S of a half-plane carries the surface's echoes: J covers the S wave's
+    // time across the mesh (20 m of surface), not across the interface (4 m).
+    let set = ["bem.history=fast", "time.dt=2e-3", "time.duration=4.8"];
+    let (cp, _) =
+        bem_assembler::coupled_problem::CoupledProblem::generate(&strip_over_tunnel(true, &set)).unwrap();
+    let plan = cp.bem.history.expect("a fast history at N = 2400");
+    let c_s = cp.bem.material.c_s();
+    let across_mesh = (1.2 * 20.0 / (c_s * 2e-3)) as usize;
+    assert!(
+        plan.window >= across_mesh && plan.window < 2400,
+        "J = {}, the mesh's crossing {across_mesh}",
+        plan.window
+    );
+}
