@@ -414,7 +414,13 @@ impl Target<'_> {
             let loads = self.loads.len();
             let (s, p) =
                 if fdof.is_empty() {
-                    (s_ii, p_i)
+                    // No free DOFs, so no load acts (loads lie on the free surface): zero columns.
+                    let pad = |m: Mat<c64>| {
+                        Mat::from_fn(m.nrows(), m.ncols() + loads, |i, j| {
+                            if j < m.ncols() { m[(i, j)] } else { c64::new(0.0, 0.0) }
+                        })
+                    };
+                    if loads == 0 { (s_ii, p_i) } else { (pad(s_ii), pad(p_i)) }
                 } else {
                     let lu = DenseLu::factor(pick(&smp.s, &fdof, &fdof).as_ref())?;
                     // S_FF^-1 [S_FI | b]: the condensation and the loads' free motion.
