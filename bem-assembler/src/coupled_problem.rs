@@ -212,7 +212,7 @@ impl CoupledProblem {
         // The nodes the history couples: the interface's, and under a free surface every node
         // (the condensed S carries the surface's echoes and those of its mesh's ends, which a
         // window over the interface alone leaves to the tail: measured on a shallow tunnel at
-        // N = 2400, probes 7 to 17 % off the direct history).
+        // N = 2400, probes 4 to 17 % off the direct history).
         let nodes: Vec<P2> = if mesh.region == crate::mesh::Region::HalfPlane {
             mesh.nodes.clone()
         } else {

@@ -253,6 +253,7 @@ fn a_fast_history_under_a_free_surface_windows_the_whole_mesh() {
     let plan = cp.bem.history.expect("a fast history at N = 2400");
     let c_s = cp.bem.material.c_s();
     let across_mesh = (1.2 * 20.0 / (c_s * 2e-3)) as usize;
+    eprintln!("J = {}, J_P = {}, the mesh's crossing {across_mesh}", plan.window, plan.probe_window);
     assert!(
         plan.window >= across_mesh && plan.window < 2400,
         "J = {}, the mesh's crossing {across_mesh}",
