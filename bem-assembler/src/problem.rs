@@ -213,18 +213,22 @@ fn loops_of(mesh: &BoundaryMesh) -> Vec<(Vec<P2>, Vec<String>)> {
 }
 
 /// When the truncation of a half-plane's surface is first felt at each point probe: the
-/// shortest path of a P wave from a loaded boundary of the mesh (when none is, as in a coupled
-/// case whose loads are on the DEM, every boundary but the surface: the interface) to one of
-/// the mesh's two ends and on to the probe, over c_p. Until then the truncated mesh gives the
-/// half-plane's answer; after it, waves the mesh's ends sent back arrive.
+/// shortest path of a P wave from a loaded boundary of the mesh (and, when a load is not on the
+/// mesh, as in a coupled case whose DEM applies it, from every boundary but the surface: the
+/// interface) to one of the mesh's two ends and on to the probe, over c_p. Until then the
+/// truncated mesh gives the half-plane's answer; after it, waves the mesh's ends sent back
+/// arrive.
 pub fn truncation_times(case: &Case, mesh: &BoundaryMesh, c_p: f64) -> Vec<(String, f64)> {
     let Some(rays) = crate::half_plane::surface_rays(mesh) else { return vec![] };
     let loaded: Vec<&str> = case.load.all().iter().map(|l| l.boundary.as_str()).collect();
     let mut sources: Vec<usize> =
         (0..mesh.elements.len()).filter(|&e| loaded.contains(&mesh.element_names[e].as_str())).collect();
-    if sources.is_empty() {
+    let off_mesh = loaded.iter().any(|&l| !mesh.element_names.iter().any(|n| n == l));
+    if off_mesh || sources.is_empty() {
         let surface = mesh.surface_elements();
-        sources = (0..mesh.elements.len()).filter(|e| !surface.contains(e)).collect();
+        let interface: Vec<usize> =
+            (0..mesh.elements.len()).filter(|e| !surface.contains(e) && !sources.contains(e)).collect();
+        sources.extend(interface);
     }
     let from_load =
         |end: P2| sources.iter().map(|&e| mesh.distance_to_element(e, end)).fold(f64::INFINITY, f64::min);

@@ -260,3 +260,28 @@ fn a_fast_history_under_a_free_surface_windows_the_whole_mesh() {
         plan.window
     );
 }
+
+#[test]
+fn the_truncation_is_felt_first_from_the_nearer_of_both_loads() {
+    // shallow-tunnel-surface-load.toml: a footing on the surface (BEM) and a blast on the
+    // tunnel's wall (DEM, entering the BEM through the interface): each probe's time is the
+    // earlier of the two loads' alone. With the footing over the axis, 14 m from the mesh's
+    // ends, the interface (13.5 m) sends the first echo.
+    use bemdem_model::case::Loads;
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../data/cases/shallow-tunnel-surface-load.toml");
+    let set = "geometry.surface=[[-15.0, 0.0], [-1.0, 0.0], [1.0, 0.0], [15.0, 0.0]]".to_owned();
+    let both = Case::load(&path, &[set]).unwrap();
+    let times = |case: &Case| {
+        let (cp, _) = bem_assembler::coupled_problem::CoupledProblem::generate(case).unwrap();
+        cp.bem.truncation
+    };
+    let alone = |i: usize| Case { load: Loads::One(both.load.all()[i].clone()), ..both.clone() };
+    let (t, footing, wall) = (times(&both), times(&alone(0)), times(&alone(1)));
+    assert_eq!(t.len(), 3);
+    for ((a, b), c) in t.iter().zip(&footing).zip(&wall) {
+        eprintln!("{}: both {:.5} s, footing {:.5} s, wall {:.5} s", a.0, a.1, b.1, c.1);
+        assert_eq!(a.1, b.1.min(c.1), "{}", a.0);
+    }
+    assert!(t.iter().zip(&footing).any(|(a, b)| a.1 < b.1), "the wall's waves come back first somewhere");
+}
