@@ -285,3 +285,12 @@ fn the_truncation_is_felt_first_from_the_nearer_of_both_loads() {
     }
     assert!(t.iter().zip(&footing).any(|(a, b)| a.1 < b.1), "the wall's waves come back first somewhere");
 }
+
+#[test]
+fn a_fast_history_fitted_over_fewer_lags_than_the_run_refuses_a_surface_load() {
+    let set = ["bem.history=fast", "bem.history_fit_lags=2000", "time.dt=2e-3", "time.duration=4.8"];
+    let e =
+        bem_assembler::coupled_problem::CoupledProblem::generate(&strip_over_tunnel(true, &set)).unwrap_err();
+    let e = e.to_string();
+    assert!(e.contains("bem.history_fit_lags") && e.contains("free surface"), "{e}");
+}
