@@ -511,6 +511,22 @@ mod tests {
     }
 
     #[test]
+    fn load_columns_split_from_each_stage_block() {
+        // Two stages of 3 operator columns and 2 load columns each: [S_0 L_0 | S_1 L_1].
+        let m = sample_matrix(4, 10, 1);
+        let (op, ld) = split_load_columns(&m, 2, 3);
+        assert_eq!((op.ncols(), ld.ncols()), (6, 4));
+        for i in 0..4 {
+            for (j, src) in [0, 1, 2, 5, 6, 7].into_iter().enumerate() {
+                assert_eq!(op[(i, j)], m[(i, src)], "operator ({i}, {j})");
+            }
+            for (j, src) in [3, 4, 8, 9].into_iter().enumerate() {
+                assert_eq!(ld[(i, j)], m[(i, src)], "load ({i}, {j})");
+            }
+        }
+    }
+
+    #[test]
     fn stage_blocks_are_the_combination_of_each_entry() {
         let contour = Contour::new(CqScheme::Radau3, 4e-3, 20, 1e-10);
         let freqs = contour.stage_frequencies(3);

@@ -175,8 +175,8 @@ fn a_surface_load_over_a_dem_region_gives_the_motion_of_the_bem_alone() {
     // top.ux 2.58 / 8.21, top.uy 1.49 / 4.53, side.ux 1.12 / 3.25, side.uy 7.24 / 25.7,
     // deep.ux 5.66 / 19.6, deep.uy 6.12 / 14.1; radau2 with bem.dt = "auto" (k = 9) within
     // 0.3 % of those. The pack's own accuracy, as for a load on the tunnel's wall
-    // (free_surface.rs): a 10 cm pack halves them (1.37 / 3.46, 0.94 / 2.78, 0.69 / 1.94,
-    // 2.98 / 10.1, 2.92 / 9.40, 2.67 / 6.72; docs/free-surface.md).
+    // (free_surface.rs): a 10 cm pack takes them to 0.41-0.63 of these (1.37 / 3.46,
+    // 0.94 / 2.78, 0.69 / 1.94, 2.98 / 10.1, 2.92 / 9.40, 2.67 / 6.72; docs/free-surface.md).
     let bem = run_bem(&strip_over_tunnel(false, &[])).unwrap();
     for overrides in [&[][..], &["bem.dt=auto", "bem.cq=radau2"][..]] {
         let coupled = run_dem(&strip_over_tunnel(true, overrides), &RunOptions::default()).unwrap();
@@ -293,4 +293,31 @@ fn a_fast_history_fitted_over_fewer_lags_than_the_run_refuses_a_surface_load() {
         bem_assembler::coupled_problem::CoupledProblem::generate(&strip_over_tunnel(true, &set)).unwrap_err();
     let e = e.to_string();
     assert!(e.contains("bem.history_fit_lags") && e.contains("free surface"), "{e}");
+}
+
+#[test]
+#[ignore = "a study: the 10 cm pack (about 2 minutes)"]
+fn study_the_strip_over_a_dem_region_converges_with_the_pack() {
+    // The pack's error falls from 20 to 10 cm (docs/free-surface.md): each column's RMS at
+    // 10 cm (f_e calibrated for that pack, data/cases/cavity-coupled-10cm.toml) below 0.7 of
+    // its RMS at 20 cm. Measured: 1.37, 0.94, 0.69, 2.98, 2.92, 2.67 % against 2.58, 1.49,
+    // 1.12, 7.24, 5.66, 6.12 % (ratios 0.41 to 0.63).
+    let bem = run_bem(&strip_over_tunnel(false, &[])).unwrap();
+    let coarse = run_dem(&strip_over_tunnel(true, &[]), &RunOptions::default()).unwrap();
+    let fine = run_dem(
+        &strip_over_tunnel(true, &["packing.d_ref=0.1", "contact.f_e=17.792"]),
+        &RunOptions::default(),
+    )
+    .unwrap();
+    for col in ["top.ux", "top.uy", "side.ux", "side.uy", "deep.ux", "deep.uy"] {
+        let (c, f) = (column_errors(&coarse, &bem, col, 1e-3), column_errors(&fine, &bem, col, 1e-3));
+        eprintln!(
+            "{col}: 20 cm RMS {:.2} % max {:.2} %, 10 cm RMS {:.2} % max {:.2} %",
+            100.0 * c.0,
+            100.0 * c.1,
+            100.0 * f.0,
+            100.0 * f.1
+        );
+        assert!(f.0 < 0.7 * c.0, "{col}: {f:?} against {c:?}");
+    }
 }
