@@ -341,8 +341,7 @@ fn bem_loads(
     }
     let ts = crate::traction_space::TractionSpace::new(mesh);
     let n = crate::assembly::traction_to_force(mesh, &ts, case.model.thickness);
-    let n_mat: Vec<f64> =
-        (0..n.nrows()).flat_map(|i| (0..n.ncols()).map(move |j| (i, j))).map(|(i, j)| n[(i, j)]).collect();
+    let n_mat = crate::linalg::row_major(n.as_ref());
     let mut loads = vec![];
     let mut forces = vec![];
     for (index, (key, l)) in on_bem {

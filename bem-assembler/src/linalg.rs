@@ -12,6 +12,11 @@ use faer::perm::PermRef;
 use faer::traits::ComplexField;
 use faer::{Mat, MatMut, MatRef, Par, c64};
 
+/// The entries of `m` row by row (the operator file's and the runners' layout of N and K).
+pub fn row_major(m: MatRef<'_, f64>) -> Vec<f64> {
+    (0..m.nrows()).flat_map(|i| (0..m.ncols()).map(move |j| m[(i, j)])).collect()
+}
+
 /// Modulus of a real or complex scalar, for pivot checks.
 pub trait Modulus: ComplexField + Copy {
     /// |x|.

@@ -315,10 +315,7 @@ fn finish(contour: &Contour, samples: &[Sample], cols: usize, want: Wanted, n_re
         probes: stacked(part(3), loads * st),
     });
     let g_and_h = g_and_h_stacks(contour, samples, want);
-    let traction_to_force = (0..n_real.nrows())
-        .flat_map(|i| (0..n_real.ncols()).map(move |j| (i, j)))
-        .map(|(i, j)| n_real[(i, j)])
-        .collect();
+    let traction_to_force = crate::linalg::row_major(n_real.as_ref());
     Operators { contour: *contour, stiffness, probes, g_and_h, traction_to_force, tails: None, loads }
 }
 

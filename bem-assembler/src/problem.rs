@@ -223,8 +223,8 @@ pub fn truncation_times(case: &Case, mesh: &BoundaryMesh, c_p: f64) -> Vec<(Stri
     let loaded: Vec<&str> = case.load.all().iter().map(|l| l.boundary.as_str()).collect();
     let mut sources: Vec<usize> =
         (0..mesh.elements.len()).filter(|&e| loaded.contains(&mesh.element_names[e].as_str())).collect();
-    let off_mesh = loaded.iter().any(|&l| !mesh.element_names.iter().any(|n| n == l));
-    if off_mesh || sources.is_empty() {
+    // A load not on the mesh (there is at least one load) is the DEM's.
+    if loaded.iter().any(|&l| !mesh.element_names.iter().any(|n| n == l)) {
         let surface = mesh.surface_elements();
         let interface: Vec<usize> =
             (0..mesh.elements.len()).filter(|e| !surface.contains(e) && !sources.contains(e)).collect();

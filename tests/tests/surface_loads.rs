@@ -68,10 +68,7 @@ fn the_load_response_is_the_bem_alone_with_the_interface_held() {
         ring.sort_unstable();
         ring.dedup();
         let n = traction_to_force(mesh, &TractionSpace::new(mesh), case.model.thickness);
-        let n_mat: Vec<f64> = (0..n.nrows())
-            .flat_map(|i| (0..n.ncols()).map(move |j| (i, j)))
-            .map(|(i, j)| n[(i, j)])
-            .collect();
+        let n_mat = bem_assembler::linalg::row_major(n.as_ref());
         let load = &case.load.all()[0];
         let b = unit_nodal_forces(mesh, &n_mat, case.model.thickness, load, "load").unwrap();
         let cond = Condensation { interface: ring.clone(), fixed: vec![] };

@@ -290,7 +290,7 @@ fn write_inner(
         write_contiguous_f64(&g, path, "masses", &[c.masses.len()], &c.masses)?;
         let lu = c.k_lu.packed();
         let n = lu.nrows();
-        let packed: Vec<f64> = (0..n).flat_map(|i| (0..n).map(move |j| lu[(i, j)])).collect();
+        let packed = crate::linalg::row_major(lu);
         write_contiguous_f64(&g, path, "K_lu", &[n, n], &packed)?;
         write_u64(&g, path, "K_perm", &as_u64(c.k_lu.row_perm()))?;
         if let Some(m) = &c.mortar {
