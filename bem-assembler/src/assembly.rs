@@ -177,10 +177,20 @@ impl WaveBound {
     }
 }
 
+/// The |k| L beyond which a pair's Gauss points stop growing with its wave number: more than
+/// three wavelengths on one element, where linear elements carry no wave (they resolve |k| L up
+/// to about pi). The samples at those wave numbers are then integrated less accurately, with the
+/// rule still fixed per pair, so G(s) and H(s) stay analytic in s. Measured against the uncapped
+/// rule (docs/mortar.md, "Assembly"): BEM-only cavity probes move by 1e-9 (0.05 m elements) and
+/// 1.4e-7 (0.2 m) of their largest value, the rods' and the coupled cavity's printed errors not
+/// at all, and a non-conforming interface of 0.4 m elements assembles 2.3 times faster.
+pub const RESOLVED_K_LEN: f64 = 20.0;
+
 /// Quadrature points (q, weight in q) on an element for a relation, at wave number modulus
-/// `k` (0: statics).
+/// `k` (0: statics): the distance's order plus 0.5 |k| L points, |k| L capped at
+/// [`RESOLVED_K_LEN`].
 fn rule(rel: Relation, near_over_len: f64, k_len: f64) -> Vec<(f64, f64)> {
-    let extra = (0.5 * k_len).ceil() as usize;
+    let extra = (0.5 * k_len.min(RESOLVED_K_LEN)).ceil() as usize;
     let seg = |lo: f64, hi: f64, n: usize, out: &mut Vec<(f64, f64)>| {
         let (x, w) = gauss_legendre((n + extra).min(MAX_ORDER));
         out.extend(x.iter().zip(w).map(|(x, w)| (lo + (hi - lo) * x, (hi - lo) * w)));
@@ -517,6 +527,16 @@ mod tests {
         let order = (errs[1] / errs[2]).log2();
         eprintln!("static cavity residuals {errs:?}, order {order:.2}");
         assert!(errs[2] < 1e-2 && order > 1.5, "relative residuals {errs:?}, order {order}");
+    }
+
+    #[test]
+    fn gauss_points_grow_with_the_wave_number_up_to_the_resolved_k_len() {
+        // A far pair (4 points) gains ceil(|k| L / 2), up to |k| L = RESOLVED_K_LEN; an element
+        // through the point gains as many on each side.
+        for (k_len, extra) in [(0.0, 0), (3.0, 2), (19.5, 10), (20.0, 10), (37.0, 10), (1e4, 10)] {
+            assert_eq!(rule(Relation::Regular, 5.0, k_len).len(), 4 + extra, "|k| L = {k_len}");
+            assert_eq!(rule(Relation::Inside(0.3), 0.0, k_len).len(), 2 * (12 + extra), "|k| L = {k_len}");
+        }
     }
 
     #[test]
