@@ -3,7 +3,10 @@
 
 use crate::Result;
 use crate::history::StackView;
-use crate::history_tail::{HistoryPlan, OperatorTails, TailView, fit_tail, log_spaced_poles};
+use crate::history_tail::{
+    HistoryPlan, OperatorTails, Tail, TailFit, TailView, choose_decimation, decimate_tail, fit_tail,
+    log_spaced_poles,
+};
 use crate::operators::{Operators, Stack, Target, Wanted};
 
 /// The operators of `target`, with a fast history when `fast` is given: the weights of the
@@ -23,10 +26,19 @@ pub fn build_operators(
             problem: "the paper's path (G^(k), H^(k)) sums its history directly: leave bem.history out for --g-h / --coupling paper".into(),
         });
     }
-    let contour = target.contour.shortened(fast.fit_lags);
+    let contour = fast.sampled_contour(target.contour);
     let mut ops = Target { contour: &contour, ..target }.build(want, progress)?;
     ops.contour = *target.contour;
-    with_tails(ops, fast)
+    finish(ops, fast)
+}
+
+/// The tails of `ops` (sampled on [`HistoryPlan::sampled_contour`]) for `fast`: fitted poles
+/// ([`with_tails`]) or a decimated grid.
+pub fn finish(ops: Operators, fast: HistoryPlan) -> Result<Operators> {
+    match fast.decimated {
+        Some(stride) => with_decimated_tails(ops, fast, stride),
+        None => with_tails(ops, fast),
+    }
 }
 
 /// Fits the tails of `ops` (weights of `fast.fit_lags` lags) and cuts the stacks to the window.
@@ -69,7 +81,7 @@ fn check_extrapolation(tail: &TailView<'_>, stack: StackView<'_>, fast: HistoryP
     let range = fast.fit_lags - fast.window;
     let far = [range, 2 * range, 5 * range, 10 * range, fast.steps - fast.window]
         .into_iter()
-        .map(|m| (m, tail.weight(m).iter().fold(0.0f64, |a, x| a.max(x.abs()))))
+        .map(|m| (m, tail.weight(fast.window, m).iter().fold(0.0f64, |a, x| a.max(x.abs()))))
         .fold((0, 0.0f64), |a, b| if b.1 > a.1 { b } else { a });
     if far.1 > fitted {
         return Err(crate::Error::Case {
@@ -86,4 +98,42 @@ fn check_extrapolation(tail: &TailView<'_>, stack: StackView<'_>, fast: HistoryP
         });
     }
     Ok(())
+}
+
+/// Decimates S and P of `ops` (weights of N + reach lags) on the grid that stores the fewest
+/// weights within `fast.tol` ([`choose_decimation`]), cuts the stacks to the window and the
+/// loads' response to N + 1 lags. Fails naming `bem.history_tol` when no grid meets it.
+fn with_decimated_tails(mut ops: Operators, fast: HistoryPlan, stride: Option<usize>) -> Result<Operators> {
+    let window = (fast.window > 0).then_some(fast.window);
+    let chosen = choose_decimation(ops.stiffness.view(), fast.steps, fast.tol, window, stride);
+    let Some((window, grid)) = chosen else {
+        return Err(crate::Error::Case {
+            key: "bem.history_tol".into(),
+            problem: format!(
+                "no stride ({}) and window reproduce the weights of S within {:.3e} (sum over the lags of the largest error, over the largest weight) with fewer weights than the direct history: raise bem.history_tol, or leave bem.history out",
+                stride.map_or("8, 6, 4, 3 or 2".to_string(), |d| d.to_string()),
+                fast.tol
+            ),
+        });
+    };
+    let (stiffness, s_near) = decimate_tail(ops.stiffness.view(), window, grid, fast.steps);
+    ops.stiffness.data = s_near;
+    // P stays direct (every lag): it is 2 rows per point, small beside S, and the probes are
+    // then the direct history's up to S's error.
+    let p = &mut ops.probes;
+    p.data.truncate((fast.steps + 1) * p.rows * p.cols);
+    let empty = Stack { rows: p.rows, cols: p.cols, data: vec![] };
+    let probes = TailFit {
+        tail: Tail { poles: vec![], coefficients: empty, decimation: Some(grid) },
+        max_error: 0.0,
+        sum_error: 0.0,
+    };
+    if let Some(l) = &mut ops.loads {
+        for s in [&mut l.stiffness, &mut l.probes] {
+            s.data.truncate((fast.steps + 1) * s.rows * s.cols);
+        }
+    }
+    ops.tails =
+        Some(OperatorTails { window, probe_window: fast.steps, fit_lags: fast.steps, stiffness, probes });
+    Ok(ops)
 }

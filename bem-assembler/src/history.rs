@@ -56,20 +56,103 @@ impl<'a> StackView<'a> {
     }
 }
 
+/// A decimated tail's coarse grid (docs/fast-history.md, "A decimated tail"): the weights of
+/// lags l_m = `first_lag` + `stride` m are kept, and every lag k between them is their
+/// interpolation R^(k) = sum_m phi(k - l_m) A^(l_m) by a Kaiser-windowed sinc of `half_width`
+/// coarse samples either side (shape `beta`), normalised so that its weights at each lag sum to
+/// one. The weights of lags before the coarse grid's reach are kept less R^(k), so the history
+/// is sum_k (A^(k) - R^(k)) x^(n-k) over the window plus sum_m A^(l_m) v^(n - l_m), with v the
+/// inputs filtered by phi.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Decimation {
+    /// l_0, the first coarse lag.
+    pub first_lag: usize,
+    /// d, the lags between coarse samples.
+    pub stride: usize,
+    /// p, the coarse samples on either side of a lag that its interpolation uses.
+    pub half_width: usize,
+    /// The Kaiser window's shape.
+    pub beta: f64,
+}
+
+impl Decimation {
+    /// p d - 1: phi(j) is nonzero for |j| <= this.
+    pub fn reach(&self) -> usize {
+        self.half_width * self.stride - 1
+    }
+
+    /// The first lag whose weight the coarse samples reach, l_0 - p d + 1.
+    pub fn first_reached_lag(&self) -> usize {
+        self.first_lag - self.reach()
+    }
+
+    /// phi(j) for j = -reach..=reach (index j + reach).
+    pub fn kernel(&self) -> Vec<f64> {
+        let (d, r) = (self.stride as f64, self.reach() as isize);
+        let p = self.half_width as f64;
+        let i0 = |x: f64| {
+            // The modified Bessel function I0 by its series (x up to about 20 here).
+            let (mut term, mut sum, q) = (1.0f64, 1.0f64, x * x / 4.0);
+            for k in 1..200 {
+                term *= q / (k * k) as f64;
+                sum += term;
+                if term < sum * 1e-17 {
+                    break;
+                }
+            }
+            sum
+        };
+        let raw = |j: isize| {
+            let x = j as f64 / d;
+            if x.abs() >= p {
+                return 0.0;
+            }
+            let sinc =
+                if j == 0 { 1.0 } else { (std::f64::consts::PI * x).sin() / (std::f64::consts::PI * x) };
+            sinc * i0(self.beta * (1.0 - (x / p).powi(2)).sqrt()) / i0(self.beta)
+        };
+        (-r..=r)
+            .map(|j| {
+                // Normalised over the coarse samples lag j's interpolation uses: j - d m.
+                let phase = j.rem_euclid(self.stride as isize);
+                let total: f64 =
+                    (-r..=r).filter(|i| i.rem_euclid(self.stride as isize) == phase).map(raw).sum();
+                raw(j) / total
+            })
+            .collect()
+    }
+}
+
 /// A borrowed [`crate::history_tail::Tail`], in memory or memory-mapped.
 #[derive(Debug, Clone, Copy)]
 pub struct TailView<'a> {
-    /// lambda_r.
+    /// lambda_r (none for a decimated tail).
     pub poles: &'a [f64],
-    /// B_r.
+    /// B_r, or a decimated tail's coarse samples A^(l_m).
     pub coefficients: StackView<'a>,
+    /// Some for a decimated tail.
+    pub decimation: Option<Decimation>,
 }
 
 impl TailView<'_> {
-    /// The weight of lag k = J + 1 + m the tail stands for, row-major: sum_r lambda_r^m B_r.
-    pub fn weight(&self, m: usize) -> Vec<f64> {
+    /// The weight of lag k = J + 1 + m the tail stands for, row-major: sum_r lambda_r^m B_r
+    /// (J = `window`), or a decimated tail's interpolation at lag k.
+    pub fn weight(&self, window: usize, m: usize) -> Vec<f64> {
         let size = self.coefficients.rows * self.coefficients.cols;
         let mut w = vec![0.0; size];
+        if let Some(dec) = self.decimation {
+            let (k, phi, reach) = (window + 1 + m, dec.kernel(), dec.reach());
+            for c in 0..self.coefficients.len() {
+                let l = dec.first_lag + dec.stride * c;
+                if l + reach >= k && l <= k + reach {
+                    let f = phi[k + reach - l];
+                    for (wi, b) in w.iter_mut().zip(self.coefficients.matrix(c)) {
+                        *wi += f * b;
+                    }
+                }
+            }
+            return w;
+        }
         for (r, &lam) in self.poles.iter().enumerate() {
             let f = lam.powi(m as i32);
             for (wi, b) in w.iter_mut().zip(self.coefficients.matrix(r)) {
@@ -77,6 +160,12 @@ impl TailView<'_> {
             }
         }
         w
+    }
+
+    /// The smallest lag the tail contributes to: J + 1 for poles, the coarse grid's reach for
+    /// a decimated tail (its history at level n needs the inputs up to n minus this).
+    fn first_lag(&self, window: usize) -> usize {
+        self.decimation.map_or(window + 1, |d| d.first_reached_lag())
     }
 }
 
@@ -126,21 +215,50 @@ impl<'a> Term<'a> {
     }
 }
 
-/// z_r^(n) = sum_{k > J} lambda_r^(k - J - 1) x^(n-k) of one term with a tail, one vector per
-/// pole, after folding in the inputs x^(0..folded).
+/// The running state of one term's tail: for poles, z_r^(n) = sum_{k > J}
+/// lambda_r^(k - J - 1) x^(n-k), one vector per pole, after folding in the inputs
+/// x^(0..folded); for a decimated tail, the filtered inputs v^(t) = sum_j phi(j) x^(t-j) for
+/// t = -reach.. (index t + reach), extended as the inputs come.
 #[derive(Debug, Clone)]
 struct TailState {
     z: Vec<Vec<f64>>,
     folded: usize,
+    phi: Vec<f64>,
 }
 
 impl TailState {
     fn new(tail: &TailView<'_>) -> Self {
-        Self { z: vec![vec![0.0; tail.coefficients.cols]; tail.poles.len()], folded: 0 }
+        match tail.decimation {
+            Some(dec) => Self { z: vec![], folded: 0, phi: dec.kernel() },
+            None => {
+                Self { z: vec![vec![0.0; tail.coefficients.cols]; tail.poles.len()], folded: 0, phi: vec![] }
+            }
+        }
     }
 
-    /// Folds in the inputs up to x^(n-J-1), for the tail of level n (J = `window`).
+    /// Folds in the inputs up to x^(n-J-1), for the tail of level n (J = `window`); for a
+    /// decimated tail, filters them up to v^(n - l_0).
     fn advance(&mut self, tail: &TailView<'_>, input: &[Vec<f64>], n: usize, window: usize) {
+        if let Some(dec) = tail.decimation {
+            let reach = dec.reach();
+            // v^(t) for t + reach < len, t = n - l_0 at most; it needs x up to t + reach.
+            let want = (n + reach + 1).saturating_sub(dec.first_lag);
+            while self.z.len() < want {
+                let t = self.z.len() as isize - reach as isize;
+                assert!(t + (reach as isize) < input.len() as isize, "a decimated tail ahead of its inputs");
+                let mut v = vec![0.0; tail.coefficients.cols];
+                for (i, &f) in self.phi.iter().enumerate() {
+                    let level = t - (i as isize - reach as isize);
+                    if level >= 0 && (level as usize) < input.len() {
+                        for (vi, xi) in v.iter_mut().zip(&input[level as usize]) {
+                            *vi += f * xi;
+                        }
+                    }
+                }
+                self.z.push(v);
+            }
+            return;
+        }
         while self.folded + window < n {
             let x = &input[self.folded];
             for (z, &lam) in self.z.iter_mut().zip(tail.poles) {
@@ -152,11 +270,26 @@ impl TailState {
         }
     }
 
-    /// out += sign sum_r B_r z_r at `rows`.
-    fn add(&self, tail: &TailView<'_>, rows: &[usize], sign: f64, out: &mut [f64]) {
+    /// The filtered input v^(n - l) of a decimated tail, None where it is zero (n - l below
+    /// -reach).
+    fn filtered(&self, dec: &Decimation, n: usize, l: usize) -> Option<&[f64]> {
+        (n + dec.reach()).checked_sub(l).map(|i| self.z[i].as_slice())
+    }
+
+    /// out += sign sum_r B_r z_r at `rows` (level n), or sign sum_m A^(l_m) v^(n - l_m).
+    fn add(&self, tail: &TailView<'_>, n: usize, rows: &[usize], sign: f64, out: &mut [f64]) {
         let mut acc = vec![0.0; rows.len()];
-        for (r, z) in self.z.iter().enumerate() {
-            gemv_rows(tail.coefficients.matrix(r), tail.coefficients.cols, rows, z, &mut acc);
+        let c = tail.coefficients;
+        if let Some(dec) = tail.decimation {
+            for m in 0..c.len() {
+                if let Some(v) = self.filtered(&dec, n, dec.first_lag + dec.stride * m) {
+                    gemv_rows(c.matrix(m), c.cols, rows, v, &mut acc);
+                }
+            }
+        } else {
+            for (r, z) in self.z.iter().enumerate() {
+                gemv_rows(c.matrix(r), c.cols, rows, z, &mut acc);
+            }
         }
         for (o, a) in out.iter_mut().zip(acc) {
             *o += sign * a;
@@ -242,7 +375,7 @@ impl<'a> History<'a> {
                 && !tail_by_block(term, block)
             {
                 state.advance(tail, input, n, term.weights.len() - 1);
-                state.add(tail, rows, term.sign, &mut y);
+                state.add(tail, n, rows, term.sign, &mut y);
             }
         }
         y
@@ -334,15 +467,18 @@ impl<'a> History<'a> {
     }
 }
 
-/// Whether a term's tail is summed per block of `block` levels: when its window J covers the
-/// block, the tail of every level in it needs only inputs from before the block.
+/// Whether a term's tail is summed per block of `block` levels: when the first lag it
+/// contributes to is at least the block's length, the tail of every level in it needs only
+/// inputs from before the block.
 fn tail_by_block(term: &Term<'_>, block: usize) -> bool {
-    term.tail.is_some() && block <= term.weights.len()
+    term.tail.is_some_and(|t| block <= t.first_lag(term.weights.len() - 1))
 }
 
-/// far[:, n - n0] += sign sum_r B_r z_r^(n) for the levels n in [n0, n1) (window J covering
-/// the block): the running sums z_r^(n) of the block as the columns of one matrix per pole, so
-/// that each B_r is read once per block. The state is left at level n0.
+/// far[:, n - n0] += sign sum_r B_r z_r^(n) for the levels n in [n0, n1) (the tail's first
+/// lag at least the block's length): the running sums z_r^(n) of the block as the columns of
+/// one matrix per pole, so that each B_r is read once per block. The state is left at level
+/// n0. A decimated tail: sign sum_m A^(l_m) [v^(n0 - l_m) .. v^(n1 - 1 - l_m)], one product
+/// per coarse sample.
 fn add_tail_block(
     tail: &TailView<'_>,
     state: &mut TailState,
@@ -352,8 +488,25 @@ fn add_tail_block(
     sign: f64,
     far: &mut Mat<f64>,
 ) {
-    state.advance(tail, input, n0, window);
     let b = tail.coefficients;
+    if let Some(dec) = tail.decimation {
+        state.advance(tail, input, n1 - 1, window);
+        for m in 0..b.len() {
+            let l = dec.first_lag + dec.stride * m;
+            // Levels whose v^(n - l) is nonzero: n - l >= -reach.
+            let lo = n0.max(l.saturating_sub(dec.reach()));
+            if lo >= n1 {
+                break;
+            }
+            let v = Mat::<f64>::from_fn(b.cols, n1 - lo, |r, c| {
+                state.filtered(&dec, lo + c, l).map_or(0.0, |v| v[r])
+            });
+            let cm = MatRef::from_row_major_slice(b.matrix(m), b.rows, b.cols);
+            matmul(far.as_mut().subcols_mut(lo - n0, n1 - lo), Accum::Add, cm, v.as_ref(), sign, Par::Seq);
+        }
+        return;
+    }
+    state.advance(tail, input, n0, window);
     for (r, (z0, &lam)) in state.z.iter().zip(tail.poles).enumerate() {
         let mut z = Mat::<f64>::zeros(b.cols, n1 - n0);
         let mut zi = z0.clone();
@@ -403,7 +556,7 @@ pub fn full_convolution(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f
             }
             if let (Some(tail), Some(state)) = (&tail, &mut state) {
                 state.advance(tail, u, n, p.len() - 1);
-                state.add(tail, &rows, 1.0, &mut y);
+                state.add(tail, n, &rows, 1.0, &mut y);
             }
             y
         })
@@ -413,6 +566,29 @@ pub fn full_convolution(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// sum_{k = from..=n} A^(k) x^(n-k) at row r, for weights by lag `weight` (cols columns).
+    fn naive(weight: &dyn Fn(usize) -> Vec<f64>, x: &[Vec<f64>], n: usize, from: usize, r: usize) -> f64 {
+        let cols = x[0].len();
+        (from..=n).map(|k| (0..cols).map(|c| weight(k)[r * cols + c] * x[n - k][c]).sum::<f64>()).sum()
+    }
+
+    /// The largest difference of [`full_convolution`] of `u` from the naive sum of `weight`.
+    fn full_convolution_error(
+        near: StackView<'_>,
+        tail: TailView<'_>,
+        weight: &dyn Fn(usize) -> Vec<f64>,
+        u: &[Vec<f64>],
+    ) -> f64 {
+        let full = full_convolution(near, Some(tail), u);
+        let mut worst = 0.0f64;
+        for (n, y) in full.iter().enumerate() {
+            for (r, g) in y.iter().enumerate() {
+                worst = worst.max((g - naive(weight, u, n, 0, r)).abs());
+            }
+        }
+        worst
+    }
 
     /// Two random-ish stacks: the blocked sum equals the naive double loop, level by level,
     /// across several block boundaries, for a history of one and of two signed terms.
@@ -450,45 +626,100 @@ mod tests {
     /// for windows shorter and longer than a block; and so does the full convolution.
     #[test]
     fn a_history_with_a_tail_equals_the_naive_sum_of_its_weights() {
-        use crate::history_tail::{Tail, TailView};
+        use crate::history_tail::Tail;
         use crate::operators::Stack;
         let (rows, cols, len) = (3, 2, 4 * BLOCK + 7);
         let poles = [0.5, 0.9, 0.99];
         let b: Vec<f64> = (0..poles.len() * rows * cols).map(|q| (q as f64 * 0.73).cos()).collect();
-        let tail = Tail { poles: poles.to_vec(), coefficients: Stack { rows, cols, data: b } };
+        let tail =
+            Tail { poles: poles.to_vec(), coefficients: Stack { rows, cols, data: b }, decimation: None };
         let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];
         let all: Vec<usize> = (0..rows).collect();
         for window in [3, BLOCK + 5] {
             let near: Vec<f64> = (0..(window + 1) * rows * cols).map(|q| (q as f64 * 0.37).sin()).collect();
             let near = StackView { rows, cols, data: &near };
-            let view = TailView { poles: &poles, coefficients: tail.coefficients.view() };
-            let weight =
-                |k: usize| if k <= window { near.matrix(k).to_vec() } else { view.weight(k - window - 1) };
+            let view = tail.view();
+            let weight = |k: usize| {
+                if k <= window { near.matrix(k).to_vec() } else { view.weight(window, k - window - 1) }
+            };
             let mut h = History::new(vec![Term { weights: near, sign: -1.0, tail: Some(view) }], len);
             let mut worst = 0.0f64;
+            let u: Vec<Vec<f64>> = (0..len).map(x).collect();
             for n in 0..len {
                 let got = h.sum(&all);
                 for (r, g) in got.iter().enumerate() {
-                    let want: f64 = (0..n)
-                        .map(|k| (0..cols).map(|c| weight(n - k)[r * cols + c] * x(k)[c]).sum::<f64>())
-                        .sum();
-                    worst = worst.max((g + want).abs());
+                    worst = worst.max((g + naive(&weight, &u, n, 1, r)).abs());
                 }
                 h.push(vec![x(n)]);
             }
             assert!(worst < 1e-11, "window {window}: tail vs naive {worst:e}");
-            let u: Vec<Vec<f64>> = (0..len).map(x).collect();
-            let full = full_convolution(near, Some(view), &u);
-            let mut worst = 0.0f64;
-            for (n, y) in full.iter().enumerate() {
-                for (r, g) in y.iter().enumerate() {
-                    let want: f64 = (0..=n)
-                        .map(|k| (0..cols).map(|c| weight(n - k)[r * cols + c] * u[k][c]).sum::<f64>())
-                        .sum();
-                    worst = worst.max((g - want).abs());
-                }
-            }
+            let worst = full_convolution_error(near, view, &weight, &u);
             assert!(worst < 1e-11, "window {window}: full convolution vs naive {worst:e}");
+        }
+    }
+
+    /// A history with a decimated tail equals the naive double loop over the weights it stands
+    /// for (the window's plus the coarse samples' interpolation, where both reach), with its
+    /// grid reaching into the first block (summed per level) or clear of it (per block); so
+    /// does the full convolution; and a resumed one continues with the same bits.
+    #[test]
+    fn a_history_with_a_decimated_tail_equals_the_naive_sum_of_its_weights() {
+        use crate::history_tail::Tail;
+        use crate::operators::Stack;
+        let (rows, cols, len) = (3, 2, 5 * BLOCK + 3);
+        let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];
+        let all: Vec<usize> = (0..rows).collect();
+        for (window, first_lag) in [(12, 8), (2 * BLOCK + 20, 2 * BLOCK + 10)] {
+            let dec = Decimation { first_lag, stride: 3, half_width: 2, beta: 9.0 };
+            let count = (len + dec.reach() - first_lag) / 3 + 1;
+            let c: Vec<f64> = (0..count * rows * cols).map(|q| (q as f64 * 0.61).cos()).collect();
+            let tail =
+                Tail { poles: vec![], coefficients: Stack { rows, cols, data: c }, decimation: Some(dec) };
+            let view = tail.view();
+            let near: Vec<f64> = (0..(window + 1) * rows * cols).map(|q| (q as f64 * 0.37).sin()).collect();
+            let near = StackView { rows, cols, data: &near };
+            // Lag k's weight: the window's (k <= J) plus the interpolation (weight(0, k - 1) is lag k).
+            let weight = |k: usize| {
+                let mut w = if k >= 1 { view.weight(0, k - 1) } else { vec![0.0; rows * cols] };
+                if k <= window {
+                    for (a, b) in w.iter_mut().zip(near.matrix(k)) {
+                        *a += b;
+                    }
+                }
+                w
+            };
+            let term = Term { weights: near, sign: -1.0, tail: Some(view) };
+            assert_eq!(tail_by_block(&term, BLOCK), first_lag > BLOCK + dec.reach() - 1, "window {window}");
+            let mut h = History::new(vec![term], len);
+            let (mut worst, mut sums) = (0.0f64, vec![]);
+            let u: Vec<Vec<f64>> = (0..len).map(x).collect();
+            for n in 0..len {
+                let got = h.sum(&all);
+                for (r, g) in got.iter().enumerate() {
+                    worst = worst.max((g + naive(&weight, &u, n, 1, r)).abs());
+                }
+                sums.push(got);
+                h.push(vec![x(n)]);
+            }
+            assert!(worst < 1e-11, "window {window}: decimated tail vs naive {worst:e}");
+            let worst = full_convolution_error(near, view, &weight, &u);
+            assert!(worst < 1e-11, "window {window}: full convolution vs naive {worst:e}");
+            let stop = 2 * BLOCK + 5;
+            let mut straight = History::new(vec![term], len);
+            for n in 0..stop {
+                straight.sum(&all);
+                straight.push(vec![x(n)]);
+            }
+            let mut resumed = History::new(vec![term], len);
+            resumed.resume(straight.saved()).unwrap();
+            for (n, want) in sums.iter().enumerate().skip(stop) {
+                let got = resumed.sum(&all);
+                assert!(
+                    got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "window {window}, level {n}"
+                );
+                resumed.push(vec![x(n)]);
+            }
         }
     }
 
@@ -502,7 +733,11 @@ mod tests {
             let near = StackView { rows, cols, data: &near };
             let b: Vec<f64> = (0..2 * rows * cols).map(|q| (q as f64 * 0.5).cos()).collect();
             let poles = [0.7, 0.95];
-            let tail = TailView { poles: &poles, coefficients: StackView { rows, cols, data: &b } };
+            let tail = TailView {
+                poles: &poles,
+                coefficients: StackView { rows, cols, data: &b },
+                decimation: None,
+            };
             let term = Term { weights: near, sign: 1.0, tail: Some(tail) };
             let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];
             let all: Vec<usize> = (0..rows).collect();

@@ -15,7 +15,7 @@
 //! leaves it out, and the error it measures says how much that is (issue 15's note).
 
 use crate::Result;
-pub use crate::history::TailView;
+pub use crate::history::{Decimation, TailView};
 use crate::history::{Stack, StackView};
 use crate::mesh::{P2, Region};
 use bemdem_model::case::FastHistory;
@@ -26,16 +26,18 @@ use faer::{Accum, Mat, MatRef, Par};
 /// of the weights' shape, pole-major, row-major).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tail {
-    /// lambda_r, in (0, 1).
+    /// lambda_r, in (0, 1) (none for a decimated tail).
     pub poles: Vec<f64>,
-    /// B_r.
+    /// B_r, or a decimated tail's coarse samples.
     pub coefficients: Stack,
+    /// Some for a decimated tail ([`decimate_tail`]).
+    pub decimation: Option<Decimation>,
 }
 
 impl Tail {
     /// The tail as a borrowed view.
     pub fn view(&self) -> TailView<'_> {
-        TailView { poles: &self.poles, coefficients: self.coefficients.view() }
+        TailView { poles: &self.poles, coefficients: self.coefficients.view(), decimation: self.decimation }
     }
 }
 
@@ -77,7 +79,7 @@ pub fn fit_tail(stack: StackView<'_>, window: usize, poles: &[f64]) -> TailFit {
         // P of a case without point probes in the BEM region.
         let coefficients = Stack { rows, cols, data: vec![] };
         return TailFit {
-            tail: Tail { poles: poles.to_vec(), coefficients },
+            tail: Tail { poles: poles.to_vec(), coefficients, decimation: None },
             max_error: 0.0,
             sum_error: 0.0,
         };
@@ -103,18 +105,182 @@ pub fn fit_tail(stack: StackView<'_>, window: usize, poles: &[f64]) -> TailFit {
     matmul(b.as_mut(), Accum::Replace, pinv.as_ref(), utt.as_ref(), 1.0, Par::Seq);
     let coefficients: Vec<f64> =
         (0..r).flat_map(|i| (0..size).map(move |j| (i, j))).map(|(i, j)| b[(i, j)]).collect();
-    let tail = Tail { poles: poles.to_vec(), coefficients: Stack { rows, cols, data: coefficients } };
+    let tail = Tail {
+        poles: poles.to_vec(),
+        coefficients: Stack { rows, cols, data: coefficients },
+        decimation: None,
+    };
     // The error, lag by lag (one lag's fit in memory at a time).
     let largest = stack.data.iter().fold(0.0f64, |a, x| a.max(x.abs()));
     let (mut max_err, mut sum_err) = (0.0f64, 0.0);
     for m in 0..lags {
-        let fit = tail.view().weight(m);
+        let fit = tail.view().weight(window, m);
         let e = fit.iter().zip(stack.matrix(window + 1 + m)).map(|(f, t)| (f - t).abs()).fold(0.0, f64::max);
         max_err = max_err.max(e);
         sum_err += e;
     }
     let ratio = |a: f64, b: f64| if b > 0.0 { a / b } else { 0.0 };
     TailFit { tail, max_error: ratio(max_err, largest), sum_error: ratio(sum_err, largest) }
+}
+
+/// p of a decimated tail: coarse samples on either side of a lag in its interpolation.
+pub const DECIMATION_HALF_WIDTH: usize = 12;
+
+/// The Kaiser shape of a decimated tail's sinc. Its pass band's ripple, about 1e-5 of the
+/// weights at 9 with p = 8, sets the error's floor where the tail is long. Measured on the
+/// 20 cm cavity (stride 4 from lag 200, sum of the lags' largest errors over the largest
+/// weight): 1.1e-6 (9, p = 8), 1.4e-7 (12, p = 12), 6.1e-8 (15, p = 16); from lag 104,
+/// 9.4e-6, 4.5e-6 and 3.3e-6.
+pub const DECIMATION_BETA: f64 = 12.0;
+
+/// The strides tried, largest first.
+pub const DECIMATION_STRIDES: [usize; 5] = [8, 6, 4, 3, 2];
+
+/// R^(k) = sum_m phi(k - l_m) A^(l_m) of the coarse samples of `stack` on the grid of `dec`
+/// (row-major, one lag), the samples up to lag `last`.
+fn interpolated(stack: StackView<'_>, dec: &Decimation, phi: &[f64], k: usize, last: usize) -> Vec<f64> {
+    let size = stack.rows * stack.cols;
+    let reach = dec.reach();
+    let mut w = vec![0.0; size];
+    let lo = (k.saturating_sub(reach).max(dec.first_lag) - dec.first_lag).div_ceil(dec.stride);
+    let mut m = lo;
+    while dec.first_lag + dec.stride * m <= (k + reach).min(last) {
+        let l = dec.first_lag + dec.stride * m;
+        let f = phi[k + reach - l];
+        for (wi, b) in w.iter_mut().zip(stack.matrix(l)) {
+            *wi += f * b;
+        }
+        m += 1;
+    }
+    w
+}
+
+/// The largest entry of |R^(k) - A^(k)| for each lag k in `lags`, on the grid of `dec`. By
+/// chunks of entries, so that the coarse samples a run of lags shares stay in cache (the
+/// weights of a few hundred lags do not fit).
+fn lag_errors(stack: StackView<'_>, dec: &Decimation, lags: std::ops::Range<usize>) -> Vec<f64> {
+    use rayon::prelude::*;
+    const CHUNK: usize = 512;
+    let (phi, last, size) = (dec.kernel(), stack.len() - 1, stack.rows * stack.cols);
+    let reach = dec.reach();
+    let chunks: Vec<Vec<f64>> = (0..size.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(size));
+            let mut acc = vec![0.0; hi - lo];
+            lags.clone()
+                .map(|k| {
+                    acc.iter_mut().for_each(|a| *a = 0.0);
+                    let first =
+                        (k.saturating_sub(reach).max(dec.first_lag) - dec.first_lag).div_ceil(dec.stride);
+                    let mut l = dec.first_lag + dec.stride * first;
+                    while l <= (k + reach).min(last) {
+                        let f = phi[k + reach - l];
+                        for (a, b) in acc.iter_mut().zip(&stack.matrix(l)[lo..hi]) {
+                            *a += f * b;
+                        }
+                        l += dec.stride;
+                    }
+                    acc.iter().zip(&stack.matrix(k)[lo..hi]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
+                })
+                .collect()
+        })
+        .collect();
+    (0..lags.len()).map(|i| chunks.iter().map(|c| c[i]).fold(0.0, f64::max)).collect()
+}
+
+/// A decimated tail of `stack` beyond the window J (lags 0..=J kept): the coarse samples of
+/// `dec` up to the lag that lag N = `steps` needs (the stack must hold N + reach lags), its
+/// error over the lags J < k <= N, and the window's weights less the interpolation where the
+/// grid reaches into it.
+///
+/// # Panics
+/// If the stack is shorter than N + reach + 1 lags, or the grid starts before its reach.
+pub fn decimate_tail(
+    stack: StackView<'_>,
+    window: usize,
+    dec: Decimation,
+    steps: usize,
+) -> (TailFit, Vec<f64>) {
+    let (rows, cols, size) = (stack.rows, stack.cols, stack.rows * stack.cols);
+    let reach = dec.reach();
+    if size == 0 {
+        // P of a case without point probes in the BEM region.
+        let tail =
+            Tail { poles: vec![], coefficients: Stack { rows, cols, data: vec![] }, decimation: Some(dec) };
+        return (TailFit { tail, max_error: 0.0, sum_error: 0.0 }, vec![]);
+    }
+    assert!(dec.first_lag > reach && stack.len() > steps + reach, "a decimated tail's grid and lags");
+    let last = steps + reach;
+    let count = (last - dec.first_lag) / dec.stride + 1;
+    let data: Vec<f64> =
+        (0..count).flat_map(|m| stack.matrix(dec.first_lag + dec.stride * m).iter().copied()).collect();
+    let tail = Tail { poles: vec![], coefficients: Stack { rows, cols, data }, decimation: Some(dec) };
+    let phi = dec.kernel();
+    let mut near = stack.first(window + 1).data.to_vec();
+    for k in dec.first_reached_lag()..=window {
+        let r = interpolated(stack, &dec, &phi, k, last);
+        for (w, x) in near[k * size..(k + 1) * size].iter_mut().zip(r) {
+            *w -= x;
+        }
+    }
+    let errors = if size == 0 { vec![] } else { lag_errors(stack, &dec, window + 1..steps + 1) };
+    let largest = stack.first(steps + 1).data.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    let ratio = |a: f64| if largest > 0.0 { a / largest } else { 0.0 };
+    let fit = TailFit {
+        tail,
+        max_error: ratio(errors.iter().fold(0.0, |a: f64, &b| a.max(b))),
+        sum_error: ratio(errors.iter().sum()),
+    };
+    (fit, near)
+}
+
+/// The decimation of S that stores the fewest weights with its error (sum over the lags of
+/// the largest entry error, over the largest weight) within `tol`: strides from
+/// [`DECIMATION_STRIDES`] (or `stride`), windows J + 1 a multiple of the stride from where the
+/// grid's reach clears a history block (or `window`, rounded up so). None when no stride and
+/// window meet `tol` with fewer weights than the direct history.
+pub fn choose_decimation(
+    s: StackView<'_>,
+    steps: usize,
+    tol: f64,
+    window: Option<usize>,
+    stride: Option<usize>,
+) -> Option<(usize, Decimation)> {
+    let half_width = DECIMATION_HALF_WIDTH;
+    let strides: Vec<usize> = stride.map_or(DECIMATION_STRIDES.to_vec(), |d| vec![d]);
+    let largest = s.first(steps + 1).data.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    if s.rows * s.cols == 0 || largest == 0.0 {
+        return None;
+    }
+    let mut best: Option<(usize, usize, Decimation)> = None;
+    for d in strides {
+        let reach = half_width * d - 1;
+        // J + 1 = a, a multiple of d, the grid from l_0 = a - p d, reaching back to l_0 - reach.
+        let a_min = (crate::history::BLOCK + 2 * reach + 1).next_multiple_of(d);
+        let a_from = window.map_or(a_min, |j| (j + 1).max(a_min).next_multiple_of(d));
+        if a_from >= steps || s.len() <= steps + reach {
+            continue;
+        }
+        let grid =
+            Decimation { first_lag: a_from - half_width * d, stride: d, half_width, beta: DECIMATION_BETA };
+        // The error from each lag to N, relative to the largest weight.
+        let e = lag_errors(s, &grid, a_from..steps + 1);
+        let mut suffix = vec![0.0; e.len() + 1];
+        for i in (0..e.len()).rev() {
+            suffix[i] = suffix[i + 1] + e[i] / largest;
+        }
+        let last = if window.is_some() { a_from } else { steps - 1 };
+        // The smallest window within tol stores the fewest weights with this stride.
+        if let Some(a) = (a_from..=last).step_by(d).find(|&a| suffix[a - a_from] <= tol) {
+            let first_lag = a - half_width * d;
+            let stored = a + (steps + reach - first_lag) / d + 1;
+            if stored < steps + 1 && best.is_none_or(|b| stored < b.0) {
+                best = Some((stored, a, Decimation { first_lag, ..grid }));
+            }
+        }
+    }
+    best.map(|(_, a, dec)| (a - 1, dec))
 }
 
 /// A fast history's windows, poles and fitted lags for one geometry ([`plan`]).
@@ -132,6 +298,21 @@ pub struct HistoryPlan {
     pub tol: f64,
     /// N, the steps the run marches (the fitted lags may be fewer).
     pub steps: usize,
+    /// Some for a decimated history ([`decimate_tail`]): its stride, when the case gives it.
+    /// The window is then the case's, or 0 for the assembler's choice.
+    pub decimated: Option<Option<usize>>,
+}
+
+impl HistoryPlan {
+    /// The contour the assembly samples: the fitted lags' for poles, N plus the reach of the
+    /// widest grid for a decimated history (its coarse samples lie up to p d - 1 lags past N).
+    pub fn sampled_contour(&self, contour: &crate::cq::Contour) -> crate::cq::Contour {
+        match self.decimated {
+            Some(stride) => contour
+                .shortened(self.steps + DECIMATION_HALF_WIDTH * stride.unwrap_or(DECIMATION_STRIDES[0])),
+            None => contour.shortened(self.fit_lags),
+        }
+    }
 }
 
 /// The fast history of `case` on `mesh` ([`plan`] of its settings, `coupled` the nodes the
@@ -145,7 +326,10 @@ pub fn plan_of(
     points: &[P2],
 ) -> Result<Option<HistoryPlan>> {
     let Some(spec) = case.bem.fast_history() else { return Ok(None) };
-    radiates(mesh.region)?;
+    if spec.decimated.is_none() {
+        // A decimated history needs no decay: a grid that misses the ringing fails its tol.
+        radiates(mesh.region)?;
+    }
     Ok(plan(spec, contour.steps, contour.dt, c_s, coupled, points))
 }
 
@@ -182,6 +366,18 @@ pub fn plan(
     interface: &[P2],
     points: &[P2],
 ) -> Option<HistoryPlan> {
+    if let Some(stride) = spec.decimated {
+        let window = spec.window.unwrap_or(0);
+        return (steps > 8 * crate::history::BLOCK).then_some(HistoryPlan {
+            window,
+            probe_window: window,
+            poles: 0,
+            fit_lags: steps,
+            tol: spec.tol,
+            steps,
+            decimated: Some(stride),
+        });
+    }
     let farthest = |from: &[P2], to: &[P2]| {
         from.iter().flat_map(|a| to.iter().map(move |b| (a - b).norm())).fold(0.0, f64::max)
     };
@@ -195,6 +391,7 @@ pub fn plan(
         fit_lags,
         tol: spec.tol,
         steps,
+        decimated: None,
     })
 }
 
@@ -238,11 +435,58 @@ mod tests {
         let fit = fit_tail(StackView { rows, cols, data: &data }, window, &poles);
         assert!(fit.max_error < 1e-10, "max error {:e}", fit.max_error);
         for m in [0, 17, lags - 1] {
-            let w = fit.tail.view().weight(m);
+            let w = fit.tail.view().weight(window, m);
             let want = &data[(window + 1 + m) * rows * cols..][..rows * cols];
             let err = w.iter().zip(want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
             assert!(err < 1e-10, "lag {m}: {err:e}");
         }
+    }
+
+    /// A band-limited decaying stack (its frequencies below a fifth of the coarsest grid's
+    /// Nyquist) is decimated at the widest stride, with each lag's error at the window's pass-band
+    /// ripple (about 1e-5 of the tail: measured sum 2.9e-6 here); the
+    /// window plus the interpolation gives the stack's weights back; white noise finds no stride.
+    #[test]
+    fn a_band_limited_stack_is_decimated_at_the_widest_stride_and_noise_is_not() {
+        let (rows, cols, steps) = (2, 3, 1200);
+        let lags = steps + DECIMATION_HALF_WIDTH * DECIMATION_STRIDES[0];
+        // As CQ weights: a large first lag, then a small slow tail.
+        let smooth = |k: usize, j: usize| {
+            let t = k as f64;
+            let tail = (-t / 400.0).exp() * ((0.011 + 0.002 * j as f64) * t).cos() + 0.5 * (-t / 100.0).exp();
+            if k == 0 { 1.0 } else { 1e-3 * tail }
+        };
+        let data: Vec<f64> = (0..=lags).flat_map(|k| (0..rows * cols).map(move |j| smooth(k, j))).collect();
+        let stack = StackView { rows, cols, data: &data };
+        let (window, dec) = choose_decimation(stack, steps, 1e-5, None, None).expect("a stride");
+        assert_eq!(dec.stride, 8, "{dec:?}");
+        let (fit, near) = decimate_tail(stack, window, dec, steps);
+        eprintln!("window {window}, {dec:?}: sum error {:e}", fit.sum_error);
+        assert!(fit.sum_error <= 1e-5, "{}", fit.sum_error);
+        let view = fit.tail.view();
+        let near = StackView { rows, cols, data: &near };
+        for k in [1, dec.first_reached_lag(), window, window + 1, steps / 2, steps] {
+            let mut w = view.weight(0, k - 1);
+            if k <= window {
+                for (a, b) in w.iter_mut().zip(near.matrix(k)) {
+                    *a += b;
+                }
+            }
+            let err = w.iter().zip(stack.matrix(k)).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            let bound = if k <= window { 1e-15 } else { 1e-7 };
+            assert!(err < bound, "lag {k}: {err:e}");
+        }
+        // A sequence with no band limit: every stride misses it.
+        let mut seed = 1u64;
+        let noise: Vec<f64> = (0..=lags * rows * cols)
+            .map(|_| {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .take((lags + 1) * rows * cols)
+            .collect();
+        let noisy = StackView { rows, cols, data: &noise };
+        assert!(choose_decimation(noisy, steps, 1e-2, None, None).is_none());
     }
 
     /// An algebraic tail, (k + 1)^-2 as a 2D wake decays, is followed to a small fraction of

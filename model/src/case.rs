@@ -436,7 +436,8 @@ pub struct BemSection {
     #[serde(default)]
     pub interface_force: InterfaceForce,
     /// The history the march sums (docs/fast-history.md): "direct" (default), every lag's
-    /// weight, or "fast", a near window of direct weights and a tail of geometric sequences.
+    /// weight; "fast", a near window of direct weights and a tail of geometric sequences; or
+    /// "decimated", a near window and every d-th weight beyond it, interpolated.
     #[serde(default, skip_serializing_if = "HistoryKind::is_direct")]
     pub history: HistoryKind,
     /// Fast history: the near window J of S, in BEM steps. Default: the time an S wave takes
@@ -456,6 +457,12 @@ pub struct BemSection {
     /// BEM region, which rings on, 1.4 at N = 2000.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history_tol: Option<f64>,
+    /// Decimated history: the stride d (2 to 16). Default: the one of 8, 6, 4, 3, 2 that stores
+    /// the fewest weights within `history_tol` (default 1e-7 for a decimated history: the coupled
+    /// 20 and 35 cm cavities' probes are then within 2e-6 of the direct history's, at 1e-6 the
+    /// 35 cm one's were 6e-5 off).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history_stride: Option<usize>,
 }
 
 /// `bem.history`: how the march sums the CQ history.
@@ -467,6 +474,9 @@ pub enum HistoryKind {
     Direct,
     /// A near window plus a tail of geometric sequences: constant work per step.
     Fast,
+    /// A near window plus every d-th weight, interpolated: the direct history's accuracy at
+    /// about a d-th of its far lags' work and memory.
+    Decimated,
 }
 
 impl HistoryKind {
@@ -488,6 +498,8 @@ pub struct FastHistory {
     pub fit_lags: Option<usize>,
     /// The fit error accepted.
     pub tol: f64,
+    /// Some for a decimated history: its stride, when given.
+    pub decimated: Option<Option<usize>>,
 }
 
 impl BemSection {
@@ -498,7 +510,8 @@ impl BemSection {
             window: self.history_window,
             poles: self.history_poles.unwrap_or(16),
             fit_lags: self.history_fit_lags,
-            tol: self.history_tol.unwrap_or(0.5),
+            tol: self.history_tol.unwrap_or(if self.history == HistoryKind::Decimated { 1e-7 } else { 0.5 }),
+            decimated: (self.history == HistoryKind::Decimated).then_some(self.history_stride),
         })
     }
 }
@@ -512,15 +525,32 @@ impl Case {
             ("bem.history_poles", b.history_poles.is_some()),
             ("bem.history_fit_lags", b.history_fit_lags.is_some()),
             ("bem.history_tol", b.history_tol.is_some()),
+            ("bem.history_stride", b.history_stride.is_some()),
         ];
         if b.history.is_direct() {
             if let Some((key, _)) = given.iter().find(|(_, g)| *g) {
                 return Err(Error::invalid(
                     *key,
-                    "is a fast history's setting: give bem.history = \"fast\" too",
+                    "is a fast history's setting: give bem.history = \"fast\" or \"decimated\" too",
                 ));
             }
             return Ok(());
+        }
+        let decimated = b.history == HistoryKind::Decimated;
+        for (key, given, needs) in [
+            ("bem.history_poles", b.history_poles.is_some(), "fast"),
+            ("bem.history_fit_lags", b.history_fit_lags.is_some(), "fast"),
+            ("bem.history_stride", b.history_stride.is_some(), "decimated"),
+        ] {
+            if given && (needs == "decimated") != decimated {
+                return Err(Error::invalid(key, format!("is a setting of bem.history = \"{needs}\" only")));
+            }
+        }
+        if b.history_stride.is_some_and(|d| !(2..=16).contains(&d)) {
+            return Err(Error::invalid(
+                "bem.history_stride",
+                format!("must be in 2..=16, got {}", b.history_stride.unwrap_or(0)),
+            ));
         }
         if b.history_window.is_some_and(|j| j == 0) {
             return Err(Error::invalid("bem.history_window", "must be at least 1 step"));
@@ -562,6 +592,7 @@ impl Default for BemSection {
             history_poles: None,
             history_fit_lags: None,
             history_tol: None,
+            history_stride: None,
         }
     }
 }

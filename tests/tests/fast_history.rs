@@ -1,7 +1,7 @@
-//! The fast history (issue 15, docs/fast-history.md): a near window of direct weights and a
-//! tail of geometric sequences against the direct history of the same coupled cavity, from
-//! operator files; the file says which history it holds and a case of the other is refused;
-//! the history's keys are checked.
+//! The fast histories (issue 15, docs/fast-history.md): a near window of direct weights and a
+//! tail of geometric sequences, or every d-th weight beyond it interpolated (decimated),
+//! against the direct history of the same coupled cavity, from operator files; the file says
+//! which history it holds and a case of another is refused; the history's keys are checked.
 
 mod common;
 
@@ -35,6 +35,44 @@ fn run(case: &Case, ops: &Path) -> dem_runner::Result<RunResult> {
 /// are the S wave's time across the interface (J) and from it to probe C (J_P).
 const LONG: [&str; 2] = ["time.duration=1.5", "output.frames=0"];
 const FAST: &str = "bem.history=\"fast\"";
+const DECIMATED: &str = "bem.history=\"decimated\"";
+
+#[test]
+fn a_decimated_history_is_the_direct_one_to_a_few_millionths_from_a_smaller_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let direct_case = case("cavity-coupled-35cm.toml", &LONG);
+    let dec_case = case("cavity-coupled-35cm.toml", &[LONG[0], LONG[1], DECIMATED]);
+    let (direct_ops, dec_ops) =
+        (build(&direct_case, dir.path(), "d.h5"), build(&dec_case, dir.path(), "x.h5"));
+    let file = OperatorFile::open(&dec_ops).unwrap();
+    let grid = file.meta.decimation.expect("a decimated file");
+    let (window, _) = file.meta.fast_history.unwrap();
+    drop(file);
+    let size = |p: &Path| std::fs::metadata(p).unwrap().len() as f64;
+    let smaller = size(&direct_ops) / size(&dec_ops);
+    let (d, x) = (run(&direct_case, &direct_ops).unwrap(), run(&dec_case, &dec_ops).unwrap());
+    for col in ["A.ur", "B.ur", "C.ux"] {
+        let diff = difference(&d, &x, col);
+        let (ed, ex) = (error(&d, col), error(&x, col));
+        eprintln!(
+            "{col}: decimated vs direct {diff:.2e} of the largest value; RMS {:.4} / {:.4} %, max {:.4} / {:.4} % (direct / decimated); file {smaller:.2}x smaller (J = {window}, {grid:?})",
+            100.0 * ed.0,
+            100.0 * ex.0,
+            100.0 * ed.1,
+            100.0 * ex.1
+        );
+        // Measured 4.2e-7, 6.5e-7 and 9.3e-7 at the default history_tol (1e-7); the floor,
+        // about 3e-7, is the longer contour the grid's last samples need.
+        assert!(diff < 1e-5, "{col}: {diff:e}");
+    }
+    // Stride 4 from J = 211: 558 weights of S against 1501; measured 2.57x.
+    assert!(grid.stride >= 3 && smaller > 2.0, "{grid:?}, {smaller}");
+    // Neither a direct nor a fast case runs from it, and the error says which history it holds.
+    for c in [&direct_case, &case("cavity-coupled-35cm.toml", &[LONG[0], LONG[1], FAST])] {
+        let Err(e) = run(c, &dec_ops) else { panic!("not refused") };
+        assert!(e.to_string().contains("bem.history") && e.to_string().contains("decimated"), "{e}");
+    }
+}
 
 #[test]
 fn a_fast_history_follows_the_direct_one_from_a_smaller_file() {
@@ -86,6 +124,10 @@ fn fast_history_keys_are_checked() {
     refused(&[FAST, "bem.history_poles=0"], "bem.history_poles");
     refused(&[FAST, "bem.history_window=100", "bem.history_fit_lags=110"], "bem.history_fit_lags");
     refused(&[FAST, "bem.history_tol=-1"], "bem.history_tol");
+    refused(&[FAST, "bem.history_stride=4"], "bem.history_stride");
+    refused(&[DECIMATED, "bem.history_poles=8"], "bem.history_poles");
+    refused(&[DECIMATED, "bem.history_stride=1"], "bem.history_stride");
+    refused(&["bem.history_stride=4"], "bem.history_stride");
 }
 
 #[test]
@@ -107,6 +149,13 @@ fn a_bem_only_cavity_with_a_fast_history_keeps_its_accuracy_and_a_ringing_rod_is
         );
         assert!(diff < 1e-2, "{col}: {diff:e}");
         assert!((ef.0 - ed.0).abs() < 5e-4 && (ef.1 - ed.1).abs() < 1e-3, "{col}: {ed:?} vs {ef:?}");
+    }
+    // A decimated history needs no decaying tail, only a band-limited one.
+    let dec = run_bem(&case("cavity-bem.toml", &[set[0], set[1], set[2], DECIMATED])).unwrap();
+    for col in ["A.ur", "C.ux"] {
+        let diff = difference(&direct, &dec, col);
+        eprintln!("BEM-only cavity {col}: decimated vs direct {diff:.2e}");
+        assert!(diff < 1e-5, "{col}: {diff:e}");
     }
     // The rod's bounded BEM region rings on: no decaying tail stands for its weights (a fit
     // at Δt = 1e-5 s passed the tolerance and took the tip's RMS error from 2.4 to 372 %).

@@ -149,7 +149,7 @@ pub(super) fn describe(problem: &BemProblem, coupled: Option<&CoupledProblem>, s
         problem.mesh.elements.len(),
         c.steps,
         c.dt,
-        problem.history.map_or(c.samples_needed(), |f| c.shortened(f.fit_lags).samples_needed()),
+        problem.history.map_or(c.samples_needed(), |f| f.sampled_contour(c).samples_needed()),
         problem.beta()
     ));
     if let Some(cp) = coupled {
@@ -226,11 +226,30 @@ pub fn build_operators(
         want.g_and_h = false;
     }
     let c = &problem.contour;
-    let total = problem.history.map_or(c.samples_needed(), |f| c.shortened(f.fit_lags).samples_needed());
+    let total = problem.history.map_or(c.samples_needed(), |f| f.sampled_contour(c).samples_needed());
+    let direct_lags = c.steps + 1;
     let t0 = std::time::Instant::now();
     let built = assemble_problem(problem, coupled, id.clone(), want, &|done| progress(done, total))?;
     let seconds = t0.elapsed().as_secs_f64();
-    if let Some(t) = &built.ops.tails {
+    if let Some((t, grid)) =
+        built.ops.tails.as_ref().and_then(|t| t.stiffness.tail.decimation.map(|g| (t, g)))
+    {
+        let stored = t.window
+            + 1
+            + t.stiffness.tail.coefficients.data.len()
+                / (t.stiffness.tail.coefficients.rows * t.stiffness.tail.coefficients.cols).max(1);
+        say(&format!(
+            "decimated history: lags 0..={} direct, every {}th from lag {} ({} weights of S stored against {} direct): S off by {:.2e} (sum of the lags' largest errors over the largest weight; largest {:.2e}), P by {:.2e}",
+            t.window,
+            grid.stride,
+            grid.first_lag,
+            stored,
+            direct_lags,
+            t.stiffness.sum_error,
+            t.stiffness.max_error,
+            t.probes.sum_error
+        ));
+    } else if let Some(t) = &built.ops.tails {
         say(&format!(
             "fast history: lags 0..={} direct, {} poles fitted over lags {}..={}: S off by {:.2e} (sum of the lags' largest errors over the largest weight; largest {:.2e}), P by {:.2e}",
             t.window,

@@ -4,7 +4,7 @@
 //! - root attributes: `format` = "bemdem-operators", `schema_version`, `dt`, `steps`,
 //!   `cq_method`, `cq_radius`, `cq_points`, `young`, `poisson`, `density`,
 //!   `thickness`, `exterior`, `fingerprint`, `crate_version`, `case_toml` (the resolved case),
-//!   `history` ("direct" or "fast"; schema 4);
+//!   `history` ("direct", "fast" or "decimated"; schema 4);
 //! - `/mesh/nodes` (n x 2), `/mesh/elements` (ne x 2, node indices, u64),
 //!   attribute `/mesh` `element_names` (one per line);
 //! - `/probes/points` (p x 2);
@@ -16,6 +16,12 @@
 //!   `/cq/S_tail` (R, 2n, 2n), `/cq/P_tail` (R, 2p, 2n) the rest; attributes
 //!   `history_fit_lags` and the fits' errors `history_error_S`, `history_error_P` (sum over
 //!   the fitted lags of the largest error, over the largest entry of lag 0);
+//! - a decimated history (`history` = "decimated", [`crate::history_tail::decimate_tail`]):
+//!   `/cq/S` holds lags 0..=J less the interpolation where the grid reaches them, `/cq/S_tail`
+//!   (M, 2n, 2n) the coarse samples S^(l_m), l_m = `history_first_lag` + `history_stride` m,
+//!   interpolated with `history_half_width` samples either side by a Kaiser sinc of
+//!   `history_beta`; `/cq/P` keeps every lag (`history_window_P` = N), `/cq/tail_poles` and
+//!   `/cq/P_tail` are empty;
 //! - coupled files: `/coupling/interface`, `fixed`, `particles`, `K_perm` (indices, u64),
 //!   `masses` (one per particle), `K_lu` (f64, on the particles' DOFs), and for a
 //!   non-conforming interface `/coupling/projection` (n_B x n_D, f64: u_B = P u_D,
@@ -34,7 +40,7 @@ use super::SCHEMA_VERSION;
 use super::mapped::{MappedF64, create_aligned, write_contiguous_f64, write_u64};
 use crate::coupled_problem::{CoupledProblem, CouplingData};
 use crate::cq::CqScheme;
-use crate::history_tail::TailView;
+use crate::history_tail::{Decimation, TailView};
 use crate::linalg::DenseLu;
 use crate::march::StackView;
 use crate::mesh::{BoundaryMesh, P2, Region};
@@ -95,6 +101,12 @@ fn fingerprint_with(problem: &BemProblem, cond: Option<CouplingKey<'_>>) -> Stri
         for x in [f.window, f.probe_window, f.poles, f.fit_lags] {
             h.update((x as u64).to_le_bytes());
         }
+        // Absent for poles: those files keep their fingerprints.
+        if let Some(stride) = f.decimated {
+            h.update(b"decimated");
+            h.update((stride.unwrap_or(0) as u64).to_le_bytes());
+            h.update(f.tol.to_bits().to_le_bytes());
+        }
     }
     if let Some((c, mortar, loads)) = cond {
         h.update(b"coupled");
@@ -121,6 +133,15 @@ fn fingerprint_with(problem: &BemProblem, cond: Option<CouplingKey<'_>>) -> Stri
         }
     }
     h.finalize().iter().take(8).map(|b| format!("{b:02x}")).collect()
+}
+
+/// "direct", "fast" or "decimated": the history a problem's plan asks for.
+fn history_kind(plan: Option<&crate::history_tail::HistoryPlan>) -> &'static str {
+    match plan {
+        None => "direct",
+        Some(p) if p.decimated.is_some() => "decimated",
+        Some(_) => "fast",
+    }
 }
 
 pub(super) fn h5err(path: &Path, what: &str) -> impl FnOnce(hdf5::Error) -> Error {
@@ -213,7 +234,19 @@ fn write_inner(
         attr_f64(&file, path, name, v)?;
     }
     attr_str(&file, path, "cq_method", c.method.name())?;
-    attr_str(&file, path, "history", if ops.tails.is_some() { "fast" } else { "direct" })?;
+    let grid = ops.tails.as_ref().and_then(|t| t.stiffness.tail.decimation);
+    let history = match (&ops.tails, grid) {
+        (None, _) => "direct",
+        (Some(_), None) => "fast",
+        (Some(_), Some(_)) => "decimated",
+    };
+    attr_str(&file, path, "history", history)?;
+    if let Some(g) = grid {
+        attr_u64(&file, path, "history_first_lag", g.first_lag as u64)?;
+        attr_u64(&file, path, "history_stride", g.stride as u64)?;
+        attr_u64(&file, path, "history_half_width", g.half_width as u64)?;
+        attr_f64(&file, path, "history_beta", g.beta)?;
+    }
     if let Some(t) = &ops.tails {
         attr_u64(&file, path, "history_window", t.window as u64)?;
         attr_u64(&file, path, "history_window_P", t.probe_window as u64)?;
@@ -261,8 +294,12 @@ fn write_inner(
         let (s, p) = (&t.stiffness.tail.coefficients, &t.probes.tail.coefficients);
         let r = t.stiffness.tail.poles.len();
         write_contiguous_f64(&cq, path, "tail_poles", &[r], &t.stiffness.tail.poles)?;
-        write_contiguous_f64(&cq, path, "S_tail", &[r, s.rows, s.cols], &s.data)?;
-        write_contiguous_f64(&cq, path, "P_tail", &[r, p.rows, p.cols], &p.data)?;
+        // One matrix per pole, or per coarse sample of a decimated tail.
+        let count = |m: &crate::operators::Stack| {
+            if grid.is_some() { m.data.len().checked_div(m.rows * m.cols).unwrap_or(0) } else { r }
+        };
+        write_contiguous_f64(&cq, path, "S_tail", &[count(s), s.rows, s.cols], &s.data)?;
+        write_contiguous_f64(&cq, path, "P_tail", &[count(p), p.rows, p.cols], &p.data)?;
     }
     if let Some(l) = &ops.loads {
         let (s, p) = (&l.stiffness, &l.probes);
@@ -335,6 +372,8 @@ pub struct Metadata {
     pub kind: FileKind,
     /// The fast history's windows J of S and J_P of P, or None for a direct history.
     pub fast_history: Option<(usize, usize)>,
+    /// A decimated history's grid (its tails are then coarse samples, not poles).
+    pub decimation: Option<Decimation>,
 }
 
 /// The scalars an operator file and a case must share.
@@ -491,13 +530,34 @@ fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadat
         "coupled" => FileKind::Coupled,
         other => return Err(bad(format!("kind is \"{other}\", expected \"bem\" or \"coupled\""))),
     };
-    let fast_history = match read_attr_str(file, path, "history")?.as_str() {
+    let history = read_attr_str(file, path, "history")?;
+    let fast_history = match history.as_str() {
         "direct" => None,
-        "fast" => Some((
+        "fast" | "decimated" => Some((
             read_attr_f64(file, path, "history_window")? as usize,
             read_attr_f64(file, path, "history_window_P")? as usize,
         )),
-        other => return Err(bad(format!("history is \"{other}\", expected \"direct\" or \"fast\""))),
+        other => {
+            return Err(bad(format!(
+                "history is \"{other}\", expected \"direct\", \"fast\" or \"decimated\""
+            )));
+        }
+    };
+    let decimation = if history == "decimated" {
+        let grid = Decimation {
+            first_lag: read_attr_f64(file, path, "history_first_lag")? as usize,
+            stride: read_attr_f64(file, path, "history_stride")? as usize,
+            half_width: read_attr_f64(file, path, "history_half_width")? as usize,
+            beta: read_attr_f64(file, path, "history_beta")?,
+        };
+        if grid.stride == 0 || grid.half_width == 0 || grid.first_lag <= grid.reach() {
+            return Err(bad(format!(
+                "the decimated history's grid {grid:?} is not one the assembler writes"
+            )));
+        }
+        Some(grid)
+    } else {
+        None
     };
     Ok(Metadata {
         schema_version: version,
@@ -515,6 +575,7 @@ fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadat
         case_toml: read_attr_str(file, path, "case_toml")?,
         kind,
         fast_history,
+        decimation,
     })
 }
 
@@ -672,8 +733,14 @@ impl OperatorFile {
             )));
         }
         if let Some([poles, s, p]) = &tails {
-            let r = poles.shape().first().copied().unwrap_or(0);
-            if s.shape() != [r, dofs, dofs] || p.shape() != [r, st * 2 * points.len(), dofs] {
+            // A decimated history keeps P direct: no coarse samples.
+            let (r, rp) = match meta.decimation {
+                None => {
+                    (poles.shape().first().copied().unwrap_or(0), poles.shape().first().copied().unwrap_or(0))
+                }
+                Some(_) => (s.shape().first().copied().unwrap_or(0), 0),
+            };
+            if s.shape() != [r, dofs, dofs] || p.shape() != [rp, st * 2 * points.len(), dofs] {
                 return Err(bad(format!(
                     "tail shapes {:?} / {:?} do not match {} poles and {dofs} DOFs",
                     s.shape(),
@@ -726,9 +793,9 @@ impl OperatorFile {
             });
         }
         self.check_scalars(Scalars::of(&cp.bem))?;
-        let (file_fast, case_fast) = (self.meta.fast_history.is_some(), cp.bem.history.is_some());
-        if file_fast != case_fast {
-            return Err(self.history_mismatch(file_fast, case_fast));
+        let case_kind = history_kind(cp.bem.history.as_ref());
+        if self.history_kind() != case_kind {
+            return Err(self.history_mismatch(case_kind));
         }
         let stored = self.coupling.as_ref().map_or(0, |c| c.load_forces.len());
         let same_loads = self.coupling.as_ref().is_some_and(|c| c.load_forces == cp.load_forces);
@@ -757,20 +824,28 @@ impl OperatorFile {
             });
         }
         self.check_scalars(Scalars::of(problem))?;
-        let (file_fast, case_fast) = (self.meta.fast_history.is_some(), problem.history.is_some());
-        if file_fast != case_fast {
-            return Err(self.history_mismatch(file_fast, case_fast));
+        let case_kind = history_kind(problem.history.as_ref());
+        if self.history_kind() != case_kind {
+            return Err(self.history_mismatch(case_kind));
         }
         self.check_fingerprint(fingerprint(problem), "geometry (mesh, probes or CQ options)")
     }
 
-    fn history_mismatch(&self, file_fast: bool, case_fast: bool) -> Error {
-        let name = |fast: bool| if fast { "fast" } else { "direct" };
+    /// "direct", "fast" or "decimated": the history the file holds.
+    fn history_kind(&self) -> &'static str {
+        match (self.meta.fast_history, self.meta.decimation) {
+            (None, _) => "direct",
+            (Some(_), None) => "fast",
+            (Some(_), Some(_)) => "decimated",
+        }
+    }
+
+    fn history_mismatch(&self, case: &str) -> Error {
         Error::Mismatch {
             path: self.path.clone(),
             field: "bem.history".into(),
-            file: name(file_fast).into(),
-            case: name(case_fast).into(),
+            file: self.history_kind().into(),
+            case: case.into(),
         }
     }
 
@@ -810,7 +885,7 @@ impl OperatorFile {
         // (A fast case may be served by a direct file: one too short for a tail to pay is built
         // direct. The run's problem decides, [`Self::check_matches_coupled`].)
         if case.bem.history.is_direct() && self.meta.fast_history.is_some() {
-            return Err(self.history_mismatch(true, false));
+            return Err(self.history_mismatch("direct"));
         }
         self.check_scalars(Scalars {
             method: case.bem.cq.into(),
@@ -922,7 +997,13 @@ impl OperatorFile {
                 StackView { rows: sh[1], cols: sh[2], data: m.as_slice() }
             }
             let poles = poles.as_slice();
-            (TailView { poles, coefficients: view(s) }, TailView { poles, coefficients: view(p) })
+            {
+                let decimation = self.meta.decimation;
+                (
+                    TailView { poles, coefficients: view(s), decimation },
+                    TailView { poles, coefficients: view(p), decimation },
+                )
+            }
         })
     }
 

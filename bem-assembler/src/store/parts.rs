@@ -86,7 +86,7 @@ pub fn build_part(
     describe(&problem, coupled.as_ref(), say);
     let want = fast_history_wants(&problem, want);
     // A fast history samples the contour of its fitted lags only.
-    let contour = problem.history.map_or(problem.contour, |f| problem.contour.shortened(f.fit_lags));
+    let contour = problem.history.map_or(problem.contour, |f| f.sampled_contour(&problem.contour));
     let total = contour.samples_needed();
     let range = part.range(total);
     say(&format!(
@@ -308,7 +308,7 @@ pub fn merge(paths: &[PathBuf], dest: Destination<'_>, say: &dyn Fn(&str)) -> Re
     let case = Case::from_toml(&head.case_toml, &[])
         .map_err(|e| bad(&parts[0].path, format!("its resolved case does not read back: {e}")))?;
     let (problem, coupled, id) = problem_of(&case)?;
-    let contour = problem.history.map_or(problem.contour, |f| problem.contour.shortened(f.fit_lags));
+    let contour = problem.history.map_or(problem.contour, |f| f.sampled_contour(&problem.contour));
     if id != head.id || contour.samples_needed() != head.total {
         return Err(bad(
             &parts[0].path,
@@ -325,7 +325,7 @@ pub fn merge(paths: &[PathBuf], dest: Destination<'_>, say: &dyn Fn(&str)) -> Re
     let mut ops = crate::operators::Target { contour: &contour, ..target }.operators(want, &samples);
     if let Some(plan) = problem.history {
         ops.contour = problem.contour;
-        ops = crate::fast_history::with_tails(ops, plan)?;
+        ops = crate::fast_history::finish(ops, plan)?;
     }
     let coupling = match &coupled {
         Some(cp) => Some(cp.coupling_data(ops.stiffness.view().matrix(0))?),

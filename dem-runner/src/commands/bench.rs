@@ -200,7 +200,11 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
                 direct.push(march(vec![Term::direct(s, 1.0)], n).0);
             }
             let s = StackView { rows: dofs, cols: dofs, data: &near };
-            let tail = TailView { poles: &lam, coefficients: StackView { rows: dofs, cols: dofs, data: &b } };
+            let tail = TailView {
+                poles: &lam,
+                coefficients: StackView { rows: dofs, cols: dofs, data: &b },
+                decimation: None,
+            };
             fast.push(march(vec![Term { weights: s, sign: 1.0, tail: Some(tail) }], n).0);
         }
         let d = if direct.is_empty() { "-".to_string() } else { format!("{:.3}", 1e3 * median(direct)) };
