@@ -239,7 +239,7 @@ pub fn build_operators(
             + t.stiffness.tail.coefficients.data.len()
                 / (t.stiffness.tail.coefficients.rows * t.stiffness.tail.coefficients.cols).max(1);
         say(&format!(
-            "decimated history: lags 0..={} direct, every {}th from lag {} ({} weights of S stored against {} direct): S off by {:.2e} (sum of the lags' largest errors over the largest weight; largest {:.2e}), P by {:.2e}",
+            "decimated history: lags 0..={} direct, then one lag in {} from lag {} ({} weights of S stored against {} direct): S off by {:.2e} (sum of the lags' largest errors over the largest weight; largest {:.2e}), P by {:.2e}",
             t.window,
             grid.stride,
             grid.first_lag,
