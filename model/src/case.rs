@@ -441,7 +441,9 @@ pub struct BemSection {
     #[serde(default, skip_serializing_if = "HistoryKind::is_direct")]
     pub history: HistoryKind,
     /// Fast history: the near window J of S, in BEM steps. Default: the time an S wave takes
-    /// to cross the interface, with a margin (`bem_assembler::history_tail::plan`).
+    /// to cross the interface, with a margin (`bem_assembler::history_tail::plan`); for a
+    /// decimated history, the smallest window within `history_tol`
+    /// (`bem_assembler::history_tail::choose_decimation`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history_window: Option<usize>,
     /// Fast history: the tail's real poles. Default 16.
