@@ -86,6 +86,31 @@ impl Decimation {
         self.first_lag - self.reach()
     }
 
+    /// The coarse samples m (of `count`) whose phi reaches lag k: |k - l_m| <= reach.
+    pub fn samples_reaching(&self, k: usize, count: usize) -> std::ops::Range<usize> {
+        let lo = (k.saturating_sub(self.reach()).max(self.first_lag) - self.first_lag).div_ceil(self.stride);
+        let hi = ((k + self.reach()).checked_sub(self.first_lag)).map_or(0, |x| x / self.stride + 1);
+        lo..hi.min(count).max(lo)
+    }
+
+    /// out += R^(k) = sum_m phi(k - l_m) A^(l_m) over the first `count` coarse samples,
+    /// `sample(m)` giving A^(l_m) (or a slice of it), `phi` from [`Self::kernel`].
+    pub fn interpolate_into<'s>(
+        &self,
+        phi: &[f64],
+        k: usize,
+        count: usize,
+        sample: impl Fn(usize) -> &'s [f64],
+        out: &mut [f64],
+    ) {
+        for m in self.samples_reaching(k, count) {
+            let f = phi[k + self.reach() - (self.first_lag + self.stride * m)];
+            for (o, b) in out.iter_mut().zip(sample(m)) {
+                *o += f * b;
+            }
+        }
+    }
+
     /// phi(j) for j = -reach..=reach (index j + reach).
     pub fn kernel(&self) -> Vec<f64> {
         let (d, r) = (self.stride as f64, self.reach() as isize);
@@ -141,16 +166,8 @@ impl TailView<'_> {
         let size = self.coefficients.rows * self.coefficients.cols;
         let mut w = vec![0.0; size];
         if let Some(dec) = self.decimation {
-            let (k, phi, reach) = (window + 1 + m, dec.kernel(), dec.reach());
-            for c in 0..self.coefficients.len() {
-                let l = dec.first_lag + dec.stride * c;
-                if l + reach >= k && l <= k + reach {
-                    let f = phi[k + reach - l];
-                    for (wi, b) in w.iter_mut().zip(self.coefficients.matrix(c)) {
-                        *wi += f * b;
-                    }
-                }
-            }
+            let c = self.coefficients;
+            dec.interpolate_into(&dec.kernel(), window + 1 + m, c.len(), |i| c.matrix(i), &mut w);
             return w;
         }
         for (r, &lam) in self.poles.iter().enumerate() {
@@ -281,10 +298,10 @@ impl TailState {
         let mut acc = vec![0.0; rows.len()];
         let c = tail.coefficients;
         if let Some(dec) = tail.decimation {
+            // The coarse lags grow with m: past the first whose v^(n - l_m) is zero, all are.
             for m in 0..c.len() {
-                if let Some(v) = self.filtered(&dec, n, dec.first_lag + dec.stride * m) {
-                    gemv_rows(c.matrix(m), c.cols, rows, v, &mut acc);
-                }
+                let Some(v) = self.filtered(&dec, n, dec.first_lag + dec.stride * m) else { break };
+                gemv_rows(c.matrix(m), c.cols, rows, v, &mut acc);
             }
         } else {
             for (r, z) in self.z.iter().enumerate() {

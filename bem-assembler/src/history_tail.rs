@@ -139,19 +139,9 @@ pub const DECIMATION_STRIDES: [usize; 5] = [8, 6, 4, 3, 2];
 /// R^(k) = sum_m phi(k - l_m) A^(l_m) of the coarse samples of `stack` on the grid of `dec`
 /// (row-major, one lag), the samples up to lag `last`.
 fn interpolated(stack: StackView<'_>, dec: &Decimation, phi: &[f64], k: usize, last: usize) -> Vec<f64> {
-    let size = stack.rows * stack.cols;
-    let reach = dec.reach();
-    let mut w = vec![0.0; size];
-    let lo = (k.saturating_sub(reach).max(dec.first_lag) - dec.first_lag).div_ceil(dec.stride);
-    let mut m = lo;
-    while dec.first_lag + dec.stride * m <= (k + reach).min(last) {
-        let l = dec.first_lag + dec.stride * m;
-        let f = phi[k + reach - l];
-        for (wi, b) in w.iter_mut().zip(stack.matrix(l)) {
-            *wi += f * b;
-        }
-        m += 1;
-    }
+    let mut w = vec![0.0; stack.rows * stack.cols];
+    let count = (last - dec.first_lag) / dec.stride + 1;
+    dec.interpolate_into(phi, k, count, |m| stack.matrix(dec.first_lag + dec.stride * m), &mut w);
     w
 }
 
@@ -161,8 +151,8 @@ fn interpolated(stack: StackView<'_>, dec: &Decimation, phi: &[f64], k: usize, l
 fn lag_errors(stack: StackView<'_>, dec: &Decimation, lags: std::ops::Range<usize>) -> Vec<f64> {
     use rayon::prelude::*;
     const CHUNK: usize = 512;
-    let (phi, last, size) = (dec.kernel(), stack.len() - 1, stack.rows * stack.cols);
-    let reach = dec.reach();
+    let (phi, size) = (dec.kernel(), stack.rows * stack.cols);
+    let count = (stack.len() - 1 - dec.first_lag) / dec.stride + 1;
     let chunks: Vec<Vec<f64>> = (0..size.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
@@ -171,16 +161,8 @@ fn lag_errors(stack: StackView<'_>, dec: &Decimation, lags: std::ops::Range<usiz
             lags.clone()
                 .map(|k| {
                     acc.iter_mut().for_each(|a| *a = 0.0);
-                    let first =
-                        (k.saturating_sub(reach).max(dec.first_lag) - dec.first_lag).div_ceil(dec.stride);
-                    let mut l = dec.first_lag + dec.stride * first;
-                    while l <= (k + reach).min(last) {
-                        let f = phi[k + reach - l];
-                        for (a, b) in acc.iter_mut().zip(&stack.matrix(l)[lo..hi]) {
-                            *a += f * b;
-                        }
-                        l += dec.stride;
-                    }
+                    let sample = |m: usize| &stack.matrix(dec.first_lag + dec.stride * m)[lo..hi];
+                    dec.interpolate_into(&phi, k, count, sample, &mut acc);
                     acc.iter().zip(&stack.matrix(k)[lo..hi]).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max)
                 })
                 .collect()
