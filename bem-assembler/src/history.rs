@@ -9,14 +9,15 @@
 //! [`BLOCK`] levels: the part from levels before the block (the *far* part) is one matrix
 //! product per lag for the whole block, so each A^(j) is read once per block rather than once
 //! per step (the march is memory-bound otherwise); the part from inside the block (the *near*
-//! part) is summed level by level. Both sums run in a fixed order, so the results do not
-//! depend on the thread count.
+//! part) is summed level by level. The far part's products run on the thread pool in tasks
+//! of a fixed number of lags, whose sums are added in lag order: both parts run in a fixed
+//! order, so the results do not depend on the thread count.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
 /// Levels per block of the history sums: each weight matrix is read once per block.
-pub const BLOCK: usize = 32;
+pub const BLOCK: usize = 64;
 
 /// One vector per time level, n = 0..=N.
 pub type Levels = Vec<Vec<f64>>;
@@ -208,9 +209,34 @@ impl Stack {
 /// y += A x for a row-major A (`cols` columns) restricted to `rows`.
 pub(crate) fn gemv_rows(a: &[f64], cols: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
     for (yi, &r) in y.iter_mut().zip(rows) {
-        let row = &a[r * cols..(r + 1) * cols];
-        *yi += row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
+        *yi += dot(&a[r * cols..(r + 1) * cols], x);
     }
+}
+
+/// Lanes of [`dot`]'s partial sums.
+const LANES: usize = 8;
+
+/// sum_i a_i b_i over `LANES` partial sums in a fixed order: the compiler may not reorder a
+/// single running sum of floats, so that one would be a chain of dependent additions (the
+/// near part of a history was a third of a decimated run); these vectorise, and the order
+/// does not depend on anything but the length.
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut lanes = [0.0; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (pa, pb) in ca.zip(cb) {
+        for ((l, x), y) in lanes.iter_mut().zip(pa).zip(pb) {
+            *l += x * y;
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    let [l0, l1, l2, l3, l4, l5, l6, l7] = lanes;
+    ((l0 + l4) + (l2 + l6)) + ((l1 + l5) + (l3 + l7)) + tail
 }
 
 /// One convolution of a history: the weights A^(k) and the sign it enters with.
@@ -508,19 +534,27 @@ fn add_tail_block(
     let b = tail.coefficients;
     if let Some(dec) = tail.decimation {
         state.advance(tail, input, n1 - 1, window);
-        for m in 0..b.len() {
+        let state = &*state;
+        // Coarse samples whose v^(n - l_m) is nonzero for a level of the block: n - l_m >= -reach.
+        let reached = (n1 + dec.reach()).saturating_sub(dec.first_lag).div_ceil(dec.stride).min(b.len());
+        add_by_tasks(0..reached, far, |m, far| {
             let l = dec.first_lag + dec.stride * m;
-            // Levels whose v^(n - l) is nonzero: n - l >= -reach.
             let lo = n0.max(l.saturating_sub(dec.reach()));
-            if lo >= n1 {
-                break;
+            if lo < n1 {
+                let v = Mat::<f64>::from_fn(b.cols, n1 - lo, |r, c| {
+                    state.filtered(&dec, lo + c, l).map_or(0.0, |v| v[r])
+                });
+                let cm = MatRef::from_row_major_slice(b.matrix(m), b.rows, b.cols);
+                matmul(
+                    far.as_mut().subcols_mut(lo - n0, n1 - lo),
+                    Accum::Add,
+                    cm,
+                    v.as_ref(),
+                    sign,
+                    Par::Seq,
+                );
             }
-            let v = Mat::<f64>::from_fn(b.cols, n1 - lo, |r, c| {
-                state.filtered(&dec, lo + c, l).map_or(0.0, |v| v[r])
-            });
-            let cm = MatRef::from_row_major_slice(b.matrix(m), b.rows, b.cols);
-            matmul(far.as_mut().subcols_mut(lo - n0, n1 - lo), Accum::Add, cm, v.as_ref(), sign, Par::Seq);
-        }
+        });
         return;
     }
     state.advance(tail, input, n0, window);
@@ -547,14 +581,42 @@ fn add_tail_block(
 /// the stack holds, for n in [n0, n1): one matrix product per lag j (A^(j) read once).
 fn add_far(stack: StackView<'_>, past: &[Vec<f64>], n0: usize, n1: usize, sign: f64, far: &mut Mat<f64>) {
     let (rows, cols) = (stack.rows, stack.cols);
-    for j in 1..n1.min(stack.len()) {
+    add_by_tasks(1..n1.min(stack.len()), far, |j, far| {
         let (lo, hi) = (n0.max(j), n1.min(n0 + j));
-        if lo >= hi {
-            continue;
+        if lo < hi {
+            let aj = MatRef::from_row_major_slice(stack.matrix(j), rows, cols);
+            let x = Mat::<f64>::from_fn(cols, hi - lo, |r, c| past[lo + c - j][r]);
+            matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, aj, x.as_ref(), sign, Par::Seq);
         }
-        let aj = MatRef::from_row_major_slice(stack.matrix(j), rows, cols);
-        let x = Mat::<f64>::from_fn(cols, hi - lo, |r, c| past[lo + c - j][r]);
-        matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, aj, x.as_ref(), sign, Par::Seq);
+    });
+}
+
+/// Items (lags or coarse samples) per task of [`add_by_tasks`].
+const ITEMS_PER_TASK: usize = 64;
+
+/// far += the sum over `items` of what `add(item, part)` adds to a zero matrix `part`: the
+/// items in fixed tasks of [`ITEMS_PER_TASK`] on the thread pool, each task's part added to
+/// `far` in the items' order, so the bits depend on the items only, not on the thread count.
+fn add_by_tasks(
+    items: std::ops::Range<usize>,
+    far: &mut Mat<f64>,
+    add: impl Fn(usize, &mut Mat<f64>) + Sync,
+) {
+    use rayon::prelude::*;
+    let (rows, cols) = (far.nrows(), far.ncols());
+    let starts: Vec<usize> = items.clone().step_by(ITEMS_PER_TASK).collect();
+    let parts: Vec<Mat<f64>> = starts
+        .into_par_iter()
+        .map(|a| {
+            let mut part = Mat::zeros(rows, cols);
+            for item in a..(a + ITEMS_PER_TASK).min(items.end) {
+                add(item, &mut part);
+            }
+            part
+        })
+        .collect();
+    for part in parts {
+        *far += part;
     }
 }
 
@@ -605,6 +667,59 @@ mod tests {
             }
         }
         worst
+    }
+
+    /// The lanes' sum equals the plain sum at every length around a multiple of the lanes,
+    /// the remainder included.
+    #[test]
+    fn a_dot_in_lanes_equals_the_plain_sum_at_every_length() {
+        for n in 0..4 * LANES + 3 {
+            let a: Vec<f64> = (0..n).map(|i| (i as f64 * 0.7).sin()).collect();
+            let b: Vec<f64> = (0..n).map(|i| (i as f64 * 1.3).cos()).collect();
+            let plain: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+            let scale: f64 = a.iter().zip(&b).map(|(x, y)| (x * y).abs()).sum();
+            assert!((dot(&a, &b) - plain).abs() <= 4.0 * f64::EPSILON * scale, "length {n}");
+        }
+    }
+
+    /// The far part's tasks are fixed by the lags and the coarse samples, not by the threads: a
+    /// history of a direct term and a decimated one, each over several tasks, gives the same
+    /// bits on one thread as on three.
+    #[test]
+    fn a_history_gives_the_same_bits_on_any_number_of_threads() {
+        use crate::history_tail::Tail;
+        use crate::operators::Stack;
+        let (rows, cols, len) = (4, 11, 4 * BLOCK + 7);
+        let a: Vec<f64> = (0..len * rows * cols).map(|q| (q as f64 * 0.37).sin()).collect();
+        let direct = StackView { rows, cols, data: &a };
+        let window = BLOCK + 10;
+        let near: Vec<f64> = (0..(window + 1) * rows * cols).map(|q| (q as f64 * 0.53).cos()).collect();
+        let near = StackView { rows, cols, data: &near };
+        let dec = Decimation { first_lag: BLOCK + 8, stride: 2, half_width: 2, beta: 9.0 };
+        let count = (len + dec.reach() - dec.first_lag) / dec.stride + 1;
+        assert!(len - 1 > ITEMS_PER_TASK && count > ITEMS_PER_TASK, "several tasks in each term");
+        let c: Vec<f64> = (0..count * rows * cols).map(|q| (q as f64 * 0.61).cos()).collect();
+        let tail = Tail { poles: vec![], coefficients: Stack { rows, cols, data: c }, decimation: Some(dec) };
+        let decimated = Term { weights: near, sign: -1.0, tail: Some(tail.view()) };
+        assert!(tail_by_block(&decimated, BLOCK));
+        let x = |n: usize, s: f64| (0..cols).map(|c| ((n * cols + c) as f64 * s).sin()).collect::<Vec<_>>();
+        let all: Vec<usize> = (0..rows).collect();
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut h = History::new(vec![Term::direct(direct, 1.0), decimated], len);
+                let mut sums = vec![];
+                for n in 0..len {
+                    sums.push(h.sum(&all));
+                    h.push(vec![x(n, 0.3), x(n, 0.7)]);
+                }
+                sums
+            })
+        };
+        let (one, three) = (run(1), run(3));
+        for (n, (a, b)) in one.iter().zip(&three).enumerate() {
+            assert!(a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits()), "level {n}");
+        }
     }
 
     /// Two random-ish stacks: the blocked sum equals the naive double loop, level by level,
