@@ -623,16 +623,35 @@ fn add_by_tasks(
 /// The full convolution sum_{k<=n} P^(n-k) u^(k) for every n (lag 0 included): the internal
 /// points of eq. (35), evaluated after a march from its whole history. With a tail, the lags
 /// beyond P's near window come from it.
+///
+/// The inputs are all known, so the direct lags are one matrix product per lag and block of
+/// [`BLOCK`] levels, the blocks on the thread pool; each level sums its lags in ascending
+/// order whatever the threads.
 pub fn full_convolution(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f64>]) -> Levels {
+    use rayon::prelude::*;
+    let levels = u.len();
+    let inputs = Mat::<f64>::from_fn(p.cols, levels, |r, c| u[c][r]);
+    let starts: Vec<usize> = (0..levels).step_by(BLOCK).collect();
+    let blocks: Vec<Mat<f64>> = starts
+        .into_par_iter()
+        .map(|n0| {
+            let n1 = (n0 + BLOCK).min(levels);
+            let mut y = Mat::zeros(p.rows, n1 - n0);
+            for j in 0..p.len().min(n1) {
+                let lo = n0.max(j);
+                let pj = MatRef::from_row_major_slice(p.matrix(j), p.rows, p.cols);
+                let x = inputs.as_ref().subcols(lo - j, n1 - lo);
+                matmul(y.as_mut().subcols_mut(lo - n0, n1 - lo), Accum::Add, pj, x, 1.0, Par::Seq);
+            }
+            y
+        })
+        .collect();
     let rows: Vec<usize> = (0..p.rows).collect();
     let mut state = tail.as_ref().map(TailState::new);
-    (0..u.len())
+    (0..levels)
         .map(|n| {
-            let mut y = vec![0.0; p.rows];
-            let from = (n + 1).saturating_sub(p.len());
-            for (k, uk) in u.iter().enumerate().take(n + 1).skip(from) {
-                gemv_rows(p.matrix(n - k), p.cols, &rows, uk, &mut y);
-            }
+            let block = &blocks[n / BLOCK];
+            let mut y: Vec<f64> = (0..p.rows).map(|r| block[(r, n % BLOCK)]).collect();
             if let (Some(tail), Some(state)) = (&tail, &mut state) {
                 state.advance(tail, u, n, p.len() - 1);
                 state.add(tail, n, &rows, 1.0, &mut y);
