@@ -8,8 +8,9 @@
 //! before it solves for x^(n). [`History`] keeps the inputs and computes y^(n) per block of
 //! [`BLOCK`] levels: the part from levels before the block (the *far* part) is one matrix
 //! product per lag for the whole block, so each A^(j) is read once per block rather than once
-//! per step (the march is memory-bound otherwise); the part from inside the block (the *near*
-//! part) is summed level by level. The far part's products run on the thread pool in tasks
+//! per step (the march is memory-bound otherwise); the part from the block's earlier levels
+//! is the same per sub-block of [`SUB_BLOCK`] levels, and only the part from inside the
+//! sub-block (the *near* part) is summed level by level. The far part's products run on the thread pool in tasks
 //! of a fixed number of lags, whose sums are added in lag order: both parts run in a fixed
 //! order, so the results do not depend on the thread count.
 
@@ -18,6 +19,10 @@ use faer::{Accum, Mat, MatRef, Par};
 
 /// Levels per block of the history sums: each weight matrix is read once per block.
 pub const BLOCK: usize = 64;
+
+/// Levels per sub-block: the sums from a block's levels to a later sub-block of it are matrix
+/// products, so the level-by-level near part covers at most this many lags.
+pub const SUB_BLOCK: usize = 8;
 
 /// One vector per time level, n = 0..=N.
 pub type Levels = Vec<Vec<f64>>;
@@ -357,9 +362,12 @@ pub struct SavedHistory {
 pub struct History<'a> {
     terms: Vec<Term<'a>>,
     inputs: Vec<Levels>,
-    /// far[:, n - n0] = sum_t sign_t sum_{k < n0} A_t^(n-k) x_t^(k), levels n of this block.
+    /// far[:, n - n0] = sum_t sign_t sum_{k < n0} A_t^(n-k) x_t^(k), levels n of this block,
+    /// plus, for the levels of the current sub-block, the sum over k from n0 to its start.
     far: Mat<f64>,
     n0: usize,
+    /// The start of the sub-block whose part from the block's earlier levels is in `far`.
+    sub0: usize,
     /// Levels that will be asked for: blocks end there.
     end: usize,
     /// The tails' running sums, one per term (none for a direct term).
@@ -378,7 +386,7 @@ impl<'a> History<'a> {
         // Not vec![..; n]: its clones would drop the capacity.
         let inputs = (0..terms.len()).map(|_| Vec::with_capacity(end.min(1 << 16))).collect();
         let tails = terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
-        Self { terms, inputs, far: Mat::zeros(rows, 0), n0: 0, end, tails }
+        Self { terms, inputs, far: Mat::zeros(rows, 0), n0: 0, sub0: 0, end, tails }
     }
 
     /// Levels pushed so far: the level n whose history [`Self::far`] gives next.
@@ -411,6 +419,10 @@ impl<'a> History<'a> {
         if n >= self.n0 + self.far.ncols() {
             self.compute_block(n);
         }
+        let sub = self.n0 + (n - self.n0) / SUB_BLOCK * SUB_BLOCK;
+        if sub > self.sub0 {
+            self.add_sub_block(sub);
+        }
         let mut y: Vec<f64> = rows.iter().map(|&r| self.far[(r, n - self.n0)]).collect();
         let block = self.far.ncols();
         for ((term, input), state) in self.terms.iter().zip(&self.inputs).zip(&mut self.tails) {
@@ -428,10 +440,11 @@ impl<'a> History<'a> {
     /// of the terms whose window covers the block.
     fn compute_block(&mut self, n0: usize) {
         self.n0 = n0;
+        self.sub0 = n0;
         let n1 = (n0 + BLOCK).min(self.end).max(n0 + 1);
         self.far = Mat::zeros(self.far.nrows(), n1 - n0);
         for ((term, input), state) in self.terms.iter().zip(&self.inputs).zip(&mut self.tails) {
-            add_far(term.weights, input, n0, n1, term.sign, &mut self.far);
+            add_far(term.weights, input, 0, (n0, n1), term.sign, &mut self.far);
             if let (Some(tail), Some(state)) = (&term.tail, state)
                 && tail_by_block(term, n1 - n0)
             {
@@ -448,13 +461,27 @@ impl<'a> History<'a> {
         }
     }
 
-    /// out += the near part of y^(n) at `rows`: from the levels of the current block before n.
-    /// Call after [`Self::far`] for the same n.
+    /// Adds to the far part of the sub-block starting at `sub` the sums from the block's levels
+    /// before it: one matrix product per lag, so that a lag's weight is read once per sub-block
+    /// rather than once per level.
+    fn add_sub_block(&mut self, sub: usize) {
+        self.sub0 = sub;
+        let end = (sub + SUB_BLOCK).min(self.n0 + self.far.ncols());
+        let mut part = Mat::zeros(self.far.nrows(), end - sub);
+        for (term, input) in self.terms.iter().zip(&self.inputs) {
+            add_far(term.weights, input, self.n0, (sub, end), term.sign, &mut part);
+        }
+        let mut cols = self.far.as_mut().subcols_mut(sub - self.n0, end - sub);
+        cols += part;
+    }
+
+    /// out += the near part of y^(n) at `rows`: from the levels of the current sub-block before
+    /// n. Call after [`Self::far`] for the same n.
     pub fn add_near(&self, rows: &[usize], out: &mut [f64]) {
         let n = self.levels();
         for (term, input) in self.terms.iter().zip(&self.inputs) {
             let mut acc = vec![0.0; rows.len()];
-            let from = self.n0.max((n + 1).saturating_sub(term.weights.len()));
+            let from = self.sub0.max((n + 1).saturating_sub(term.weights.len()));
             for (k, xk) in input.iter().enumerate().take(n).skip(from) {
                 gemv_rows(term.weights.matrix(n - k), term.weights.cols, rows, xk, &mut acc);
             }
@@ -577,12 +604,19 @@ fn add_tail_block(
     }
 }
 
-/// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels n - j < n0 and the lags j
-/// the stack holds, for n in [n0, n1): one matrix product per lag j (A^(j) read once).
-fn add_far(stack: StackView<'_>, past: &[Vec<f64>], n0: usize, n1: usize, sign: f64, far: &mut Mat<f64>) {
+/// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels `from` <= n - j < n0 and the
+/// lags j the stack holds, for n in [n0, n1): one matrix product per lag j (A^(j) read once).
+fn add_far(
+    stack: StackView<'_>,
+    past: &[Vec<f64>],
+    from: usize,
+    (n0, n1): (usize, usize),
+    sign: f64,
+    far: &mut Mat<f64>,
+) {
     let (rows, cols) = (stack.rows, stack.cols);
-    add_by_tasks(1..n1.min(stack.len()), far, |j, far| {
-        let (lo, hi) = (n0.max(j), n1.min(n0 + j));
+    add_by_tasks(1..(n1 - from).min(stack.len()), far, |j, far| {
+        let (lo, hi) = (n0.max(from + j), n1.min(n0 + j));
         if lo < hi {
             let aj = MatRef::from_row_major_slice(stack.matrix(j), rows, cols);
             let x = Mat::<f64>::from_fn(cols, hi - lo, |r, c| past[lo + c - j][r]);
@@ -921,7 +955,9 @@ mod tests {
         let va = StackView { rows, cols, data: &a };
         let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];
         let all: Vec<usize> = (0..rows).collect();
-        for stop in [0, 1, BLOCK / 2, BLOCK, BLOCK + 3, 2 * BLOCK] {
+        for stop in
+            [0, 1, BLOCK / 2, BLOCK, BLOCK + 3, BLOCK + SUB_BLOCK, BLOCK + 2 * SUB_BLOCK + 3, 2 * BLOCK]
+        {
             let mut straight = History::new(vec![Term::direct(va, 1.0)], len);
             let mut sums = vec![];
             let mut saved = None;
