@@ -297,6 +297,10 @@ impl HistoryPlan {
     }
 }
 
+/// The fewest steps a decimated history is built for: below, its coarse grid's reach (p d
+/// lags) and the block of the sums leave little to decimate, and the history is direct.
+pub const MIN_DECIMATED_STEPS: usize = 8 * crate::history::BLOCK + 1;
+
 /// The fast history of `case` on `mesh` ([`plan`] of its settings, `coupled` the nodes the
 /// history couples), or None for a direct one; a bounded region is refused ([`radiates`]).
 pub fn plan_of(
@@ -350,7 +354,7 @@ pub fn plan(
 ) -> Option<HistoryPlan> {
     if let Some(stride) = spec.decimated {
         let window = spec.window.unwrap_or(0);
-        return (steps > 8 * crate::history::BLOCK).then_some(HistoryPlan {
+        return (steps >= MIN_DECIMATED_STEPS).then_some(HistoryPlan {
             window,
             probe_window: window,
             poles: 0,
@@ -396,6 +400,17 @@ pub struct OperatorTails {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A decimated history is planned from [`MIN_DECIMATED_STEPS`] steps on, and a shorter
+    /// run's history is direct (the build says so).
+    #[test]
+    fn a_decimated_history_is_planned_from_its_fewest_steps_on() {
+        let spec = FastHistory { window: None, poles: 16, fit_lags: None, tol: 1e-7, decimated: Some(None) };
+        let at = |steps| plan(spec, steps, 1e-3, 1.0, &[P2::new(1.0, 0.0)], &[]);
+        assert!(at(MIN_DECIMATED_STEPS - 1).is_none());
+        let planned = at(MIN_DECIMATED_STEPS).expect("planned");
+        assert_eq!((planned.steps, planned.decimated), (MIN_DECIMATED_STEPS, Some(None)));
+    }
 
     /// A stack whose tail is exactly a sum of the poles' sequences is fitted to rounding, and
     /// the fitted tail's weights are the stack's.

@@ -228,6 +228,7 @@ pub fn build_operators(
     let c = &problem.contour;
     let total = problem.history.map_or(c.samples_needed(), |f| f.sampled_contour(c).samples_needed());
     let direct_lags = c.steps + 1;
+    let steps = c.steps;
     let t0 = std::time::Instant::now();
     let built = assemble_problem(problem, coupled, id.clone(), want, &|done| progress(done, total))?;
     let seconds = t0.elapsed().as_secs_f64();
@@ -260,6 +261,17 @@ pub fn build_operators(
             t.stiffness.max_error,
             t.probes.sum_error
         ));
+    } else if let Some(fast) = case.bem.fast_history() {
+        say(&if fast.decimated.is_some() {
+            format!(
+                "notice: bem.history = \"decimated\" needs at least {} steps for a tail that pays, and N = {steps}: the history is direct",
+                crate::history_tail::MIN_DECIMATED_STEPS
+            )
+        } else {
+            format!(
+                "notice: bem.history = \"fast\": the lags fitted (N = {steps} at most) are not more than the near window and the poles: the history is direct"
+            )
+        });
     }
     built.write(&path, case)?;
     Ok(Built { id, path, reused: None, seconds })
