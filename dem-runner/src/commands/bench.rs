@@ -151,6 +151,12 @@ pub(crate) struct HistoryArgs {
     /// The fast history's poles.
     #[arg(long, default_value_t = 16)]
     pub(crate) poles: usize,
+    /// The decimated history's near window J (its grid starts p d lags before J + 1).
+    #[arg(long, default_value_t = 215)]
+    pub(crate) decimated_window: usize,
+    /// The decimated history's stride d.
+    #[arg(long, default_value_t = 4)]
+    pub(crate) stride: usize,
     /// Direct histories only up to this N (their weights take N (2m)^2 doubles of memory).
     #[arg(long, default_value_t = 4800)]
     pub(crate) direct_up_to: usize,
@@ -160,12 +166,13 @@ pub(crate) struct HistoryArgs {
 }
 
 /// Time per step of the history sum of a coupled march (docs/fast-history.md), direct against
-/// fast, side by side for each N and interleaved: synthetic weights of the interface's size,
-/// the march's own [`History`] type, one sum and one push per step.
+/// fast and decimated, side by side for each N and interleaved: synthetic weights of the
+/// interface's size, the march's own [`History`] type, one sum and one push per step. The
+/// defaults are the 20 cm cavity's histories (J = 700 and 16 poles; J = 215 and d = 4).
 pub(crate) fn history(args: HistoryArgs) -> Result<()> {
-    use bem_assembler::history::{History, StackView, Term};
-    use bem_assembler::history_tail::TailView;
-    let HistoryArgs { dofs, steps, window, poles, direct_up_to, repeats } = args;
+    use bem_assembler::history::{Decimation, History, StackView, Term};
+    use bem_assembler::history_tail::{DECIMATION_BETA, DECIMATION_HALF_WIDTH, TailView};
+    let HistoryArgs { dofs, steps, window, poles, decimated_window, stride, direct_up_to, repeats } = args;
     let size = dofs * dofs;
     let weight = |k: usize, q: usize| ((k * 31 + q) as f64 * 0.37).sin() / (1.0 + k as f64);
     let rows: Vec<usize> = (0..dofs).collect();
@@ -183,6 +190,13 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
     let near: Vec<f64> = (0..(window + 1) * size).map(|x| weight(x / size, x % size)).collect();
     let b: Vec<f64> = (0..poles * size).map(|x| weight(window + x / size, x % size)).collect();
     let lam = bem_assembler::history_tail::log_spaced_poles(poles, 10 * window);
+    let grid = Decimation {
+        first_lag: (decimated_window + 1).saturating_sub(DECIMATION_HALF_WIDTH * stride),
+        stride: stride.max(1),
+        half_width: DECIMATION_HALF_WIDTH,
+        beta: DECIMATION_BETA,
+    };
+    let dec_near: Vec<f64> = near.iter().copied().take((decimated_window + 1) * size).collect();
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
@@ -193,7 +207,10 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
         } else {
             vec![]
         };
-        let (mut direct, mut fast) = (vec![], vec![]);
+        let coarse = (n + grid.reach()).saturating_sub(grid.first_lag) / grid.stride + 1;
+        let samples: Vec<f64> =
+            (0..coarse * size).map(|x| weight(grid.first_lag + grid.stride * (x / size), x % size)).collect();
+        let (mut direct, mut fast, mut decimated) = (vec![], vec![], vec![]);
         for _ in 0..repeats.max(1) {
             if !full.is_empty() {
                 let s = StackView { rows: dofs, cols: dofs, data: &full };
@@ -206,13 +223,22 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
                 decimation: None,
             };
             fast.push(march(vec![Term { weights: s, sign: 1.0, tail: Some(tail) }], n).0);
+            let s = StackView { rows: dofs, cols: dofs, data: &dec_near };
+            let tail = TailView {
+                poles: &[],
+                coefficients: StackView { rows: dofs, cols: dofs, data: &samples },
+                decimation: Some(grid),
+            };
+            decimated.push(march(vec![Term { weights: s, sign: 1.0, tail: Some(tail) }], n).0);
         }
         let d = if direct.is_empty() { "-".to_string() } else { format!("{:.3}", 1e3 * median(direct)) };
         println!(
-            "BENCH history dofs={dofs} N={n} window={window} poles={poles} direct_ms_per_step={d} fast_ms_per_step={:.3} direct_weights_mib={:.1} fast_weights_mib={:.1}",
+            "BENCH history dofs={dofs} N={n} window={window} poles={poles} decimated_window={decimated_window} stride={stride} direct_ms_per_step={d} fast_ms_per_step={:.3} decimated_ms_per_step={:.3} direct_weights_mib={:.1} fast_weights_mib={:.1} decimated_weights_mib={:.1}",
             1e3 * median(fast),
+            1e3 * median(decimated),
             (full.len() * 8) as f64 / 1048576.0,
-            ((near.len() + b.len()) * 8) as f64 / 1048576.0
+            ((near.len() + b.len()) * 8) as f64 / 1048576.0,
+            ((dec_near.len() + samples.len()) * 8) as f64 / 1048576.0
         );
     }
     println!("peak_rss_mib={:.1}", peak_rss_mib());
