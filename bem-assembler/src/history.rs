@@ -92,6 +92,12 @@ impl Decimation {
         self.first_lag - self.reach()
     }
 
+    /// How many of the first coarse samples (of `count`) reach a lag below `lag`:
+    /// l_m - reach < `lag`.
+    pub fn samples_reaching_below(&self, lag: usize, count: usize) -> usize {
+        (lag + self.reach()).saturating_sub(self.first_lag).div_ceil(self.stride).min(count)
+    }
+
     /// The coarse samples m (of `count`) whose phi reaches lag k: |k - l_m| <= reach.
     pub fn samples_reaching(&self, k: usize, count: usize) -> std::ops::Range<usize> {
         let lo = (k.saturating_sub(self.reach()).max(self.first_lag) - self.first_lag).div_ceil(self.stride);
@@ -285,15 +291,13 @@ impl TailState {
     }
 
     /// Folds in the inputs up to x^(n-J-1), for the tail of level n (J = `window`); for a
-    /// decimated tail, filters them up to v^(n - l_0).
+    /// decimated tail, filters every input there is: v^(t) for t + reach < the inputs' length
+    /// (v^(t) needs x up to t + reach; each v^(t) is the same sum whenever it is made).
     fn advance(&mut self, tail: &TailView<'_>, input: &[Vec<f64>], n: usize, window: usize) {
         if let Some(dec) = tail.decimation {
             let reach = dec.reach();
-            // v^(t) for t + reach < len, t = n - l_0 at most; it needs x up to t + reach.
-            let want = (n + reach + 1).saturating_sub(dec.first_lag);
-            while self.z.len() < want {
+            while self.z.len() < input.len() {
                 let t = self.z.len() as isize - reach as isize;
-                assert!(t + (reach as isize) < input.len() as isize, "a decimated tail ahead of its inputs");
                 let mut v = vec![0.0; tail.coefficients.cols];
                 for (i, &f) in self.phi.iter().enumerate() {
                     let level = t - (i as isize - reach as isize);
@@ -321,22 +325,34 @@ impl TailState {
     /// The filtered input v^(n - l) of a decimated tail, None where it is zero (n - l below
     /// -reach).
     fn filtered(&self, dec: &Decimation, n: usize, l: usize) -> Option<&[f64]> {
-        (n + dec.reach()).checked_sub(l).map(|i| self.z[i].as_slice())
+        (n + dec.reach()).checked_sub(l).map(|i| {
+            assert!(i < self.z.len(), "a decimated tail ahead of its inputs");
+            self.z[i].as_slice()
+        })
     }
 
-    /// out += sign sum_r B_r z_r at `rows` (level n), or sign sum_m A^(l_m) v^(n - l_m).
-    fn add(&self, tail: &TailView<'_>, n: usize, rows: &[usize], sign: f64, out: &mut [f64]) {
+    /// out += sign sum_r B_r z_r at `rows` (level n), or sign sum_m A^(l_m) v^(n - l_m), over
+    /// the poles r or coarse samples m in `samples`.
+    fn add(
+        &self,
+        tail: &TailView<'_>,
+        n: usize,
+        rows: &[usize],
+        sign: f64,
+        samples: std::ops::Range<usize>,
+        out: &mut [f64],
+    ) {
         let mut acc = vec![0.0; rows.len()];
         let c = tail.coefficients;
         if let Some(dec) = tail.decimation {
             // The coarse lags grow with m: past the first whose v^(n - l_m) is zero, all are.
-            for m in 0..c.len() {
+            for m in samples.start..samples.end.min(c.len()) {
                 let Some(v) = self.filtered(&dec, n, dec.first_lag + dec.stride * m) else { break };
                 gemv_rows(c.matrix(m), c.cols, rows, v, &mut acc);
             }
         } else {
-            for (r, z) in self.z.iter().enumerate() {
-                gemv_rows(c.matrix(r), c.cols, rows, z, &mut acc);
+            for r in samples {
+                gemv_rows(c.matrix(r), c.cols, rows, &self.z[r], &mut acc);
             }
         }
         for (o, a) in out.iter_mut().zip(acc) {
@@ -426,11 +442,12 @@ impl<'a> History<'a> {
         let mut y: Vec<f64> = rows.iter().map(|&r| self.far[(r, n - self.n0)]).collect();
         let block = self.far.ncols();
         for ((term, input), state) in self.terms.iter().zip(&self.inputs).zip(&mut self.tails) {
-            if let (Some(tail), Some(state)) = (&term.tail, state)
-                && !tail_by_block(term, block)
-            {
-                state.advance(tail, input, n, term.weights.len() - 1);
-                state.add(tail, n, rows, term.sign, &mut y);
+            if let (Some(tail), Some(state)) = (&term.tail, state) {
+                let by_level = tail_by_level(term, block);
+                if !by_level.is_empty() {
+                    state.advance(tail, input, n, term.weights.len() - 1);
+                    state.add(tail, n, rows, term.sign, by_level, &mut y);
+                }
             }
         }
         y
@@ -446,7 +463,7 @@ impl<'a> History<'a> {
         for ((term, input), state) in self.terms.iter().zip(&self.inputs).zip(&mut self.tails) {
             add_far(term.weights, input, 0, (n0, n1), term.sign, &mut self.far);
             if let (Some(tail), Some(state)) = (&term.tail, state)
-                && tail_by_block(term, n1 - n0)
+                && (tail.decimation.is_some() || tail_by_block(term, n1 - n0))
             {
                 add_tail_block(
                     tail,
@@ -544,11 +561,26 @@ fn tail_by_block(term: &Term<'_>, block: usize) -> bool {
     term.tail.is_some_and(|t| block <= t.first_lag(term.weights.len() - 1))
 }
 
+/// The terms of a tail (poles or coarse samples) summed level by level in blocks of `block`
+/// levels: every pole unless [`tail_by_block`]; of a decimated tail, the first coarse samples,
+/// whose reach enters the block (l_m - reach < `block`). The others are summed per block
+/// ([`add_tail_block`]).
+fn tail_by_level(term: &Term<'_>, block: usize) -> std::ops::Range<usize> {
+    match term.tail {
+        Some(TailView { decimation: Some(dec), coefficients, .. }) => {
+            0..dec.samples_reaching_below(block, coefficients.len())
+        }
+        Some(t) if !tail_by_block(term, block) => 0..t.poles.len(),
+        _ => 0..0,
+    }
+}
+
 /// far[:, n - n0] += sign sum_r B_r z_r^(n) for the levels n in [n0, n1) (the tail's first
 /// lag at least the block's length): the running sums z_r^(n) of the block as the columns of
 /// one matrix per pole, so that each B_r is read once per block. The state is left at level
 /// n0. A decimated tail: sign sum_m A^(l_m) [v^(n0 - l_m) .. v^(n1 - 1 - l_m)], one product
-/// per coarse sample.
+/// per coarse sample, over the samples whose reach clears the block (the first few, which
+/// need inputs from inside it, are summed level by level: [`tail_samples_by_level`]).
 fn add_tail_block(
     tail: &TailView<'_>,
     state: &mut TailState,
@@ -560,11 +592,13 @@ fn add_tail_block(
 ) {
     let b = tail.coefficients;
     if let Some(dec) = tail.decimation {
-        state.advance(tail, input, n1 - 1, window);
+        state.advance(tail, input, n0, window);
         let state = &*state;
-        // Coarse samples whose v^(n - l_m) is nonzero for a level of the block: n - l_m >= -reach.
-        let reached = (n1 + dec.reach()).saturating_sub(dec.first_lag).div_ceil(dec.stride).min(b.len());
-        add_by_tasks(0..reached, far, |m, far| {
+        // The samples reaching into the block are summed level by level; those whose v^(n - l_m)
+        // is zero at every level of it (n - l_m < -reach) not at all.
+        let by_level = dec.samples_reaching_below(n1 - n0, b.len());
+        let reached = dec.samples_reaching_below(n1, b.len());
+        add_by_tasks(by_level..reached, far, |m, far| {
             let l = dec.first_lag + dec.stride * m;
             let lo = n0.max(l.saturating_sub(dec.reach()));
             if lo < n1 {
@@ -688,7 +722,7 @@ pub fn full_convolution(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f
             let mut y: Vec<f64> = (0..p.rows).map(|r| block[(r, n % BLOCK)]).collect();
             if let (Some(tail), Some(state)) = (&tail, &mut state) {
                 state.advance(tail, u, n, p.len() - 1);
-                state.add(tail, n, &rows, 1.0, &mut y);
+                state.add(tail, n, &rows, 1.0, 0..tail.coefficients.len(), &mut y);
             }
             y
         })
