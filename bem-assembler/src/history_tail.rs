@@ -238,8 +238,9 @@ pub fn choose_decimation(
     let mut best: Option<(usize, usize, Decimation)> = None;
     for d in strides {
         let reach = half_width * d - 1;
-        // J + 1 = a, a multiple of d, the grid from l_0 = a - p d, reaching back to l_0 - reach.
-        let a_min = (crate::history::BLOCK + 2 * reach + 1).next_multiple_of(d);
+        // J + 1 = a, a multiple of d, the grid from l_0 = a - p d, reaching back to
+        // l_0 - reach = a - 2 p d + 1, at least lag 1: level n's tail needs inputs before n.
+        let a_min = 2 * half_width * d;
         let a_from = window.map_or(a_min, |j| (j + 1).max(a_min).next_multiple_of(d));
         if a_from >= steps || s.len() <= steps + reach {
             continue;
