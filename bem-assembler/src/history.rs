@@ -17,8 +17,11 @@
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
 
-/// Levels per block of the history sums: each weight matrix is read once per block.
-pub const BLOCK: usize = 64;
+/// Levels per block of the history sums: each weight matrix is read once per block. On the
+/// 20 cm cavity (N = 2400, 2 threads, medians of 3 interleaved), BEM seconds at 64 and 128:
+/// direct 1.67 and 1.54, fast 1.01 and 0.92, decimated 0.95 and 0.88 (32 to 64, one thread,
+/// before the sub-blocks: direct 3.58 to 3.10).
+pub const BLOCK: usize = 128;
 
 /// Levels per sub-block: the sums from a block's levels to a later sub-block of it are matrix
 /// products, so the level-by-level near part covers at most this many lags.

@@ -298,9 +298,9 @@ impl HistoryPlan {
     }
 }
 
-/// The fewest steps a decimated history is built for: below, its coarse grid's reach (p d
-/// lags) and the block of the sums leave little to decimate, and the history is direct.
-pub const MIN_DECIMATED_STEPS: usize = 8 * crate::history::BLOCK + 1;
+/// The fewest steps a decimated history is built for: below, its window (at least 2 p d lags,
+/// 96 to 192) and the grid's reach past N leave little to decimate, and the history is direct.
+pub const MIN_DECIMATED_STEPS: usize = 257;
 
 /// The fast history of `case` on `mesh` ([`plan`] of its settings, `coupled` the nodes the
 /// history couples), or None for a direct one; a bounded region is refused ([`radiates`]).
