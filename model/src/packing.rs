@@ -579,7 +579,11 @@ fn relax_sweep(
         grid.near(cp, |q| {
             if q != p && alive[q] {
                 let d = cp - centre[q];
-                let o = rp + lambda * radius[q] - d.norm();
+                let reach = rp + lambda * radius[q];
+                if clearly_apart(d, reach) {
+                    return;
+                }
+                let o = reach - d.norm();
                 if o > 0.0 {
                     push(d, o, 0.5, lambda * radius[q]);
                 }
@@ -587,7 +591,11 @@ fn relax_sweep(
         });
         walls.grid.near(cp, |q| {
             let d = cp - walls.centre[q];
-            let o = rp + walls.radius[q] - d.norm();
+            let reach = rp + walls.radius[q];
+            if clearly_apart(d, reach) {
+                return;
+            }
+            let o = reach - d.norm();
             if o > 0.0 {
                 push(d, o, 1.0, walls.radius[q]);
             }
@@ -599,6 +607,14 @@ fn relax_sweep(
         }
     }
     max_rel
+}
+
+/// Whether two disks whose centres are `d` apart and whose radii sum to `reach` cannot overlap,
+/// decided without the square root most pairs of a sweep would otherwise take: a margin of 1e-9
+/// keeps the test on the safe side of the rounding, so the packing is the same bits as with
+/// `reach - |d| <= 0` alone.
+fn clearly_apart(d: P2, reach: f64) -> bool {
+    d.norm_squared() > reach * reach * (1.0 + 1e-9)
 }
 
 /// Sweeps over which the radii grow from 70 % to full size.
@@ -680,7 +696,15 @@ fn fill_irregular(
     }
     let kept: Vec<usize> = (0..centre.len()).filter(|&i| alive[i]).collect();
     if std::env::var_os("BEMDEM_PACKING_DEBUG").is_some() {
-        eprintln!("fill: {} sweeps, {} of {} kept", sweep, kept.len(), radius.len());
+        let bits = centre.iter().fold(0u64, |h, c| {
+            (h ^ c.x.to_bits()).rotate_left(7) ^ c.y.to_bits().wrapping_mul(0x9e37_79b9_7f4a_7c15)
+        });
+        eprintln!(
+            "fill: {} sweeps, {} of {} kept, centres' bits {bits:016x}",
+            sweep,
+            kept.len(),
+            radius.len()
+        );
     }
     let (mut centre, mut radius): (Vec<P2>, Vec<f64>) =
         (kept.iter().map(|&i| centre[i]).collect(), kept.iter().map(|&i| radius[i]).collect());
