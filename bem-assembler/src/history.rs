@@ -10,9 +10,9 @@
 //! product per lag for the whole block, so each A^(j) is read once per block rather than once
 //! per step (the march is memory-bound otherwise); the part from the block's earlier levels
 //! is the same per sub-block of [`SUB_BLOCK`] levels, and only the part from inside the
-//! sub-block (the *near* part) is summed level by level. The far part's products run on the thread pool in tasks
-//! of a fixed number of lags, whose sums are added in lag order: both parts run in a fixed
-//! order, so the results do not depend on the thread count.
+//! sub-block (the *near* part) is summed level by level. The far part's products run on the
+//! thread pool in tasks of a fixed number of lags, whose sums are added in lag order: both
+//! parts run in a fixed order, so the results do not depend on the thread count.
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
@@ -432,7 +432,8 @@ impl<'a> History<'a> {
     }
 
     /// The far part of y^(n) at `rows`, n = [`Self::levels`]: from the levels before the
-    /// current block (a new block starts at n when n is past the last one).
+    /// current sub-block (a new block starts at n when n is past the last one), and the tails'
+    /// terms summed level by level.
     pub fn far(&mut self, rows: &[usize]) -> Vec<f64> {
         let n = self.levels();
         if n >= self.n0 + self.far.ncols() {
@@ -583,7 +584,7 @@ fn tail_by_level(term: &Term<'_>, block: usize) -> std::ops::Range<usize> {
 /// one matrix per pole, so that each B_r is read once per block. The state is left at level
 /// n0. A decimated tail: sign sum_m A^(l_m) [v^(n0 - l_m) .. v^(n1 - 1 - l_m)], one product
 /// per coarse sample, over the samples whose reach clears the block (the first few, which
-/// need inputs from inside it, are summed level by level: [`tail_samples_by_level`]).
+/// need inputs from inside it, are summed level by level: [`tail_by_level`]).
 fn add_tail_block(
     tail: &TailView<'_>,
     state: &mut TailState,
@@ -603,21 +604,13 @@ fn add_tail_block(
         let reached = dec.samples_reaching_below(n1, b.len());
         add_by_tasks(by_level..reached, far, |m, far| {
             let l = dec.first_lag + dec.stride * m;
+            // Below `reached`, l - reach < n1: the sample reaches a level of the block.
             let lo = n0.max(l.saturating_sub(dec.reach()));
-            if lo < n1 {
-                let v = Mat::<f64>::from_fn(b.cols, n1 - lo, |r, c| {
-                    state.filtered(&dec, lo + c, l).map_or(0.0, |v| v[r])
-                });
-                let cm = MatRef::from_row_major_slice(b.matrix(m), b.rows, b.cols);
-                matmul(
-                    far.as_mut().subcols_mut(lo - n0, n1 - lo),
-                    Accum::Add,
-                    cm,
-                    v.as_ref(),
-                    sign,
-                    Par::Seq,
-                );
-            }
+            let v = Mat::<f64>::from_fn(b.cols, n1 - lo, |r, c| {
+                state.filtered(&dec, lo + c, l).map_or(0.0, |v| v[r])
+            });
+            let cm = MatRef::from_row_major_slice(b.matrix(m), b.rows, b.cols);
+            matmul(far.as_mut().subcols_mut(lo - n0, n1 - lo), Accum::Add, cm, v.as_ref(), sign, Par::Seq);
         });
         return;
     }

@@ -190,9 +190,10 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
     let near: Vec<f64> = (0..(window + 1) * size).map(|x| weight(x / size, x % size)).collect();
     let b: Vec<f64> = (0..poles * size).map(|x| weight(window + x / size, x % size)).collect();
     let lam = bem_assembler::history_tail::log_spaced_poles(poles, 10 * window);
+    let stride = stride.max(1);
     let grid = Decimation {
         first_lag: (decimated_window + 1).saturating_sub(DECIMATION_HALF_WIDTH * stride),
-        stride: stride.max(1),
+        stride,
         half_width: DECIMATION_HALF_WIDTH,
         beta: DECIMATION_BETA,
     };
