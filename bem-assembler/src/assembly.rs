@@ -123,15 +123,28 @@ fn integrate_element<E: Entry, Fail>(
 ) -> std::result::Result<(), Fail> {
     for &(q, w) in rule {
         let (u, t) = kernel(el.pa + (el.pb - el.pa) * q - xi, el.normal)?;
-        let shape = [(1.0 - q) * w * el.len, q * w * el.len];
-        for (&node, &w) in el.traction.iter().zip(&shape) {
-            add_block(g, row, node, &u, w);
-        }
-        for (&node, &w) in el.nodes.iter().zip(&shape) {
-            add_block(h, row, node, &t, w);
-        }
+        add_at_point(el, (q, w), row, (&mut *g, &mut *h), (&u, &t));
     }
     Ok(())
+}
+
+/// One Gauss point (q, weight w) of [`integrate_element`]: the blocks `u`, `t` of the kernel
+/// there, times the shapes 1 - q and q, added to G's columns of the element's traction nodes
+/// and H's columns of its displacement nodes, block row `row`.
+fn add_at_point<E: Entry>(
+    el: &Element,
+    (q, w): (f64, f64),
+    row: usize,
+    (g, h): (&mut Mat<E>, &mut Mat<E>),
+    (u, t): (&Matrix2<E::Block>, &Matrix2<E::Block>),
+) {
+    let shape = [(1.0 - q) * w * el.len, q * w * el.len];
+    for (&node, &w) in el.traction.iter().zip(&shape) {
+        add_block(g, row, node, u, w);
+    }
+    for (&node, &w) in el.nodes.iter().zip(&shape) {
+        add_block(h, row, node, t, w);
+    }
 }
 
 /// The largest S-wave number |k2| = |s| / c_s that each element pair meets over a set of
@@ -348,10 +361,28 @@ pub fn assemble(
     stat: &StaticOperators,
     waves: &WaveBound,
 ) -> Result<Influence> {
-    let kernel = LaplaceKernel::new(*mat, s);
-    let re_k1 = s.re / mat.c_p();
-    let mut g = Mat::<c64>::from_fn(stat.g.nrows(), stat.g.ncols(), |r, c| c64::new(stat.g[(r, c)], 0.0));
-    let mut h = Mat::<c64>::from_fn(stat.h.nrows(), stat.h.ncols(), |r, c| c64::new(stat.h[(r, c)], 0.0));
+    let mut one = assemble_many(mesh, ts, mat, &[s], stat, waves)?;
+    Ok(one.remove(0))
+}
+
+/// [`assemble`] at each of `s` in one pass over the element pairs: a pair's Gauss points,
+/// distance and Kelvin blocks do not depend on s, so they are computed once for all of them
+/// (a Runge-Kutta contour point has one s per stage; the assembler passes a chunk of contour
+/// points). Each s's entries receive their terms in the order [`assemble`] alone adds them,
+/// so the result is the same bits. Memory: one G and one H per s.
+pub fn assemble_many(
+    mesh: &BoundaryMesh,
+    ts: &TractionSpace,
+    mat: &Elastic,
+    s: &[C64],
+    stat: &StaticOperators,
+    waves: &WaveBound,
+) -> Result<Vec<Influence>> {
+    let kernels: Vec<(LaplaceKernel, f64)> =
+        s.iter().map(|&s| (LaplaceKernel::new(*mat, s), s.re / mat.c_p())).collect();
+    let complex = |m: &Mat<f64>| Mat::<c64>::from_fn(m.nrows(), m.ncols(), |r, c| c64::new(m[(r, c)], 0.0));
+    let mut out: Vec<Influence> =
+        s.iter().map(|_| Influence { g: complex(&stat.g), h: complex(&stat.h) }).collect();
     for i in 0..ts.len() {
         let xi = ts.point(mesh, i);
         for e in 0..mesh.elements.len() {
@@ -359,26 +390,25 @@ pub fn assemble(
             let rel = relation(ts, mesh, i, e);
             let near = mesh.distance_to_element(e, xi);
             let pair_rule = rule(rel, near / el.len, waves.k2_within(near) * el.len);
-            let gh = (&mut g, &mut h);
-            if rel == Relation::Regular && decayed(re_k1, near) {
-                // The dynamic kernels vanish here: G, H = static + (0 - static), the static
-                // part integrated as in the other branch, so that nothing jumps at the switch.
-                let minus_kelvin = |d, n| {
-                    let (u, t) = kelvin(mat, d, n);
-                    Ok::<_, crate::Error>((-to_c(&u), -to_c(&t)))
-                };
-                integrate_element(&el, xi, &pair_rule, i, gh, minus_kelvin)?;
-            } else {
-                let remainder = |d, n| {
-                    let kp = kernel.eval(d, n)?;
-                    let (us, tst) = kelvin(mat, d, n);
-                    Ok::<_, crate::Error>((kp.u - to_c(&us), kp.t - to_c(&tst)))
-                };
-                integrate_element(&el, xi, &pair_rule, i, gh, remainder)?;
+            for &(q, w) in &pair_rule {
+                let d = el.pa + (el.pb - el.pa) * q - xi;
+                let (us, tst) = kelvin(mat, d, el.normal);
+                let (us, tst) = (to_c(&us), to_c(&tst));
+                for ((kernel, re_k1), inf) in kernels.iter().zip(&mut out) {
+                    // Where the dynamic kernels vanish G, H = static + (0 - static), the static
+                    // part integrated as in the other branch, so that nothing jumps at the switch.
+                    let (u, t) = if rel == Relation::Regular && decayed(*re_k1, near) {
+                        (-us, -tst)
+                    } else {
+                        let kp = kernel.eval(d, el.normal)?;
+                        (kp.u - us, kp.t - tst)
+                    };
+                    add_at_point(&el, (q, w), i, (&mut inf.g, &mut inf.h), (&u, &t));
+                }
             }
         }
     }
-    Ok(Influence { g, h })
+    Ok(out)
 }
 
 /// G_int and H_int of eq. (35) for internal points (C = I): u(p) = G_int t - H_int u.
@@ -570,6 +600,32 @@ mod tests {
             let sigma = sv.S();
             let ratio = sigma[sigma.dim() - 1].re / sigma[0].re;
             assert!(ratio > 1e-3, "s {s}: smallest / largest singular value {ratio:e}");
+        }
+    }
+    #[test]
+    fn one_pass_at_several_s_gives_the_bits_of_each_s_alone() {
+        // s of a contour: one small (no pair decayed), one large (far pairs decayed: the
+        // static branch), Gauss orders fixed by all three as in an assembly.
+        let mat = Elastic::from_young(1.0e5, 0.25, 1000.0);
+        let mesh = BoundaryMesh::circle_exterior(1.0, 0.2, "inner").unwrap();
+        let ts = TractionSpace::new(&mesh);
+        let stat = static_operators(&mesh, &ts, &mat);
+        let s = [C64::new(2.0, 1.0), C64::new(3000.0, -500.0), C64::new(40.0, 90.0)];
+        let waves = WaveBound::new(&mat, s);
+        assert!(decayed(s[1].re / mat.c_p(), 1.5) && !decayed(s[0].re / mat.c_p(), 2.0));
+        let together = assemble_many(&mesh, &ts, &mat, &s, &stat, &waves).unwrap();
+        for (k, &sk) in s.iter().enumerate() {
+            let alone = assemble(&mesh, &ts, &mat, sk, &stat, &waves).unwrap();
+            let bits = |m: &Mat<c64>| {
+                (0..m.nrows())
+                    .flat_map(|r| (0..m.ncols()).map(move |c| (r, c)))
+                    .map(|rc| (m[rc].re.to_bits(), m[rc].im.to_bits()))
+                    .collect::<Vec<_>>()
+            };
+            assert!(
+                bits(&together[k].g) == bits(&alone.g) && bits(&together[k].h) == bits(&alone.h),
+                "s {sk}"
+            );
         }
     }
 }

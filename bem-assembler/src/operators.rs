@@ -10,7 +10,9 @@
 //! result does not depend on the thread count.
 
 use crate::Result;
-use crate::assembly::{StaticOperators, WaveBound, assemble, internal, static_operators, traction_to_force};
+use crate::assembly::{
+    Influence, StaticOperators, WaveBound, assemble_many, internal, static_operators, traction_to_force,
+};
 use crate::cq::Contour;
 use crate::kernels::Elastic;
 use crate::linalg::DenseLu;
@@ -18,7 +20,7 @@ use crate::mesh::{BoundaryMesh, P2};
 use crate::traction_space::TractionSpace;
 use faer::{Mat, c64};
 use num_complex::Complex64 as C64;
-use rayon::prelude::{IndexedParallelIterator, IntoParallelIterator, ParallelIterator, ParallelSliceMut};
+use rayon::prelude::{IndexedParallelIterator, ParallelIterator, ParallelSlice, ParallelSliceMut};
 use rustfft::FftPlanner;
 use std::ops::Range;
 
@@ -120,9 +122,8 @@ impl<'a> Geometry<'a> {
     }
 }
 
-fn sample(geo: &Geometry<'_>, mat: &Elastic, s: C64, want: Wanted) -> Result<Sample> {
-    let (mesh, ts) = (geo.mesh, &geo.ts);
-    let inf = assemble(mesh, ts, mat, s, &geo.stat, &geo.waves)?;
+/// The sample at s of G(s), H(s) (`inf`, from [`assemble_many`]).
+fn sample(geo: &Geometry<'_>, mat: &Elastic, s: C64, inf: Influence, want: Wanted) -> Result<Sample> {
     let lu = DenseLu::factor(inf.g.as_ref())?;
     let g_inv_h = lu.solve(inf.h.as_ref()); // tractions per unit nodal displacement
     // N G^-1 H with N sparse: a dense product would cost as much as the factorisation.
@@ -221,31 +222,57 @@ fn g_and_h_stacks(contour: &Contour, samples: &[Sample], want: Wanted) -> Option
     })
 }
 
-/// `f` at the distinct CQ frequencies of contour points `range`, in parallel (each call sequential inside, so the result
-/// does not depend on the thread count); `progress` gets the number of contour points done.
-/// A Runge-Kutta scheme evaluates `f` at each stage's s_k of a point and combines them into
-/// the stage blocks K(Delta(zeta) / Δt) ([`stage_blocks`]).
+/// `f` at the distinct CQ frequencies of contour points `range`, given G(s), H(s) there, in
+/// parallel over chunks of contour points (each chunk sequential inside, and no sample depends
+/// on how the points are chunked, so the result does not depend on the thread count);
+/// `progress` gets the number of contour points done. A chunk's G(s), H(s) come from one
+/// [`assemble_many`] pass. A Runge-Kutta scheme evaluates `f` at each stage's s_k of a point
+/// and combines them into the stage blocks K(Delta(zeta) / Δt) ([`stage_blocks`]).
 fn sample_all(
     contour: &Contour,
     range: Range<usize>,
     progress: &(dyn Fn(usize) + Sync),
-    f: impl Fn(C64) -> Result<Sample> + Sync,
+    (geo, mat): (&Geometry<'_>, &Elastic),
+    f: impl Fn(C64, Influence) -> Result<Sample> + Sync,
 ) -> Result<Vec<Sample>> {
     let done = std::sync::atomic::AtomicUsize::new(0);
-    range
-        .into_par_iter()
-        .map(|l| {
-            let r = if contour.method.stages() == 1 {
-                f(contour.frequency(l))
-            } else {
-                let freqs = contour.stage_frequencies(l);
-                let at: Vec<Sample> = freqs.s.iter().map(|&s| f(s)).collect::<Result<_>>()?;
-                Ok(stage_blocks(&freqs, &at))
-            };
-            progress(done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1);
-            r
+    let stages = contour.method.stages();
+    let chunk = points_per_chunk(geo, stages, range.len());
+    let points: Vec<usize> = range.collect();
+    let chunks: Vec<Vec<Sample>> = points
+        .par_chunks(chunk)
+        .map(|ls| {
+            let by_point: Vec<_> = ls.iter().map(|&l| contour.stage_frequencies(l)).collect();
+            let all_s: Vec<C64> = by_point.iter().flat_map(|x| x.s.iter().copied()).collect();
+            let mut infs = assemble_many(geo.mesh, &geo.ts, mat, &all_s, &geo.stat, &geo.waves)?.into_iter();
+            let mut out = Vec::with_capacity(ls.len());
+            for freqs in &by_point {
+                let at: Vec<Sample> =
+                    freqs.s.iter().zip(infs.by_ref()).map(|(&s, inf)| f(s, inf)).collect::<Result<_>>()?;
+                out.push(if stages == 1 {
+                    at.into_iter().next().expect("one stage")
+                } else {
+                    stage_blocks(freqs, &at)
+                });
+            }
+            progress(done.fetch_add(ls.len(), std::sync::atomic::Ordering::Relaxed) + ls.len());
+            Ok(out)
         })
-        .collect()
+        .collect::<Result<_>>()?;
+    Ok(chunks.into_iter().flatten().collect())
+}
+
+/// G(s) and H(s) held per chunk of [`sample_all`], at most: the chunk's s share the pairs'
+/// geometry ([`assemble_many`]) and each thread holds one chunk.
+const CHUNK_BYTES: usize = 64 << 20;
+
+/// Contour points per chunk: as many as [`CHUNK_BYTES`] holds, at most 16, and few enough
+/// that every thread gets four chunks (the last chunk is the short one).
+fn points_per_chunk(geo: &Geometry<'_>, stages: usize, points: usize) -> usize {
+    let per_s = 16 * (geo.stat.g.nrows() * geo.stat.g.ncols() + geo.stat.h.nrows() * geo.stat.h.ncols());
+    let by_memory = CHUNK_BYTES / (per_s * stages).max(1);
+    let by_balance = points.div_ceil(4 * rayon::current_num_threads());
+    by_memory.min(16).min(by_balance).max(1)
 }
 
 /// The stage blocks of one contour point: entry (i rows + a, j cols + b) of the result is
@@ -391,7 +418,9 @@ impl Target<'_> {
         let (geo, _) = Geometry::new(self.mesh, self.material, self.thickness, self.points, self.contour);
         let mat = self.material;
         let Some(cond) = self.condensation else {
-            return sample_all(self.contour, range, progress, |s| sample(&geo, mat, s, want));
+            return sample_all(self.contour, range, progress, (&geo, mat), |s, inf| {
+                sample(&geo, mat, s, inf, want)
+            });
         };
         let mesh = self.mesh;
         let dofs = |nodes: &[usize]| nodes.iter().flat_map(|&k| [2 * k, 2 * k + 1]).collect::<Vec<usize>>();
@@ -401,8 +430,8 @@ impl Target<'_> {
             held[k] = true;
         }
         let fdof = dofs(&(0..mesh.node_count()).filter(|&k| !held[k]).collect::<Vec<_>>());
-        sample_all(self.contour, range, progress, |freq| {
-            let smp = sample(&geo, mat, freq, want)?;
+        sample_all(self.contour, range, progress, (&geo, mat), |freq, inf| {
+            let smp = sample(&geo, mat, freq, inf, want)?;
             let pick = |m: &Mat<c64>, rows: &[usize], cols: &[usize]| {
                 Mat::<c64>::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
             };
