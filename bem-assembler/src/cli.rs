@@ -78,6 +78,17 @@ impl Progress {
     }
 }
 
+/// Lets a closed standard output end this process quietly, as it ends any Unix filter
+/// (`dem-runner bench-history | head`): Rust ignores SIGPIPE, so the next `println!` would
+/// panic. For the commands that print tables; not for a server, whose sockets must see a
+/// closed peer as an error.
+pub fn end_quietly_on_broken_pipe() {
+    // SAFETY: sets the default disposition of one signal, before any other thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
 /// Sets the number of worker threads of this process (`--threads`; 0 or none: all cores).
 pub fn set_threads(threads: Option<usize>) -> anyhow::Result<()> {
     if let Some(n) = threads.filter(|&n| n > 0) {

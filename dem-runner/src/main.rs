@@ -78,7 +78,14 @@ fn dispatch(cli: Cli) -> Result<()> {
 
 fn main() -> std::process::ExitCode {
     // Errors are for users: the message chain, not a backtrace.
-    match dispatch(Cli::parse()) {
+    let cli = Cli::parse();
+    if matches!(
+        cli.command,
+        Command::BenchDem(_) | Command::BenchFrames(_) | Command::BenchHistory(_) | Command::Packing(_)
+    ) {
+        bem_assembler::cli::end_quietly_on_broken_pipe();
+    }
+    match dispatch(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", bem_assembler::cli::user_message(&e));

@@ -240,3 +240,25 @@ fn zero_frames_writes_no_frames_and_small_numbers_have_an_exponent() {
     let v: f64 = row[1].parse().unwrap();
     assert_eq!(dem_runner::output::csv_number(v), row[1]);
 }
+
+#[test]
+fn a_closed_pipe_ends_a_bench_quietly() {
+    // `dem-runner bench-history | head -1`: the second row finds the pipe closed; the command
+    // must end as a Unix filter does (SIGPIPE), not panic with "failed printing to stdout".
+    use std::io::BufRead;
+    use std::os::unix::process::ExitStatusExt;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+        .args(["bench-history", "--steps", "600,600,600", "--repeats", "1"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut first = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut first).unwrap();
+    assert!(first.starts_with("BENCH history"), "{first}");
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    const SIGPIPE: i32 = 13; // Linux
+    assert_eq!(out.status.signal(), Some(SIGPIPE), "{:?}: {stderr}", out.status);
+}

@@ -164,6 +164,9 @@ struct InfoArgs {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if matches!(cli.command, Command::Info(_) | Command::BenchKernels(_)) {
+        bem_assembler::cli::end_quietly_on_broken_pipe();
+    }
     let done = match cli.command {
         Command::Build(args) => build(args),
         Command::Merge(args) => merge(args),
