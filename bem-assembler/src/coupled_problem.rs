@@ -17,7 +17,7 @@ use crate::operators::{Condensation, Operators, Target, Wanted};
 use crate::problem::{BemProblem, contour_of, point_probe_inside, surface_chain, truncation_times};
 use crate::{Error, Result};
 use bemdem_model::case::{At, Case, Geometry, InterfaceForce, ProbeKind};
-use bemdem_model::packing::{Packing, generate};
+use bemdem_model::packing::{Packing, generate, packing_key};
 use faer::Mat;
 
 pub use bemdem_model::geometry::INTERFACE;
@@ -45,6 +45,22 @@ pub struct CoupledProblem {
     pub loads: Vec<BemLoad>,
     /// Their unit nodal forces, one vector of 2n per load (what the assembly's target takes).
     pub load_forces: Vec<Vec<f64>>,
+    /// The packing it was derived from, for the operator file (none for a packing file).
+    pub packing: Option<KeptPacking>,
+}
+
+/// A generated packing as an operator file keeps it, so that a run of the same geometry and
+/// packing keys need not generate it again (`bemdem_model::packing::from_generated`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct KeptPacking {
+    /// `bemdem_model::packing::packing_key` of the case it was generated for.
+    pub key: String,
+    /// Centres, m.
+    pub centre: Vec<P2>,
+    /// Radii, m.
+    pub radius: Vec<f64>,
+    /// Each disk's area fraction inside the region.
+    pub alpha: Vec<f64>,
 }
 
 /// A load of a coupled case that acts on the BEM region (on its free surface): the BEM
@@ -154,6 +170,8 @@ pub struct CouplingData {
     pub k_lu: DenseLu<f64>,
     /// The unit nodal forces of the loads on the BEM side ([`CoupledProblem::load_forces`]).
     pub load_forces: Vec<Vec<f64>>,
+    /// The packing ([`CoupledProblem::packing`]); none in files written before it was kept.
+    pub packing: Option<KeptPacking>,
 }
 
 /// The DEM's inertia seen by the interface, K_D = diag(m_p / Δt^2) (eq. 43): one entry per
@@ -229,7 +247,25 @@ impl CoupledProblem {
             truncation,
             history,
         };
-        Ok(Self { bem, condensation, particles, masses, mortar, point_probes, step, loads, load_forces })
+        let packing =
+            case.packing_spec().and_then(|spec| packing_key(&region, &spec)).map(|key| KeptPacking {
+                key,
+                centre: packing.centre.clone(),
+                radius: packing.radius.clone(),
+                alpha: packing.alpha.clone(),
+            });
+        Ok(Self {
+            bem,
+            condensation,
+            particles,
+            masses,
+            mortar,
+            point_probes,
+            step,
+            loads,
+            load_forces,
+            packing,
+        })
     }
 
     /// Packs the case's DEM region and derives its BEM region.
@@ -253,6 +289,7 @@ impl CoupledProblem {
             mortar: self.mortar.clone(),
             k_lu: self.k1_matrix(s0)?,
             load_forces: self.load_forces.clone(),
+            packing: self.packing.clone(),
         })
     }
 

@@ -128,8 +128,9 @@ fn verification_reads_every_dataset_and_names_a_damaged_one() {
     let path = dir.path().join("ops.h5");
     build(&case, &path);
     let v = bem_assembler::store::verify::verify_file(&path).unwrap();
-    // The 14 datasets of a coupled file with G, H (empty ones included: fixed, probe points).
-    assert_eq!(v.datasets, 14, "every dataset is covered");
+    // The 17 datasets of a coupled file with G, H (empty ones included: fixed, probe points;
+    // the kept packing's three).
+    assert_eq!(v.datasets, 17, "every dataset is covered");
     let src = std::fs::read(&path).unwrap();
     let (_, s) = data_ranges(&path).into_iter().find(|(n, _)| n == "/cq/S").unwrap();
     let bad = flipped(&src, dir.path(), 0, s.start + 3, 2);

@@ -152,6 +152,43 @@ impl Packing {
     }
 }
 
+/// What a generated packing depends on, as text: the region and the spec, numbers by their
+/// shortest round-trip form, so that equal keys mean the same packing. None for a packing
+/// file, which is read anyway. An operator file keeps the assembler's packing under this key
+/// so that the runner need not generate it again ([`from_generated`]).
+pub fn packing_key(region: &Region, spec: &PackingSpec) -> Option<String> {
+    (spec.kind != PackingKind::File).then(|| format!("{region:?}\n{spec:?}"))
+}
+
+/// The packing [`generate`] made, from its centres, radii and alpha (kept in an operator
+/// file): the lining nodes are derived again as [`generate`] derives them, the disks are
+/// taken as they are. An error when the arrays do not fit the region's lining.
+pub fn from_generated(
+    region: &Region,
+    spec: &PackingSpec,
+    centre: Vec<P2>,
+    radius: Vec<f64>,
+    alpha: Vec<f64>,
+) -> Result<Packing> {
+    // generate() lines (and fills) the region moved to its anchor, then moves the disks back.
+    let anchor = region.anchor();
+    let base = if anchor != P2::zeros() { region.translated(-anchor) } else { region.clone() };
+    let (lining_centre, _, lining) = line_boundaries(&base, spec.d_ref);
+    let n = centre.len();
+    if radius.len() != n || alpha.len() != n || n < lining_centre.len() {
+        return Err(Error::invalid(
+            "packing",
+            format!(
+                "a kept packing of {n} centres, {} radii and {} alphas does not fit the {} lining disks of this region",
+                radius.len(),
+                alpha.len(),
+                lining_centre.len()
+            ),
+        ));
+    }
+    Ok(Packing { centre, radius, alpha, lining })
+}
+
 /// Generates the packing of `region` described by `spec`.
 pub fn generate(region: &Region, spec: &PackingSpec) -> Result<Packing> {
     generate_until(region, spec, &|| false)
@@ -909,6 +946,29 @@ mod tests {
     fn oversized_d_ref_is_refused() {
         let e = generate(&rod(2.0, 0.25), &spec(PackingKind::Regular, 0.2, 1)).unwrap_err().to_string();
         assert!(e.starts_with("packing.d_ref:"), "{e}");
+    }
+
+    #[test]
+    fn a_packing_rebuilt_from_its_disks_equals_the_generated_one() {
+        // The cavity moved off the origin too: generate() fills it at the anchor.
+        let spec = spec(PackingKind::Irregular, 0.3, 2);
+        for shift in [P2::zeros(), P2::new(3.5, -1.25)] {
+            let region = annulus(1.0, 2.0).translated(shift);
+            let made = generate(&region, &spec).unwrap();
+            let again =
+                from_generated(&region, &spec, made.centre.clone(), made.radius.clone(), made.alpha.clone())
+                    .unwrap();
+            assert_eq!(made, again, "shift {shift:?}");
+        }
+        let region = annulus(1.0, 2.0);
+        let e = from_generated(&region, &spec, vec![P2::zeros(); 3], vec![0.1; 3], vec![1.0; 3]).unwrap_err();
+        assert!(e.to_string().contains("lining"), "{e}");
+        assert_ne!(
+            packing_key(&region, &spec),
+            packing_key(&region, &PackingSpec { seed: 3, ..spec.clone() })
+        );
+        let file = PackingSpec { kind: PackingKind::File, ..spec.clone() };
+        assert_eq!(packing_key(&region, &file), None);
     }
 }
 

@@ -46,6 +46,9 @@ fn two_load_cases_run_against_one_operator_file() {
     let from_file = run(&base, Some(&ops), CouplingPath::Fast).unwrap();
     let in_memory = run(&base, None, CouplingPath::Fast).unwrap();
     assert_eq!(probes_csv(&from_file), probes_csv(&in_memory));
+    // The run on the file took the assembler's packing from it (the same bits, above).
+    assert_eq!(from_file.stats.packing.as_deref(), Some("operator file"));
+    assert_eq!(in_memory.stats.packing.as_deref(), Some("generated"));
     // Another magnitude, history and cohesion against the same file. The response is linear
     // up to the contact geometry following the displaced particles (u / D ~ 1e-5 here), so
     // twice the load gives twice the response to well below that.
@@ -121,6 +124,10 @@ fn other_interface_masses_refactorise_k_and_still_match_memory() {
     let from_file = run(&seed2, Some(&ops), CouplingPath::Fast).unwrap();
     let in_memory = run(&seed2, None, CouplingPath::Fast).unwrap();
     assert_eq!(probes_csv(&from_file), probes_csv(&in_memory));
+    // The file keeps seed 1's packing: seed 2 generates its own, seed 1 takes the file's.
+    assert_eq!(from_file.stats.packing.as_deref(), Some("generated"));
+    let seed1 = run(&load(&short), Some(&ops), CouplingPath::Fast).unwrap();
+    assert_eq!(seed1.stats.packing.as_deref(), Some("operator file"));
 }
 
 #[test]

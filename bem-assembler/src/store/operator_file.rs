@@ -26,6 +26,9 @@
 //!   `masses` (one per particle), `K_lu` (f64, on the particles' DOFs), and for a
 //!   non-conforming interface `/coupling/projection` (n_B x n_D, f64: u_B = P u_D,
 //!   [`crate::mortar`]); without it the interface is conforming, one particle per node;
+//! - coupled files of a generated packing: `/packing/centre` (n x 2), `radius`, `alpha` (one
+//!   per particle), attribute `/packing` `key` (`bemdem_model::packing::packing_key`): the
+//!   assembler's packing, which a run whose key is the same takes instead of generating it;
 //! - loads on the free surface of a coupled case ([`crate::operators::LoadResponse`]):
 //!   `/coupling/load_forces` (loads x 2n, their unit nodal forces) and `/cq/L_S` (N+1, 2m,
 //!   loads), `/cq/L_P` (N+1, 2p, loads), every lag even with a fast history (stage blocks as S).
@@ -38,7 +41,7 @@
 
 use super::SCHEMA_VERSION;
 use super::mapped::{MappedF64, create_aligned, write_contiguous_f64, write_u64};
-use crate::coupled_problem::{CoupledProblem, CouplingData};
+use crate::coupled_problem::{CoupledProblem, CouplingData, KeptPacking};
 use crate::cq::CqScheme;
 use crate::history_tail::{Decimation, TailView};
 use crate::linalg::DenseLu;
@@ -336,6 +339,14 @@ fn write_inner(
         if !c.load_forces.is_empty() {
             let flat: Vec<f64> = c.load_forces.iter().flatten().copied().collect();
             write_contiguous_f64(&g, path, "load_forces", &[c.load_forces.len(), dofs], &flat)?;
+        }
+        if let Some(k) = &c.packing {
+            let g = file.create_group("packing").map_err(h5err(path, "creating /packing"))?;
+            attr_str(&g, path, "key", &k.key)?;
+            let xy: Vec<f64> = k.centre.iter().flat_map(|c| [c.x, c.y]).collect();
+            write_contiguous_f64(&g, path, "centre", &[k.centre.len(), 2], &xy)?;
+            write_contiguous_f64(&g, path, "radius", &[k.radius.len()], &k.radius)?;
+            write_contiguous_f64(&g, path, "alpha", &[k.alpha.len()], &k.alpha)?;
         }
     }
     let meta = super::verify::meta_digest(&file, path)?;
@@ -660,7 +671,21 @@ fn read_coupling(
     } else {
         vec![]
     };
-    Ok(CouplingData { interface, fixed, particles, masses, mortar, k_lu, load_forces })
+    let packing = if file.link_exists("/packing") {
+        let g = file.group("packing").map_err(h5err(path, "opening /packing"))?;
+        let key = read_attr_str(&g, path, "key")?;
+        let centre: Vec<P2> =
+            read_f64(file, path, "/packing/centre")?.chunks_exact(2).map(|c| P2::new(c[0], c[1])).collect();
+        let (radius, alpha) =
+            (read_f64(file, path, "/packing/radius")?, read_f64(file, path, "/packing/alpha")?);
+        if radius.len() != centre.len() || alpha.len() != centre.len() {
+            return Err(bad("/packing datasets are inconsistent".into()));
+        }
+        Some(KeptPacking { key, centre, radius, alpha })
+    } else {
+        None
+    };
+    Ok(CouplingData { interface, fixed, particles, masses, mortar, k_lu, load_forces, packing })
 }
 
 impl OperatorFile {

@@ -19,8 +19,9 @@ pub use types::{
 use crate::{Error, Result};
 use bemdem_model::case::Case;
 use bemdem_model::geometry::INTERFACE;
+use bemdem_model::geometry::Region;
 use bemdem_model::limits::{Estimate, Limits, Use};
-use bemdem_model::packing::{Packing, generate, generate_until};
+use bemdem_model::packing::{Packing, PackingSpec, from_generated, generate, generate_until, packing_key};
 use std::time::Instant;
 
 /// A frame of `sys` now (its particles, contacts and stresses), for a model of `thickness`.
@@ -53,12 +54,32 @@ pub fn run_dem(case: &Case, opts: &RunOptions) -> Result<RunResult> {
     let t0 = Instant::now();
     let region = case.region()?.ok_or_else(|| Error::case("geometry", "a DEM run needs a DEM region"))?;
     let spec = case.packing_spec().ok_or_else(|| Error::case("packing", "a DEM run needs [packing]"))?;
-    let cancelled = || opts.monitor.as_ref().is_some_and(|m| m.0.cancelled());
-    let packing = generate_until(&region, &spec, &cancelled).map_err(|e| match e {
-        bemdem_model::Error::Stopped => Error::Cancelled,
-        e => e.into(),
-    })?;
-    run_on_packing(case, &packing, opts, t0)
+    let kept = opts.operators.as_deref().and_then(|ops| kept_packing(&region, &spec, ops));
+    let from_file = kept.is_some();
+    let packing = match kept {
+        Some(p) => p,
+        None => {
+            let cancelled = || opts.monitor.as_ref().is_some_and(|m| m.0.cancelled());
+            generate_until(&region, &spec, &cancelled).map_err(|e| match e {
+                bemdem_model::Error::Stopped => Error::Cancelled,
+                e => e.into(),
+            })?
+        }
+    };
+    let mut result = run_on_packing(case, &packing, opts, t0)?;
+    result.stats.packing = Some(if from_file { "operator file" } else { "generated" }.into());
+    Ok(result)
+}
+
+/// The packing an operator file keeps, when it was generated for the same region and packing
+/// keys (`packing_key`): the same bits as generating it, without the relaxation (most of a
+/// short run's time). None otherwise, or when the file cannot be read: the run then generates
+/// it, and opening the file for the operators reports what is wrong with it.
+fn kept_packing(region: &Region, spec: &PackingSpec, ops: &std::path::Path) -> Option<Packing> {
+    let key = packing_key(region, spec)?;
+    let file = bem_assembler::store::operator_file::OperatorFile::open(ops).ok()?;
+    let kept = file.coupling.as_ref()?.packing.as_ref().filter(|k| k.key == key)?.clone();
+    from_generated(region, spec, kept.centre, kept.radius, kept.alpha).ok()
 }
 
 /// Refuses a case whose estimated sizes (steps, particles, BEM nodes, memory, output) exceed

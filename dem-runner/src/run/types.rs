@@ -290,6 +290,10 @@ pub struct RunStats {
     /// The step a resumed run continued from (its checkpoint's).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub resumed_from: Option<usize>,
+    /// Where the packing came from: "generated", or "operator file" (the assembler's, kept in
+    /// the file for the same geometry and packing keys).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub packing: Option<String>,
     /// The BEM's step of a coupled run, and how its sub-stepping went.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bem_step: Option<BemStepStats>,
@@ -372,6 +376,7 @@ impl RunStats {
             coupled,
             operator_file: None,
             resumed_from: None,
+            packing: None,
             bem_step: None,
         }
     }
@@ -392,6 +397,7 @@ impl RunStats {
             coupled: None,
             operator_file: None,
             resumed_from: None,
+            packing: None,
             bem_step: None,
         }
     }
