@@ -65,7 +65,7 @@ impl Reference {
         Ok(Self { path: path.to_path_buf(), columns: names[1..].to_vec(), times, rows })
     }
 
-    /// The value of column `c` at `t` in [times[0], times[last]], linear between rows.
+    /// The value of column `c` at `t` in `[times[0], times[last]]`, linear between rows.
     fn at(&self, c: usize, t: f64) -> f64 {
         let i = self.times.partition_point(|&x| x <= t).clamp(1, self.times.len() - 1);
         let (t0, t1) = (self.times[i - 1], self.times[i]);
