@@ -844,7 +844,7 @@ impl<'de> Deserialize<'de> for Loads {
     }
 }
 
-/// An error inside `[[load]]` entry `i` as "load[i].FIELD: problem" ([`schema_error`] reads
+/// An error inside `[[load]]` entry `i` as `"load[i].FIELD: problem"` ([`schema_error`] reads
 /// the key back from it).
 fn nested_error(i: usize, text: &str) -> String {
     match text.trim_end().rsplit_once("\nin `") {
