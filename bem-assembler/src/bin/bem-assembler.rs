@@ -368,6 +368,14 @@ fn info(args: InfoArgs) -> Result<()> {
             c.fixed.len(),
             c.k_lu.dim()
         );
+        match &c.packing {
+            Some(k) => println!(
+                "packing        {} particles kept for runs of this geometry and {}",
+                k.centre.len(),
+                k.key.lines().last().unwrap_or("")
+            ),
+            None => println!("packing        not kept: a run generates its own"),
+        }
         if let Some(m) = &c.mortar {
             println!(
                 "interface      non-conforming: {} particles projected onto {} BEM nodes (K by its {}-DOF capacitance matrix)",
