@@ -45,7 +45,8 @@ pub struct CoupledProblem {
     pub loads: Vec<BemLoad>,
     /// Their unit nodal forces, one vector of 2n per load (what the assembly's target takes).
     pub load_forces: Vec<Vec<f64>>,
-    /// The packing it was derived from, for the operator file (none for a packing file).
+    /// The packing [`Self::generate`] made, for the operator file (none for a packing file,
+    /// and from [`Self::from_case`], whose caller has the packing).
     pub packing: Option<KeptPacking>,
 }
 
@@ -247,13 +248,6 @@ impl CoupledProblem {
             truncation,
             history,
         };
-        let packing =
-            case.packing_spec().and_then(|spec| packing_key(&region, &spec)).map(|key| KeptPacking {
-                key,
-                centre: packing.centre.clone(),
-                radius: packing.radius.clone(),
-                alpha: packing.alpha.clone(),
-            });
         Ok(Self {
             bem,
             condensation,
@@ -264,7 +258,7 @@ impl CoupledProblem {
             step,
             loads,
             load_forces,
-            packing,
+            packing: None,
         })
     }
 
@@ -276,7 +270,14 @@ impl CoupledProblem {
             .ok_or_else(|| invalid("geometry", "a coupled case needs a DEM region"))?;
         let spec = case.packing_spec().ok_or_else(|| invalid("packing", "a coupled case needs [packing]"))?;
         let packing = generate(&region, &spec).map_err(|e| invalid("packing", e.to_string()))?;
-        Ok((Self::from_case(case, &packing)?, packing))
+        let mut cp = Self::from_case(case, &packing)?;
+        cp.packing = packing_key(&region, &spec).map(|key| KeptPacking {
+            key,
+            centre: packing.centre.clone(),
+            radius: packing.radius.clone(),
+            alpha: packing.alpha.clone(),
+        });
+        Ok((cp, packing))
     }
 
     /// What the operator file stores for this coupling, with K factorised from S^(0).

@@ -671,21 +671,34 @@ fn read_coupling(
     } else {
         vec![]
     };
-    let packing = if file.link_exists("/packing") {
-        let g = file.group("packing").map_err(h5err(path, "opening /packing"))?;
-        let key = read_attr_str(&g, path, "key")?;
-        let centre: Vec<P2> =
-            read_f64(file, path, "/packing/centre")?.chunks_exact(2).map(|c| P2::new(c[0], c[1])).collect();
-        let (radius, alpha) =
-            (read_f64(file, path, "/packing/radius")?, read_f64(file, path, "/packing/alpha")?);
-        if radius.len() != centre.len() || alpha.len() != centre.len() {
-            return Err(bad("/packing datasets are inconsistent".into()));
-        }
-        Some(KeptPacking { key, centre, radius, alpha })
-    } else {
-        None
-    };
+    let packing = read_packing(file, path, bad)?;
     Ok(CouplingData { interface, fixed, particles, masses, mortar, k_lu, load_forces, packing })
+}
+
+/// `/packing`, where the file keeps one.
+fn read_packing(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Option<KeptPacking>> {
+    if !file.link_exists("/packing") {
+        return Ok(None);
+    }
+    let g = file.group("packing").map_err(h5err(path, "opening /packing"))?;
+    let key = read_attr_str(&g, path, "key")?;
+    let centre: Vec<P2> =
+        read_f64(file, path, "/packing/centre")?.chunks_exact(2).map(|c| P2::new(c[0], c[1])).collect();
+    let (radius, alpha) = (read_f64(file, path, "/packing/radius")?, read_f64(file, path, "/packing/alpha")?);
+    if radius.len() != centre.len() || alpha.len() != centre.len() {
+        return Err(bad("/packing datasets are inconsistent".into()));
+    }
+    Ok(Some(KeptPacking { key, centre, radius, alpha }))
+}
+
+/// The packing an operator file keeps, read alone (no stacks mapped, no factors read) after
+/// the file's format, schema and checksums are checked as [`OperatorFile::open`] checks them.
+pub fn kept_packing(path: &Path) -> Result<Option<KeptPacking>> {
+    let bad = |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: "/".into(), problem };
+    let file = super::open_read_only(path).map_err(h5err(path, "opening operator file"))?;
+    read_metadata(&file, path, &bad)?;
+    super::verify::verify_cached(path)?;
+    read_packing(&file, path, &bad)
 }
 
 impl OperatorFile {

@@ -54,20 +54,20 @@ pub fn run_dem(case: &Case, opts: &RunOptions) -> Result<RunResult> {
     let t0 = Instant::now();
     let region = case.region()?.ok_or_else(|| Error::case("geometry", "a DEM run needs a DEM region"))?;
     let spec = case.packing_spec().ok_or_else(|| Error::case("packing", "a DEM run needs [packing]"))?;
-    let kept = opts.operators.as_deref().and_then(|ops| kept_packing(&region, &spec, ops));
-    let from_file = kept.is_some();
-    let packing = match kept {
-        Some(p) => p,
+    let (packing, source) = match opts.operators.as_deref().and_then(|ops| kept_packing(&region, &spec, ops))
+    {
+        Some(kept) => (kept, "operator file"),
         None => {
             let cancelled = || opts.monitor.as_ref().is_some_and(|m| m.0.cancelled());
-            generate_until(&region, &spec, &cancelled).map_err(|e| match e {
+            let made = generate_until(&region, &spec, &cancelled).map_err(|e| match e {
                 bemdem_model::Error::Stopped => Error::Cancelled,
                 e => e.into(),
-            })?
+            })?;
+            (made, "generated")
         }
     };
     let mut result = run_on_packing(case, &packing, opts, t0)?;
-    result.stats.packing = Some(if from_file { "operator file" } else { "generated" }.into());
+    result.stats.packing = Some(source.into());
     Ok(result)
 }
 
@@ -77,9 +77,8 @@ pub fn run_dem(case: &Case, opts: &RunOptions) -> Result<RunResult> {
 /// it, and opening the file for the operators reports what is wrong with it.
 fn kept_packing(region: &Region, spec: &PackingSpec, ops: &std::path::Path) -> Option<Packing> {
     let key = packing_key(region, spec)?;
-    let file = bem_assembler::store::operator_file::OperatorFile::open(ops).ok()?;
-    let kept = file.coupling.as_ref()?.packing.as_ref().filter(|k| k.key == key)?.clone();
-    from_generated(region, spec, kept.centre, kept.radius, kept.alpha).ok()
+    let kept = bem_assembler::store::operator_file::kept_packing(ops).ok()??;
+    (kept.key == key).then(|| from_generated(region, spec, kept.centre, kept.radius, kept.alpha).ok())?
 }
 
 /// Refuses a case whose estimated sizes (steps, particles, BEM nodes, memory, output) exceed
