@@ -275,22 +275,41 @@ impl<'a> Term<'a> {
 /// The running state of one term's tail: for poles, z_r^(n) = sum_{k > J}
 /// lambda_r^(k - J - 1) x^(n-k), one vector per pole, after folding in the inputs
 /// x^(0..folded); for a decimated tail, the filtered inputs v^(t) = sum_j phi(j) x^(t-j) for
-/// t = -reach.. (index t + reach), extended as the inputs come.
+/// t = -reach.. (column t + reach of `v`, column-major, `cols` rows), extended as the inputs
+/// come.
 #[derive(Debug, Clone)]
 struct TailState {
     z: Vec<Vec<f64>>,
+    v: Vec<f64>,
+    cols: usize,
     folded: usize,
     phi: Vec<f64>,
 }
 
 impl TailState {
     fn new(tail: &TailView<'_>) -> Self {
+        let cols = tail.coefficients.cols;
         match tail.decimation {
-            Some(dec) => Self { z: vec![], folded: 0, phi: dec.kernel() },
+            Some(dec) => Self { z: vec![], v: vec![], cols, folded: 0, phi: dec.kernel() },
             None => {
-                Self { z: vec![vec![0.0; tail.coefficients.cols]; tail.poles.len()], folded: 0, phi: vec![] }
+                Self { z: vec![vec![0.0; cols]; tail.poles.len()], v: vec![], cols, folded: 0, phi: vec![] }
             }
         }
+    }
+
+    /// Filtered inputs made so far.
+    fn filtered_len(&self) -> usize {
+        self.v.len().checked_div(self.cols).unwrap_or(0)
+    }
+
+    /// v^(t) for t from `first` + reach on, `count` of them, as the columns of one matrix
+    /// (no copy).
+    fn filtered_columns(&self, first: usize, count: usize) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(
+            &self.v[first * self.cols..(first + count) * self.cols],
+            self.cols,
+            count,
+        )
     }
 
     /// Folds in the inputs up to x^(n-J-1), for the tail of level n (J = `window`); for a
@@ -299,9 +318,11 @@ impl TailState {
     fn advance(&mut self, tail: &TailView<'_>, input: &[Vec<f64>], n: usize, window: usize) {
         if let Some(dec) = tail.decimation {
             let reach = dec.reach();
-            while self.z.len() < input.len() {
-                let t = self.z.len() as isize - reach as isize;
-                let mut v = vec![0.0; tail.coefficients.cols];
+            while self.filtered_len() < input.len() {
+                let t = self.filtered_len() as isize - reach as isize;
+                let at = self.v.len();
+                self.v.resize(at + self.cols, 0.0);
+                let v = &mut self.v[at..];
                 for (i, &f) in self.phi.iter().enumerate() {
                     let level = t - (i as isize - reach as isize);
                     if level >= 0 && (level as usize) < input.len() {
@@ -310,7 +331,6 @@ impl TailState {
                         }
                     }
                 }
-                self.z.push(v);
             }
             return;
         }
@@ -329,8 +349,8 @@ impl TailState {
     /// -reach).
     fn filtered(&self, dec: &Decimation, n: usize, l: usize) -> Option<&[f64]> {
         (n + dec.reach()).checked_sub(l).map(|i| {
-            assert!(i < self.z.len(), "a decimated tail ahead of its inputs");
-            self.z[i].as_slice()
+            assert!(i < self.filtered_len(), "a decimated tail ahead of its inputs");
+            &self.v[i * self.cols..(i + 1) * self.cols]
         })
     }
 
@@ -381,6 +401,9 @@ pub struct SavedHistory {
 pub struct History<'a> {
     terms: Vec<Term<'a>>,
     inputs: Vec<Levels>,
+    /// The same inputs per term as the columns of one column-major matrix, so that the
+    /// products take them without a copy.
+    columns: Vec<Vec<f64>>,
     /// far[:, n - n0] = sum_t sign_t sum_{k < n0} A_t^(n-k) x_t^(k), levels n of this block,
     /// plus, for the levels of the current sub-block, the sum over k from n0 to its start.
     far: Mat<f64>,
@@ -405,7 +428,8 @@ impl<'a> History<'a> {
         // Not vec![..; n]: its clones would drop the capacity.
         let inputs = (0..terms.len()).map(|_| Vec::with_capacity(end.min(1 << 16))).collect();
         let tails = terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
-        Self { terms, inputs, far: Mat::zeros(rows, 0), n0: 0, sub0: 0, end, tails }
+        let columns = terms.iter().map(|_| vec![]).collect();
+        Self { terms, inputs, columns, far: Mat::zeros(rows, 0), n0: 0, sub0: 0, end, tails }
     }
 
     /// Levels pushed so far: the level n whose history [`Self::far`] gives next.
@@ -426,7 +450,8 @@ impl<'a> History<'a> {
     /// Appends level n of every input, one vector per term.
     pub fn push(&mut self, level: Vec<Vec<f64>>) {
         assert_eq!(level.len(), self.terms.len(), "one vector per term");
-        for (input, x) in self.inputs.iter_mut().zip(level) {
+        for ((input, columns), x) in self.inputs.iter_mut().zip(&mut self.columns).zip(level) {
+            columns.extend_from_slice(&x);
             input.push(x);
         }
     }
@@ -464,8 +489,9 @@ impl<'a> History<'a> {
         self.sub0 = n0;
         let n1 = (n0 + BLOCK).min(self.end).max(n0 + 1);
         self.far = Mat::zeros(self.far.nrows(), n1 - n0);
-        for ((term, input), state) in self.terms.iter().zip(&self.inputs).zip(&mut self.tails) {
-            add_far(term.weights, input, 0, (n0, n1), term.sign, &mut self.far);
+        let inputs = self.inputs.iter().zip(&self.columns);
+        for ((term, (input, columns)), state) in self.terms.iter().zip(inputs).zip(&mut self.tails) {
+            add_far(term.weights, columns, 0, (n0, n1), term.sign, &mut self.far);
             if let (Some(tail), Some(state)) = (&term.tail, state)
                 && (tail.decimation.is_some() || tail_by_block(term, n1 - n0))
             {
@@ -489,8 +515,8 @@ impl<'a> History<'a> {
         self.sub0 = sub;
         let end = (sub + SUB_BLOCK).min(self.n0 + self.far.ncols());
         let mut part = Mat::zeros(self.far.nrows(), end - sub);
-        for (term, input) in self.terms.iter().zip(&self.inputs) {
-            add_far(term.weights, input, self.n0, (sub, end), term.sign, &mut part);
+        for (term, columns) in self.terms.iter().zip(&self.columns) {
+            add_far(term.weights, columns, self.n0, (sub, end), term.sign, &mut part);
         }
         let mut cols = self.far.as_mut().subcols_mut(sub - self.n0, end - sub);
         cols += part;
@@ -539,6 +565,7 @@ impl<'a> History<'a> {
         if inputs.iter().any(|i| i.len() != n) || block_start > n || n > self.end {
             return Err(format!("the saved history is inconsistent ({n} levels, block at {block_start})"));
         }
+        self.columns = inputs.iter().map(|i| i.concat()).collect();
         self.inputs = inputs;
         // The tails' sums are folded again from the first input, in the same order.
         self.tails = self.terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
@@ -606,11 +633,10 @@ fn add_tail_block(
             let l = dec.first_lag + dec.stride * m;
             // Below `reached`, l - reach < n1: the sample reaches a level of the block.
             let lo = n0.max(l.saturating_sub(dec.reach()));
-            let v = Mat::<f64>::from_fn(b.cols, n1 - lo, |r, c| {
-                state.filtered(&dec, lo + c, l).map_or(0.0, |v| v[r])
-            });
+            // v^(lo - l) .. v^(n1 - 1 - l): columns lo - l + reach on, all made (advanced to n0).
+            let v = state.filtered_columns(lo + dec.reach() - l, n1 - lo);
             let cm = MatRef::from_row_major_slice(b.matrix(m), b.rows, b.cols);
-            matmul(far.as_mut().subcols_mut(lo - n0, n1 - lo), Accum::Add, cm, v.as_ref(), sign, Par::Seq);
+            matmul(far.as_mut().subcols_mut(lo - n0, n1 - lo), Accum::Add, cm, v, sign, Par::Seq);
         });
         return;
     }
@@ -636,9 +662,10 @@ fn add_tail_block(
 
 /// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels `from` <= n - j < n0 and the
 /// lags j the stack holds, for n in [n0, n1): one matrix product per lag j (A^(j) read once).
+/// `past` holds x^(0..n0) as the columns of a column-major matrix.
 fn add_far(
     stack: StackView<'_>,
-    past: &[Vec<f64>],
+    past: &[f64],
     from: usize,
     (n0, n1): (usize, usize),
     sign: f64,
@@ -649,8 +676,8 @@ fn add_far(
         let (lo, hi) = (n0.max(from + j), n1.min(n0 + j));
         if lo < hi {
             let aj = MatRef::from_row_major_slice(stack.matrix(j), rows, cols);
-            let x = Mat::<f64>::from_fn(cols, hi - lo, |r, c| past[lo + c - j][r]);
-            matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, aj, x.as_ref(), sign, Par::Seq);
+            let x = MatRef::from_column_major_slice(&past[(lo - j) * cols..(hi - j) * cols], cols, hi - lo);
+            matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, aj, x, sign, Par::Seq);
         }
     });
 }
