@@ -18,7 +18,7 @@
 
 use crate::coupled_problem::InterfaceSolver;
 use crate::coupled_problem::dem_inertia_diagonal;
-use crate::history::{History, Levels, SavedHistory, StackView, Term};
+use crate::history::{History, Levels, SavedHistory, StackRef, StackView, Term};
 use crate::history_tail::TailView;
 use crate::linalg::DenseLu;
 use crate::mortar::{InterfaceTransfer, MortarProjection};
@@ -178,41 +178,42 @@ impl<'a> FastCoupling<'a> {
     /// non-conforming interface, and the solver of K
     /// ([`crate::coupled_problem::CoupledProblem::solver`] for the same `force`).
     pub fn new(
-        s: StackView<'a>,
+        s: StackRef<'a>,
         tail: Option<TailView<'a>>,
         solver: InterfaceSolver,
         force: InterfaceForce,
         mortar: Option<&'a MortarProjection>,
     ) -> Result<Self> {
-        let particle_dofs = mortar.map_or(s.rows, |m| 2 * m.particles);
+        let particle_dofs = mortar.map_or(s.rows(), |m| 2 * m.particles);
         let fits = match (&solver, mortar) {
-            (InterfaceSolver::Dense(k), None) => k.dim() == s.rows,
+            (InterfaceSolver::Dense(k), None) => k.dim() == s.rows(),
             (InterfaceSolver::Projected(p), Some(m)) => {
-                p.factors().dim() == s.rows && 2 * m.bem_nodes == s.rows
+                p.factors().dim() == s.rows() && 2 * m.bem_nodes == s.rows()
             }
             _ => false,
         };
-        if s.rows != s.cols || !fits {
+        if s.rows() != s.cols() || !fits {
             return Err(Error::Shape {
                 what: "condensed interface sequence",
                 expected: format!(
                     "square matrices of the BEM's interface DOFs and a solver of that interface, got {}x{}",
-                    s.rows, s.cols
+                    s.rows(),
+                    s.cols()
                 ),
             });
         }
         // A tail serves any number of levels; direct weights end at the stack's.
         let end = if tail.is_some() { usize::MAX } else { s.len() };
         let mut history = History::new(vec![Term { weights: s, sign: 1.0, tail }], end);
-        history.push(vec![vec![0.0; s.rows]]);
-        let s0 = MatRef::from_row_major_slice(s.matrix(0), s.rows, s.cols);
+        history.push(vec![vec![0.0; s.rows()]]);
+        let s0 = MatRef::from_row_major_slice(s.lag0(), s.rows(), s.cols());
         let levels = if mortar.is_some() { vec![vec![0.0; particle_dofs]] } else { vec![] };
         Ok(Self {
             solver,
             s0,
             rule: ForceRule::new(force, particle_dofs),
             history,
-            rows: (0..s.rows).collect(),
+            rows: (0..s.rows()).collect(),
             link: InterfaceTransfer(mortar),
             levels,
             forcing: LoadForcing::default(),
@@ -455,7 +456,7 @@ mod tests {
         (data[0], data[3]) = (kappa, kappa);
         let s = StackView { rows: 2, cols: 2, data: &data };
         let k = coupled_matrix(s.matrix(0), &[m], dt, force).unwrap();
-        let mut stepper = FastCoupling::new(s, None, InterfaceSolver::Dense(k), force, None).unwrap();
+        let mut stepper = FastCoupling::new(s.into(), None, InterfaceSolver::Dense(k), force, None).unwrap();
         let kd = m / (dt * dt);
         let (mut prev, mut cur) = ([0.0; 2], [0.0; 2]);
         let mut out = vec![];

@@ -4,8 +4,8 @@
 use crate::Result;
 use crate::history::StackView;
 use crate::history_tail::{
-    HistoryPlan, OperatorTails, Tail, TailFit, TailView, choose_decimation, decimate_tail, fit_tail,
-    log_spaced_poles,
+    HistoryPlan, OperatorTails, SingleWeights, Tail, TailFit, TailView, choose_decimation, decimate_tail,
+    fit_tail, log_spaced_poles,
 };
 use crate::operators::{Operators, Stack, Target, Wanted};
 
@@ -67,6 +67,7 @@ pub fn with_tails(mut ops: Operators, fast: HistoryPlan) -> Result<Operators> {
         fit_lags: fast.fit_lags,
         stiffness,
         probes,
+        single: None,
     });
     Ok(ops)
 }
@@ -133,7 +134,16 @@ fn with_decimated_tails(mut ops: Operators, fast: HistoryPlan, stride: Option<us
             s.data.truncate((fast.steps + 1) * s.rows * s.cols);
         }
     }
-    ops.tails =
-        Some(OperatorTails { window, probe_window: fast.steps, fit_lags: fast.steps, stiffness, probes });
+    // Rounded once here, so that a run from memory and one from the file sum the same bits.
+    let single =
+        fast.single.then(|| SingleWeights::round(&ops.stiffness, &stiffness.tail.coefficients, grid.stride));
+    ops.tails = Some(OperatorTails {
+        window,
+        probe_window: fast.steps,
+        fit_lags: fast.steps,
+        stiffness,
+        probes,
+        single,
+    });
     Ok(ops)
 }

@@ -30,18 +30,27 @@ pub const SUB_BLOCK: usize = 8;
 /// One vector per time level, n = 0..=N.
 pub type Levels = Vec<Vec<f64>>;
 
-/// A borrowed stack of matrices (k-major, row-major), in memory or memory-mapped.
-#[derive(Debug, Clone, Copy)]
-pub struct StackView<'a> {
+/// A borrowed stack of matrices (k-major, row-major), in memory or memory-mapped; of f64
+/// unless a single-precision history's (`T = f32`).
+#[derive(Debug)]
+pub struct StackView<'a, T = f64> {
     /// Rows of each matrix.
     pub rows: usize,
     /// Columns of each matrix.
     pub cols: usize,
     /// All values.
-    pub data: &'a [f64],
+    pub data: &'a [T],
 }
 
-impl<'a> StackView<'a> {
+impl<T> Clone for StackView<'_, T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+
+impl<T> Copy for StackView<'_, T> {}
+
+impl<'a, T> StackView<'a, T> {
     /// Number of matrices.
     pub fn len(&self) -> usize {
         self.data.len().checked_div(self.rows * self.cols).unwrap_or(0)
@@ -59,9 +68,102 @@ impl<'a> StackView<'a> {
     }
 
     /// Matrix k, row-major.
-    pub fn matrix(&self, k: usize) -> &'a [f64] {
+    pub fn matrix(&self, k: usize) -> &'a [T] {
         let m = self.rows * self.cols;
         &self.data[k * m..(k + 1) * m]
+    }
+}
+
+/// A weight sequence as the march reads it: f64, or the single-precision lags of a decimated
+/// history built with `bem.history_precision = "f32"` (docs/fast-history.md, "Single
+/// precision"), whose lag 0, which enters the step's system rather than the history, is kept
+/// in f64 beside them.
+#[derive(Debug, Clone, Copy)]
+pub enum StackRef<'a> {
+    /// Every lag in f64.
+    F64(StackView<'a>),
+    /// The lags in f32, and lag 0 in f64 (empty for a tail's coarse samples).
+    F32 {
+        /// The lags, lag 0 among them (rounded; the history does not sum it).
+        lags: StackView<'a, f32>,
+        /// Lag 0 in f64, row-major.
+        lag0: &'a [f64],
+    },
+}
+
+impl<'a> From<StackView<'a>> for StackRef<'a> {
+    fn from(v: StackView<'a>) -> Self {
+        Self::F64(v)
+    }
+}
+
+impl<'a> StackRef<'a> {
+    /// Rows of each matrix.
+    pub fn rows(&self) -> usize {
+        match self {
+            Self::F64(v) => v.rows,
+            Self::F32 { lags, .. } => lags.rows,
+        }
+    }
+
+    /// Columns of each matrix.
+    pub fn cols(&self) -> usize {
+        match self {
+            Self::F64(v) => v.cols,
+            Self::F32 { lags, .. } => lags.cols,
+        }
+    }
+
+    /// Number of matrices.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::F64(v) => v.len(),
+            Self::F32 { lags, .. } => lags.len(),
+        }
+    }
+
+    /// Whether it holds none.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Lag 0 in f64, row-major.
+    pub fn lag0(&self) -> &'a [f64] {
+        match self {
+            Self::F64(v) => v.matrix(0),
+            Self::F32 { lag0, .. } => lag0,
+        }
+    }
+
+    /// The f64 stack, None for single precision.
+    pub fn as_f64(&self) -> Option<StackView<'a>> {
+        match self {
+            Self::F64(v) => Some(*v),
+            Self::F32 { .. } => None,
+        }
+    }
+
+    /// Matrix k in f64, row-major (converted from single precision).
+    pub fn matrix_f64(&self, k: usize) -> std::borrow::Cow<'a, [f64]> {
+        match self {
+            Self::F64(v) => std::borrow::Cow::Borrowed(v.matrix(k)),
+            Self::F32 { lags, .. } => {
+                std::borrow::Cow::Owned(lags.matrix(k).iter().map(|&x| f64::from(x)).collect())
+            }
+        }
+    }
+
+    /// y += A^(k) x at `rows`: an f64 dot product whatever the weights' precision.
+    fn gemv_rows(&self, k: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
+        match self {
+            Self::F64(v) => gemv_rows(v.matrix(k), v.cols, rows, x, y),
+            Self::F32 { lags, .. } => {
+                let (a, cols) = (lags.matrix(k), lags.cols);
+                for (yi, &r) in y.iter_mut().zip(rows) {
+                    *yi += dot(&a[r * cols..(r + 1) * cols], x);
+                }
+            }
+        }
     }
 }
 
@@ -168,8 +270,9 @@ impl Decimation {
 pub struct TailView<'a> {
     /// lambda_r (none for a decimated tail).
     pub poles: &'a [f64],
-    /// B_r, or a decimated tail's coarse samples A^(l_m).
-    pub coefficients: StackView<'a>,
+    /// B_r, or a decimated tail's coarse samples A^(l_m) (in f32 for a single-precision
+    /// history).
+    pub coefficients: StackRef<'a>,
     /// Some for a decimated tail.
     pub decimation: Option<Decimation>,
 }
@@ -178,16 +281,16 @@ impl TailView<'_> {
     /// The weight of lag k = J + 1 + m the tail stands for, row-major: sum_r lambda_r^m B_r
     /// (J = `window`), or a decimated tail's interpolation at lag k.
     pub fn weight(&self, window: usize, m: usize) -> Vec<f64> {
-        let size = self.coefficients.rows * self.coefficients.cols;
-        let mut w = vec![0.0; size];
+        let c = self.coefficients;
+        let mut w = vec![0.0; c.rows() * c.cols()];
         if let Some(dec) = self.decimation {
-            let c = self.coefficients;
-            dec.interpolate_into(&dec.kernel(), window + 1 + m, c.len(), |i| c.matrix(i), &mut w);
+            let samples: Vec<_> = (0..c.len()).map(|i| c.matrix_f64(i)).collect();
+            dec.interpolate_into(&dec.kernel(), window + 1 + m, c.len(), |i| &samples[i], &mut w);
             return w;
         }
         for (r, &lam) in self.poles.iter().enumerate() {
             let f = lam.powi(m as i32);
-            for (wi, b) in w.iter_mut().zip(self.coefficients.matrix(r)) {
+            for (wi, b) in w.iter_mut().zip(c.matrix_f64(r).iter()) {
                 *wi += f * b;
             }
         }
@@ -202,21 +305,28 @@ impl TailView<'_> {
 }
 
 /// A stack of N+1 real matrices, k-major, each row-major: entry (k, i, j) at
-/// `data[(k * rows + i) * cols + j]`.
+/// `data[(k * rows + i) * cols + j]`; of f64 unless a single-precision history's.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Stack {
+pub struct Stack<T = f64> {
     /// Rows of each matrix.
     pub rows: usize,
     /// Columns of each matrix.
     pub cols: usize,
     /// The values.
-    pub data: Vec<f64>,
+    pub data: Vec<T>,
+}
+
+impl<T> Stack<T> {
+    /// The stack as a borrowed view.
+    pub fn view(&self) -> StackView<'_, T> {
+        StackView { rows: self.rows, cols: self.cols, data: &self.data }
+    }
 }
 
 impl Stack {
-    /// The stack as a borrowed view.
-    pub fn view(&self) -> StackView<'_> {
-        StackView { rows: self.rows, cols: self.cols, data: &self.data }
+    /// The stack rounded to single precision.
+    pub fn to_f32(&self) -> Stack<f32> {
+        Stack { rows: self.rows, cols: self.cols, data: self.data.iter().map(|&x| x as f32).collect() }
     }
 }
 
@@ -233,21 +343,21 @@ const LANES: usize = 8;
 /// sum_i a_i b_i over `LANES` partial sums in a fixed order: the compiler may not reorder a
 /// single running sum of floats, so that one would be a chain of dependent additions (the
 /// near part of a history was a third of a decimated run); these vectorise, and the order
-/// does not depend on anything but the length.
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+/// does not depend on anything but the length. The weights are f64, or f32 converted exactly.
+fn dot<W: Copy + Into<f64>>(a: &[W], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     let mut lanes = [0.0; LANES];
     let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (pa, pb) in ca.zip(cb) {
-        for ((l, x), y) in lanes.iter_mut().zip(pa).zip(pb) {
-            *l += x * y;
+        for ((l, &x), y) in lanes.iter_mut().zip(pa).zip(pb) {
+            *l += x.into() * y;
         }
     }
     let mut tail = 0.0;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
+    for (&x, y) in ra.iter().zip(rb) {
+        tail += x.into() * y;
     }
     let [l0, l1, l2, l3, l4, l5, l6, l7] = lanes;
     ((l0 + l4) + (l2 + l6)) + ((l1 + l5) + (l3 + l7)) + tail
@@ -258,7 +368,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 pub struct Term<'a> {
     /// A^(k), k = 0..=J; only lags k >= 1 enter the history. Without a tail, every lag the
     /// march reaches.
-    pub weights: StackView<'a>,
+    pub weights: StackRef<'a>,
     /// +1 or -1.
     pub sign: f64,
     /// The lags k > J as a sum of geometric sequences ([`crate::history_tail`]), or none.
@@ -268,7 +378,80 @@ pub struct Term<'a> {
 impl<'a> Term<'a> {
     /// A term of direct weights only.
     pub fn direct(weights: StackView<'a>, sign: f64) -> Self {
-        Self { weights, sign, tail: None }
+        Self { weights: weights.into(), sign, tail: None }
+    }
+
+    /// An empty store of its inputs, in f32 too for single-precision weights.
+    fn columns(&self) -> Columns {
+        Columns::new(self.weights.cols(), matches!(self.weights, StackRef::F32 { .. }))
+    }
+}
+
+/// One term's inputs (or a decimated tail's filtered inputs) as the columns of one
+/// column-major matrix, so that the products take them without a copy; in f32 beside the f64
+/// for weights in single precision, whose products run in f32.
+#[derive(Debug, Clone, Default)]
+struct Columns {
+    rows: usize,
+    f64: Vec<f64>,
+    f32: Option<Vec<f32>>,
+}
+
+impl Columns {
+    fn new(rows: usize, single: bool) -> Self {
+        Self { rows, f64: vec![], f32: single.then(Vec::new) }
+    }
+
+    fn len(&self) -> usize {
+        self.f64.len().checked_div(self.rows).unwrap_or(0)
+    }
+
+    fn push(&mut self, x: &[f64]) {
+        self.f64.extend_from_slice(x);
+        if let Some(s) = &mut self.f32 {
+            s.extend(x.iter().map(|&v| v as f32));
+        }
+    }
+
+    /// Column c, f64.
+    fn column(&self, c: usize) -> &[f64] {
+        &self.f64[c * self.rows..(c + 1) * self.rows]
+    }
+}
+
+/// out += sign A x for the row-major A = matrix `k` of `a` and the `count` columns of `x` from
+/// `first` on: in f64, or for single-precision weights in f32 (x rounded), the product's
+/// entries then added to `out` in f64.
+fn add_product(
+    a: StackRef<'_>,
+    k: usize,
+    x: &Columns,
+    (first, count): (usize, usize),
+    sign: f64,
+    out: faer::MatMut<'_, f64>,
+) {
+    let (rows, cols) = (a.rows(), a.cols());
+    let range = first * cols..(first + count) * cols;
+    match a {
+        StackRef::F64(v) => {
+            let ak = MatRef::from_row_major_slice(v.matrix(k), rows, cols);
+            let xk = MatRef::from_column_major_slice(&x.f64[range], cols, count);
+            matmul(out, Accum::Add, ak, xk, sign, Par::Seq);
+        }
+        StackRef::F32 { lags, .. } => {
+            let x32 = x.f32.as_ref().expect("single-precision inputs beside single-precision weights");
+            let ak = MatRef::from_row_major_slice(lags.matrix(k), rows, cols);
+            let xk = MatRef::from_column_major_slice(&x32[range], cols, count);
+            let mut p = Mat::<f32>::zeros(rows, count);
+            matmul(p.as_mut(), Accum::Replace, ak, xk, 1.0f32, Par::Seq);
+            let mut out = out;
+            for c in 0..count {
+                let dst = out.as_mut().col_mut(c).try_as_col_major_mut().expect("a contiguous column");
+                for (o, &v) in dst.as_slice_mut().iter_mut().zip(p.col_as_slice(c)) {
+                    *o += sign * f64::from(v);
+                }
+            }
+        }
     }
 }
 
@@ -280,36 +463,24 @@ impl<'a> Term<'a> {
 #[derive(Debug, Clone)]
 struct TailState {
     z: Vec<Vec<f64>>,
-    v: Vec<f64>,
-    cols: usize,
+    v: Columns,
     folded: usize,
     phi: Vec<f64>,
 }
 
 impl TailState {
     fn new(tail: &TailView<'_>) -> Self {
-        let cols = tail.coefficients.cols;
+        let (cols, single) = (tail.coefficients.cols(), matches!(tail.coefficients, StackRef::F32 { .. }));
+        let v = Columns::new(cols, single);
         match tail.decimation {
-            Some(dec) => Self { z: vec![], v: vec![], cols, folded: 0, phi: dec.kernel() },
-            None => {
-                Self { z: vec![vec![0.0; cols]; tail.poles.len()], v: vec![], cols, folded: 0, phi: vec![] }
-            }
+            Some(dec) => Self { z: vec![], v, folded: 0, phi: dec.kernel() },
+            None => Self { z: vec![vec![0.0; cols]; tail.poles.len()], v, folded: 0, phi: vec![] },
         }
     }
 
     /// Filtered inputs made so far.
     fn filtered_len(&self) -> usize {
-        self.v.len().checked_div(self.cols).unwrap_or(0)
-    }
-
-    /// v^(t) for t from `first` + reach on, `count` of them, as the columns of one matrix
-    /// (no copy).
-    fn filtered_columns(&self, first: usize, count: usize) -> MatRef<'_, f64> {
-        MatRef::from_column_major_slice(
-            &self.v[first * self.cols..(first + count) * self.cols],
-            self.cols,
-            count,
-        )
+        self.v.len()
     }
 
     /// Folds in the inputs up to x^(n-J-1), for the tail of level n (J = `window`); for a
@@ -320,9 +491,7 @@ impl TailState {
             let reach = dec.reach();
             while self.filtered_len() < input.len() {
                 let t = self.filtered_len() as isize - reach as isize;
-                let at = self.v.len();
-                self.v.resize(at + self.cols, 0.0);
-                let v = &mut self.v[at..];
+                let mut v = vec![0.0; self.v.rows];
                 for (i, &f) in self.phi.iter().enumerate() {
                     let level = t - (i as isize - reach as isize);
                     if level >= 0 && (level as usize) < input.len() {
@@ -331,6 +500,7 @@ impl TailState {
                         }
                     }
                 }
+                self.v.push(&v);
             }
             return;
         }
@@ -350,7 +520,7 @@ impl TailState {
     fn filtered(&self, dec: &Decimation, n: usize, l: usize) -> Option<&[f64]> {
         (n + dec.reach()).checked_sub(l).map(|i| {
             assert!(i < self.filtered_len(), "a decimated tail ahead of its inputs");
-            &self.v[i * self.cols..(i + 1) * self.cols]
+            self.v.column(i)
         })
     }
 
@@ -371,11 +541,11 @@ impl TailState {
             // The coarse lags grow with m: past the first whose v^(n - l_m) is zero, all are.
             for m in samples.start..samples.end.min(c.len()) {
                 let Some(v) = self.filtered(&dec, n, dec.first_lag + dec.stride * m) else { break };
-                gemv_rows(c.matrix(m), c.cols, rows, v, &mut acc);
+                c.gemv_rows(m, rows, v, &mut acc);
             }
         } else {
             for r in samples {
-                gemv_rows(c.matrix(r), c.cols, rows, &self.z[r], &mut acc);
+                c.gemv_rows(r, rows, &self.z[r], &mut acc);
             }
         }
         for (o, a) in out.iter_mut().zip(acc) {
@@ -403,7 +573,7 @@ pub struct History<'a> {
     inputs: Vec<Levels>,
     /// The same inputs per term as the columns of one column-major matrix, so that the
     /// products take them without a copy.
-    columns: Vec<Vec<f64>>,
+    columns: Vec<Columns>,
     /// far[:, n - n0] = sum_t sign_t sum_{k < n0} A_t^(n-k) x_t^(k), levels n of this block,
     /// plus, for the levels of the current sub-block, the sum over k from n0 to its start.
     far: Mat<f64>,
@@ -423,12 +593,12 @@ impl<'a> History<'a> {
     /// # Panics
     /// If the terms do not have the same number of rows, or there are none.
     pub fn new(terms: Vec<Term<'a>>, end: usize) -> Self {
-        let rows = terms.first().expect("a history of at least one convolution").weights.rows;
-        assert!(terms.iter().all(|t| t.weights.rows == rows), "every term has the same rows");
+        let rows = terms.first().expect("a history of at least one convolution").weights.rows();
+        assert!(terms.iter().all(|t| t.weights.rows() == rows), "every term has the same rows");
         // Not vec![..; n]: its clones would drop the capacity.
         let inputs = (0..terms.len()).map(|_| Vec::with_capacity(end.min(1 << 16))).collect();
         let tails = terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
-        let columns = terms.iter().map(|_| vec![]).collect();
+        let columns = terms.iter().map(Term::columns).collect();
         Self { terms, inputs, columns, far: Mat::zeros(rows, 0), n0: 0, sub0: 0, end, tails }
     }
 
@@ -451,7 +621,7 @@ impl<'a> History<'a> {
     pub fn push(&mut self, level: Vec<Vec<f64>>) {
         assert_eq!(level.len(), self.terms.len(), "one vector per term");
         for ((input, columns), x) in self.inputs.iter_mut().zip(&mut self.columns).zip(level) {
-            columns.extend_from_slice(&x);
+            columns.push(&x);
             input.push(x);
         }
     }
@@ -530,7 +700,7 @@ impl<'a> History<'a> {
             let mut acc = vec![0.0; rows.len()];
             let from = self.sub0.max((n + 1).saturating_sub(term.weights.len()));
             for (k, xk) in input.iter().enumerate().take(n).skip(from) {
-                gemv_rows(term.weights.matrix(n - k), term.weights.cols, rows, xk, &mut acc);
+                term.weights.gemv_rows(n - k, rows, xk, &mut acc);
             }
             for (o, a) in out.iter_mut().zip(acc) {
                 *o += term.sign * a;
@@ -554,7 +724,7 @@ impl<'a> History<'a> {
     pub fn resume(&mut self, saved: SavedHistory) -> Result<(), String> {
         let SavedHistory { inputs, block_start, block_computed } = saved;
         let sizes_differ = inputs.len() != self.terms.len()
-            || inputs.iter().zip(&self.terms).any(|(i, t)| i.iter().any(|x| x.len() != t.weights.cols));
+            || inputs.iter().zip(&self.terms).any(|(i, t)| i.iter().any(|x| x.len() != t.weights.cols()));
         if sizes_differ {
             return Err(format!(
                 "the saved history has {} inputs of other sizes than this one's",
@@ -565,7 +735,10 @@ impl<'a> History<'a> {
         if inputs.iter().any(|i| i.len() != n) || block_start > n || n > self.end {
             return Err(format!("the saved history is inconsistent ({n} levels, block at {block_start})"));
         }
-        self.columns = inputs.iter().map(|i| i.concat()).collect();
+        self.columns = self.terms.iter().map(Term::columns).collect();
+        for (columns, input) in self.columns.iter_mut().zip(&inputs) {
+            input.iter().for_each(|x| columns.push(x));
+        }
         self.inputs = inputs;
         // The tails' sums are folded again from the first input, in the same order.
         self.tails = self.terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
@@ -634,13 +807,13 @@ fn add_tail_block(
             // Below `reached`, l - reach < n1: the sample reaches a level of the block.
             let lo = n0.max(l.saturating_sub(dec.reach()));
             // v^(lo - l) .. v^(n1 - 1 - l): columns lo - l + reach on, all made (advanced to n0).
-            let v = state.filtered_columns(lo + dec.reach() - l, n1 - lo);
-            let cm = MatRef::from_row_major_slice(b.matrix(m), b.rows, b.cols);
-            matmul(far.as_mut().subcols_mut(lo - n0, n1 - lo), Accum::Add, cm, v, sign, Par::Seq);
+            let columns = (lo + dec.reach() - l, n1 - lo);
+            add_product(b, m, &state.v, columns, sign, far.as_mut().subcols_mut(lo - n0, n1 - lo));
         });
         return;
     }
     state.advance(tail, input, n0, window);
+    let b = b.as_f64().expect("a tail of poles in f64");
     for (r, (z0, &lam)) in state.z.iter().zip(tail.poles).enumerate() {
         let mut z = Mat::<f64>::zeros(b.cols, n1 - n0);
         let mut zi = z0.clone();
@@ -664,20 +837,17 @@ fn add_tail_block(
 /// lags j the stack holds, for n in [n0, n1): one matrix product per lag j (A^(j) read once).
 /// `past` holds x^(0..n0) as the columns of a column-major matrix.
 fn add_far(
-    stack: StackView<'_>,
-    past: &[f64],
+    stack: StackRef<'_>,
+    past: &Columns,
     from: usize,
     (n0, n1): (usize, usize),
     sign: f64,
     far: &mut Mat<f64>,
 ) {
-    let (rows, cols) = (stack.rows, stack.cols);
     add_by_tasks(1..(n1 - from).min(stack.len()), far, |j, far| {
         let (lo, hi) = (n0.max(from + j), n1.min(n0 + j));
         if lo < hi {
-            let aj = MatRef::from_row_major_slice(stack.matrix(j), rows, cols);
-            let x = MatRef::from_column_major_slice(&past[(lo - j) * cols..(hi - j) * cols], cols, hi - lo);
-            matmul(far.as_mut().subcols_mut(lo - n0, hi - lo), Accum::Add, aj, x, sign, Par::Seq);
+            add_product(stack, j, past, (lo - j, hi - lo), sign, far.as_mut().subcols_mut(lo - n0, hi - lo));
         }
     });
 }
@@ -810,7 +980,7 @@ mod tests {
         assert!(len - 1 > ITEMS_PER_TASK && count > ITEMS_PER_TASK, "several tasks in each term");
         let c: Vec<f64> = (0..count * rows * cols).map(|q| (q as f64 * 0.61).cos()).collect();
         let tail = Tail { poles: vec![], coefficients: Stack { rows, cols, data: c }, decimation: Some(dec) };
-        let decimated = Term { weights: near, sign: -1.0, tail: Some(tail.view()) };
+        let decimated = Term { weights: near.into(), sign: -1.0, tail: Some(tail.view()) };
         assert!(tail_by_block(&decimated, BLOCK));
         let x = |n: usize, s: f64| (0..cols).map(|c| ((n * cols + c) as f64 * s).sin()).collect::<Vec<_>>();
         let all: Vec<usize> = (0..rows).collect();
@@ -829,6 +999,83 @@ mod tests {
         let (one, three) = (run(1), run(3));
         for (n, (a, b)) in one.iter().zip(&three).enumerate() {
             assert!(a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits()), "level {n}");
+        }
+    }
+
+    /// A decimated history in single precision (window and coarse samples in f32) equals the
+    /// naive double loop over the f64 values of its f32 weights, to the rounding of its inputs
+    /// and of its per-lag f32 sums (at most 1e-6 of the sum of the terms' sizes, measured 2e-8;
+    /// f32's epsilon is 1.2e-7), with its grid reaching into the first block and clear of it;
+    /// and it gives the same bits on one thread as on three.
+    #[test]
+    fn a_single_precision_history_equals_the_naive_sum_of_its_rounded_weights() {
+        use crate::history_tail::Tail;
+        let (rows, cols, len) = (3, 5, 5 * BLOCK + 3);
+        let x = |n: usize| (0..cols).map(|c| ((n * cols + c) as f64 * 0.21).cos()).collect::<Vec<f64>>();
+        let all: Vec<usize> = (0..rows).collect();
+        for (window, first_lag) in [(12, 8), (2 * BLOCK + 20, 2 * BLOCK + 10)] {
+            let dec = Decimation { first_lag, stride: 3, half_width: 2, beta: 9.0 };
+            let count = (len + dec.reach() - first_lag) / 3 + 1;
+            let c: Vec<f64> = (0..count * rows * cols).map(|q| (q as f64 * 0.61).cos()).collect();
+            let near: Vec<f64> = (0..(window + 1) * rows * cols).map(|q| (q as f64 * 0.37).sin()).collect();
+            let (near, c) = (Stack { rows, cols, data: near }, Stack { rows, cols, data: c });
+            let (near32, c32) = (near.to_f32(), c.to_f32());
+            // The f64 values of the rounded weights, as an f64 history of them sums them.
+            let back =
+                |s: &Stack<f32>| Stack { rows, cols, data: s.data.iter().map(|&v| f64::from(v)).collect() };
+            let (near_r, c_r) = (back(&near32), back(&c32));
+            let tail = Tail { poles: vec![], coefficients: c_r.clone(), decimation: Some(dec) };
+            let view = tail.view();
+            let weight = |k: usize| {
+                let mut w = if k >= 1 { view.weight(0, k - 1) } else { vec![0.0; rows * cols] };
+                if k <= window {
+                    for (a, b) in w.iter_mut().zip(near_r.view().matrix(k)) {
+                        *a += b;
+                    }
+                }
+                w
+            };
+            let single = Term {
+                weights: StackRef::F32 { lags: near32.view(), lag0: near.view().matrix(0) },
+                sign: -1.0,
+                tail: Some(TailView {
+                    poles: &[],
+                    coefficients: StackRef::F32 { lags: c32.view(), lag0: &[] },
+                    decimation: Some(dec),
+                }),
+            };
+            let u: Vec<Vec<f64>> = (0..len).map(x).collect();
+            let run = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| {
+                    let mut h = History::new(vec![single], len);
+                    let mut sums = vec![];
+                    for n in 0..len {
+                        sums.push(h.sum(&all));
+                        h.push(vec![x(n)]);
+                    }
+                    sums
+                })
+            };
+            let (one, three) = (run(1), run(3));
+            let w: Vec<Vec<f64>> = (0..len).map(weight).collect();
+            let mut worst = 0.0f64;
+            for (n, (a, b)) in one.iter().zip(&three).enumerate() {
+                assert!(
+                    a.iter().zip(b).all(|(p, q)| p.to_bits() == q.to_bits()),
+                    "window {window}, level {n}"
+                );
+                for (r, g) in a.iter().enumerate() {
+                    let terms = (1..=n).flat_map(|k| (0..cols).map(move |c| (k, c)));
+                    let (want, scale) = terms.fold((0.0, 0.0), |(s, a), (k, c)| {
+                        let t = w[k][r * cols + c] * u[n - k][c];
+                        (s - t, a + t.abs())
+                    });
+                    worst = worst.max((g - want).abs() / f64::max(scale, 1.0));
+                }
+            }
+            eprintln!("window {window}: single precision vs naive {worst:.2e} of the terms' sizes");
+            assert!(worst < 1e-6 && worst > 0.0, "window {window}: single precision vs naive {worst:e}");
         }
     }
 
@@ -884,7 +1131,7 @@ mod tests {
             let weight = |k: usize| {
                 if k <= window { near.matrix(k).to_vec() } else { view.weight(window, k - window - 1) }
             };
-            let mut h = History::new(vec![Term { weights: near, sign: -1.0, tail: Some(view) }], len);
+            let mut h = History::new(vec![Term { weights: near.into(), sign: -1.0, tail: Some(view) }], len);
             let mut worst = 0.0f64;
             let u: Vec<Vec<f64>> = (0..len).map(x).collect();
             for n in 0..len {
@@ -930,7 +1177,7 @@ mod tests {
                 }
                 w
             };
-            let term = Term { weights: near, sign: -1.0, tail: Some(view) };
+            let term = Term { weights: near.into(), sign: -1.0, tail: Some(view) };
             assert_eq!(tail_by_block(&term, BLOCK), first_lag > BLOCK + dec.reach() - 1, "window {window}");
             let mut h = History::new(vec![term], len);
             let (mut worst, mut sums) = (0.0f64, vec![]);
@@ -977,10 +1224,10 @@ mod tests {
             let poles = [0.7, 0.95];
             let tail = TailView {
                 poles: &poles,
-                coefficients: StackView { rows, cols, data: &b },
+                coefficients: StackView { rows, cols, data: &b }.into(),
                 decimation: None,
             };
-            let term = Term { weights: near, sign: 1.0, tail: Some(tail) };
+            let term = Term { weights: near.into(), sign: 1.0, tail: Some(tail) };
             let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];
             let all: Vec<usize> = (0..rows).collect();
             for stop in [BLOCK + 3, 2 * BLOCK] {

@@ -37,7 +37,11 @@ pub struct Tail {
 impl Tail {
     /// The tail as a borrowed view.
     pub fn view(&self) -> TailView<'_> {
-        TailView { poles: &self.poles, coefficients: self.coefficients.view(), decimation: self.decimation }
+        TailView {
+            poles: &self.poles,
+            coefficients: self.coefficients.view().into(),
+            decimation: self.decimation,
+        }
     }
 }
 
@@ -284,6 +288,8 @@ pub struct HistoryPlan {
     /// Some for a decimated history ([`decimate_tail`]): its stride, when the case gives it.
     /// The window is then the case's, or 0 for the assembler's choice.
     pub decimated: Option<Option<usize>>,
+    /// A decimated history's weights in single precision.
+    pub single: bool,
 }
 
 impl HistoryPlan {
@@ -363,6 +369,7 @@ pub fn plan(
             tol: spec.tol,
             steps,
             decimated: Some(stride),
+            single: spec.single,
         });
     }
     let farthest = |from: &[P2], to: &[P2]| {
@@ -379,6 +386,7 @@ pub fn plan(
         tol: spec.tol,
         steps,
         decimated: None,
+        single: false,
     })
 }
 
@@ -396,6 +404,42 @@ pub struct OperatorTails {
     pub stiffness: TailFit,
     /// P's tail (no rows when the case has no point probes in the BEM region).
     pub probes: TailFit,
+    /// A single-precision decimated history's weights as the march sums them: S's window
+    /// (lags 0..=J, lag 0 rounded too but not summed) and its coarse samples, rounded to f32.
+    pub single: Option<SingleWeights>,
+}
+
+/// The f32 weights of a single-precision decimated history ([`OperatorTails::single`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SingleWeights {
+    /// S^(0..=J), the window less the interpolation where the grid reaches it.
+    pub window: Stack<f32>,
+    /// The coarse samples S^(l_m).
+    pub coarse: Stack<f32>,
+    /// The rounding's error measured as a decimated tail's is ([`TailFit::sum_error`]): the
+    /// sum over the lags 1..=J of the largest entry's rounding, plus d times that over the
+    /// coarse samples (each stands for d lags), over the largest weight.
+    pub rounding_error: f64,
+}
+
+impl SingleWeights {
+    /// `window` (S^(0..=J)) and `coarse` (samples d lags apart) rounded to f32, and their
+    /// rounding's error.
+    pub fn round(window: &Stack, coarse: &Stack, stride: usize) -> Self {
+        let (window32, coarse32) = (window.to_f32(), coarse.to_f32());
+        let size = window.rows * window.cols;
+        let largest = window.data.iter().chain(&coarse.data).fold(0.0f64, |a, x| a.max(x.abs()));
+        let worst = |a: &[f64], b: &[f32]| {
+            a.chunks(size.max(1))
+                .zip(b.chunks(size.max(1)))
+                .map(|(x, y)| x.iter().zip(y).map(|(p, &q)| (p - f64::from(q)).abs()).fold(0.0, f64::max))
+                .collect::<Vec<f64>>()
+        };
+        let near: f64 = worst(&window.data, &window32.data).iter().skip(1).sum();
+        let far: f64 = worst(&coarse.data, &coarse32.data).iter().sum();
+        let rounding_error = if largest > 0.0 { (near + stride as f64 * far) / largest } else { 0.0 };
+        Self { window: window32, coarse: coarse32, rounding_error }
+    }
 }
 
 #[cfg(test)]
@@ -406,7 +450,14 @@ mod tests {
     /// run's history is direct (the build says so).
     #[test]
     fn a_decimated_history_is_planned_from_its_fewest_steps_on() {
-        let spec = FastHistory { window: None, poles: 16, fit_lags: None, tol: 1e-7, decimated: Some(None) };
+        let spec = FastHistory {
+            window: None,
+            poles: 16,
+            fit_lags: None,
+            tol: 1e-7,
+            decimated: Some(None),
+            single: false,
+        };
         let at = |steps| plan(spec, steps, 1e-3, 1.0, &[P2::new(1.0, 0.0)], &[]);
         assert!(at(MIN_DECIMATED_STEPS - 1).is_none());
         let planned = at(MIN_DECIMATED_STEPS).expect("planned");

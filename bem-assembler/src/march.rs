@@ -6,7 +6,7 @@
 //! with S^(0)_FF factorised once. Internal points follow from the probe sequence,
 //! u_int^(n) = sum_k P^(n-k) u^(k) (eq. 35).
 
-use crate::history::{History, Term, full_convolution, gemv_rows};
+use crate::history::{History, StackRef, Term, full_convolution, gemv_rows};
 pub use crate::history::{Levels, StackView};
 use crate::history_tail::TailView;
 use crate::linalg::DenseLu;
@@ -28,7 +28,7 @@ pub enum Prescribed {
 ///
 /// The history sum is a [`History`] (blocked, in a fixed order whatever the thread count).
 pub fn march(
-    stiffness: StackView<'_>,
+    stiffness: StackRef<'_>,
     tail: Option<TailView<'_>>,
     kinds: &[Prescribed],
     steps: usize,
@@ -36,21 +36,21 @@ pub fn march(
 ) -> Result<Vec<Vec<f64>>> {
     let m = kinds.len();
     // With a tail (a fast history), the stack is its near window only.
-    if stiffness.rows != m || stiffness.cols != m || (tail.is_none() && stiffness.len() < steps + 1) {
+    if stiffness.rows() != m || stiffness.cols() != m || (tail.is_none() && stiffness.len() < steps + 1) {
         return Err(Error::Shape {
             what: "stiffness sequence",
             expected: format!(
                 "{} matrices of {m}x{m}, got {} of {}x{}",
                 steps + 1,
                 stiffness.len(),
-                stiffness.rows,
-                stiffness.cols
+                stiffness.rows(),
+                stiffness.cols()
             ),
         });
     }
     let free: Vec<usize> = (0..m).filter(|&i| kinds[i] == Prescribed::Force).collect();
     let given: Vec<usize> = (0..m).filter(|&i| kinds[i] == Prescribed::Displacement).collect();
-    let s0 = stiffness.matrix(0);
+    let s0 = stiffness.lag0();
     let a = Mat::<f64>::from_fn(free.len(), free.len(), |i, j| s0[free[i] * m + free[j]]);
     let lu = if free.is_empty() { None } else { Some(DenseLu::factor(a.as_ref())?) };
     let mut history = History::new(vec![Term { weights: stiffness, sign: 1.0, tail }], steps + 1);
@@ -182,12 +182,13 @@ mod tests {
                 data[n * 4 + 3] = x;
             }
             let view = StackView { rows: 2, cols: 2, data: &data };
-            let u = march(view, None, &[Prescribed::Force, Prescribed::Displacement], steps, |n, v| {
-                let t = n as f64 * dt;
-                v[0] = (2.0 * t + 3.0 * t * t) * (-t).exp();
-                v[1] = 0.0;
-            })
-            .unwrap();
+            let u =
+                march(view.into(), None, &[Prescribed::Force, Prescribed::Displacement], steps, |n, v| {
+                    let t = n as f64 * dt;
+                    v[0] = (2.0 * t + 3.0 * t * t) * (-t).exp();
+                    v[1] = 0.0;
+                })
+                .unwrap();
             assert!(u.iter().all(|x| x[1] == 0.0));
             u.iter()
                 .enumerate()
@@ -260,7 +261,7 @@ mod paper_path_tests {
             v[0] = (3.0 * t).sin() * t;
             v[1] = 0.1 * t * t;
         };
-        let fast = march(view(&ss), None, &kinds, steps, load).unwrap();
+        let fast = march(view(&ss).into(), None, &kinds, steps, load).unwrap();
         let (paper, _) =
             march_paper(view(&gs), view(&hs), &[2.0, 0.0, 0.0, 3.0], &kinds, steps, load).unwrap();
         let scale = fast.iter().flatten().fold(0.0f64, |a, &b| a.max(b.abs()));

@@ -52,6 +52,31 @@ pub struct Operators {
     pub loads: Option<LoadResponse>,
 }
 
+impl Operators {
+    /// S^(k) as the march sums it: the stack, or a single-precision history's f32 window with
+    /// lag 0 in f64 beside it.
+    pub fn history_weights(&self) -> crate::history::StackRef<'_> {
+        match self.tails.as_ref().and_then(|t| t.single.as_ref()) {
+            Some(w) => {
+                crate::history::StackRef::F32 { lags: w.window.view(), lag0: self.stiffness.view().matrix(0) }
+            }
+            None => self.stiffness.view().into(),
+        }
+    }
+
+    /// The tails of S and P of a fast or decimated history (S's coarse samples in f32 for a
+    /// single-precision one).
+    pub fn tail_views(&self) -> Option<(crate::history::TailView<'_>, crate::history::TailView<'_>)> {
+        self.tails.as_ref().map(|t| {
+            let mut s = t.stiffness.tail.view();
+            if let Some(w) = &t.single {
+                s.coefficients = crate::history::StackRef::F32 { lags: w.coarse.view(), lag0: &[] };
+            }
+            (s, t.probes.tail.view())
+        })
+    }
+}
+
 /// The response of a coupled case's BEM region to the loads on its free surface (issue 14),
 /// with the interface held at rest: for load l of unit nodal forces b_l on the free DOFs F,
 /// u_F = S_FF^-1 b_l, so the interface force is L_l(s) = S_IF S_FF^-1 b_l and the probes move

@@ -465,6 +465,24 @@ pub struct BemSection {
     /// 35 cm one's were 6e-5 off).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history_stride: Option<usize>,
+    /// Decimated history: the precision its weights are stored and summed in, "f64" (default)
+    /// or "f32" (half the operator file and faster sums; on the 20 cm cavity the probes move
+    /// by about 1e-6 of their largest value: docs/fast-history.md, "Single precision").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history_precision: Option<HistoryPrecision>,
+}
+
+/// `bem.history_precision`: the floating-point type of a decimated history's weights.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HistoryPrecision {
+    /// Double precision, as every other operator.
+    #[default]
+    F64,
+    /// Single precision: the window and coarse samples rounded to f32 (lag 0, which enters
+    /// the step's system, stays f64), their products summed in f32 per lag and in f64 over
+    /// the lags.
+    F32,
 }
 
 /// `bem.history`: how the march sums the CQ history.
@@ -502,6 +520,8 @@ pub struct FastHistory {
     pub tol: f64,
     /// Some for a decimated history: its stride, when given.
     pub decimated: Option<Option<usize>>,
+    /// A decimated history's weights in single precision (`bem.history_precision = "f32"`).
+    pub single: bool,
 }
 
 impl BemSection {
@@ -514,6 +534,7 @@ impl BemSection {
             fit_lags: self.history_fit_lags,
             tol: self.history_tol.unwrap_or(if self.history == HistoryKind::Decimated { 1e-7 } else { 0.5 }),
             decimated: (self.history == HistoryKind::Decimated).then_some(self.history_stride),
+            single: self.history_precision == Some(HistoryPrecision::F32),
         })
     }
 }
@@ -528,6 +549,7 @@ impl Case {
             ("bem.history_fit_lags", b.history_fit_lags.is_some()),
             ("bem.history_tol", b.history_tol.is_some()),
             ("bem.history_stride", b.history_stride.is_some()),
+            ("bem.history_precision", b.history_precision.is_some()),
         ];
         if b.history.is_direct() {
             if let Some((key, _)) = given.iter().find(|(_, g)| *g) {
@@ -543,6 +565,7 @@ impl Case {
             ("bem.history_poles", b.history_poles.is_some(), "fast"),
             ("bem.history_fit_lags", b.history_fit_lags.is_some(), "fast"),
             ("bem.history_stride", b.history_stride.is_some(), "decimated"),
+            ("bem.history_precision", b.history_precision.is_some(), "decimated"),
         ] {
             if given && (needs == "decimated") != decimated {
                 return Err(Error::invalid(key, format!("is a setting of bem.history = \"{needs}\" only")));
@@ -595,6 +618,7 @@ impl Default for BemSection {
             history_fit_lags: None,
             history_tol: None,
             history_stride: None,
+            history_precision: None,
         }
     }
 }

@@ -164,7 +164,7 @@ fn paper_path_with_g_and_h_agrees_with_the_condensed_stiffness_path() {
                 *x = if kinds[i] == Prescribed::Force { g * ((i % 7) as f64 - 3.0) } else { 0.0 };
             }
         };
-        let fast = march(ops.stiffness.view(), None, &kinds, steps, load).unwrap();
+        let fast = march(ops.stiffness.view().into(), None, &kinds, steps, load).unwrap();
         let (g, h) = ops.g_and_h.as_ref().unwrap();
         let (paper, _) =
             march_paper(g.view(), h.view(), &ops.traction_to_force, &kinds, steps, load).unwrap();

@@ -36,6 +36,7 @@ fn run(case: &Case, ops: &Path) -> dem_runner::Result<RunResult> {
 const LONG: [&str; 2] = ["time.duration=1.5", "output.frames=0"];
 const FAST: &str = "bem.history=\"fast\"";
 const DECIMATED: &str = "bem.history=\"decimated\"";
+const SINGLE: &str = "bem.history_precision=\"f32\"";
 
 #[test]
 fn a_decimated_history_is_the_direct_one_to_a_few_millionths_from_a_smaller_file() {
@@ -71,6 +72,28 @@ fn a_decimated_history_is_the_direct_one_to_a_few_millionths_from_a_smaller_file
     for c in [&direct_case, &case("cavity-coupled-35cm.toml", &[LONG[0], LONG[1], FAST])] {
         let Err(e) = run(c, &dec_ops) else { panic!("not refused") };
         assert!(e.to_string().contains("bem.history") && e.to_string().contains("decimated"), "{e}");
+    }
+    // In single precision: about half the file, the probes still within 1e-5 of the direct
+    // history's, a run from the file the same bits as one from memory, and a case in the other
+    // precision refused naming the key.
+    let single_case = case("cavity-coupled-35cm.toml", &[LONG[0], LONG[1], DECIMATED, SINGLE]);
+    let single_ops = build(&single_case, dir.path(), "s.h5");
+    let halved = size(&dec_ops) / size(&single_ops);
+    let s = run(&single_case, &single_ops).unwrap();
+    let in_memory = run_dem(&single_case, &RunOptions::default()).unwrap();
+    assert!(in_memory.rows == s.rows, "a single-precision run from the file differs from one in memory");
+    for col in ["A.ur", "B.ur", "C.ux"] {
+        let (diff, moved) = (difference(&d, &s, col), difference(&x, &s, col));
+        eprintln!(
+            "{col}: single precision vs direct {diff:.2e}, vs decimated in f64 {moved:.2e}; file {halved:.2}x smaller than in f64, {:.2}x than direct",
+            size(&direct_ops) / size(&single_ops)
+        );
+        assert!(diff < 1e-5, "{col}: {diff:e}");
+    }
+    assert!(halved > 1.7, "{halved}");
+    for (c, ops) in [(&dec_case, &single_ops), (&single_case, &dec_ops)] {
+        let Err(e) = run(c, ops) else { panic!("not refused") };
+        assert!(e.to_string().contains("bem.history_precision"), "{e}");
     }
 }
 
@@ -128,6 +151,9 @@ fn fast_history_keys_are_checked() {
     refused(&[DECIMATED, "bem.history_poles=8"], "bem.history_poles");
     refused(&[DECIMATED, "bem.history_stride=1"], "bem.history_stride");
     refused(&["bem.history_stride=4"], "bem.history_stride");
+    refused(&[FAST, SINGLE], "bem.history_precision");
+    refused(&[SINGLE], "bem.history_precision");
+    refused(&[DECIMATED, "bem.history_precision=\"f16\""], "bem.history_precision");
 }
 
 #[test]
@@ -152,10 +178,11 @@ fn a_bem_only_cavity_with_a_fast_history_keeps_its_accuracy_and_a_ringing_rod_is
     }
     // A decimated history needs no decaying tail, only a band-limited one.
     let dec = run_bem(&case("cavity-bem.toml", &[set[0], set[1], set[2], DECIMATED])).unwrap();
+    let single = run_bem(&case("cavity-bem.toml", &[set[0], set[1], set[2], DECIMATED, SINGLE])).unwrap();
     for col in ["A.ur", "C.ux"] {
-        let diff = difference(&direct, &dec, col);
-        eprintln!("BEM-only cavity {col}: decimated vs direct {diff:.2e}");
-        assert!(diff < 1e-5, "{col}: {diff:e}");
+        let (diff, single) = (difference(&direct, &dec, col), difference(&direct, &single, col));
+        eprintln!("BEM-only cavity {col}: decimated vs direct {diff:.2e}, in single precision {single:.2e}");
+        assert!(diff < 1e-5 && single < 1e-5, "{col}: {diff:e}, {single:e}");
     }
     // The rod's bounded BEM region rings on: no decaying tail stands for its weights (a fit
     // at Δt = 1e-5 s passed the tolerance and took the tip's RMS error from 2.4 to 372 %).

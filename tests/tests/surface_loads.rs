@@ -91,7 +91,7 @@ fn the_load_response_is_the_bem_alone_with_the_interface_held() {
         }
         let stage_kinds: Vec<Prescribed> = (0..st).flat_map(|_| kinds.iter().copied()).collect();
         let levels = if st == 1 { steps } else { steps - 1 };
-        let u = march(full.stiffness.view(), None, &stage_kinds, levels, |n, v| {
+        let u = march(full.stiffness.view().into(), None, &stage_kinds, levels, |n, v| {
             for (i, &c) in nodes.iter().enumerate() {
                 let t = if st == 1 { n as f64 * dt } else { (n as f64 + c) * dt };
                 let g = load.magnitude * load.history().unwrap().factor(t);

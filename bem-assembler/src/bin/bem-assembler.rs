@@ -353,7 +353,30 @@ fn info(args: InfoArgs) -> Result<()> {
         "probe points   {}",
         f.points.iter().map(|p| format!("({}, {})", p.x, p.y)).collect::<Vec<_>>().join(" ")
     );
-    println!("stacks         S {:?}, P {:?}", f.stiffness.shape(), f.probes.shape());
+    match &f.single {
+        Some([w, c]) => println!(
+            "stacks         S {:?} (lag 0, f64), S32 {:?} and S_tail32 {:?} (f32), P {:?}",
+            f.stiffness.shape(),
+            w.shape(),
+            c.shape(),
+            f.probes.shape()
+        ),
+        None => println!("stacks         S {:?}, P {:?}", f.stiffness.shape(), f.probes.shape()),
+    }
+    let history = match (m.fast_history, m.decimation, f.tail_views()) {
+        (Some((j, _)), None, Some((s, _))) => {
+            format!("fast: lags 0..={j} direct, {} poles beyond", s.poles.len())
+        }
+        (Some((j, _)), Some(g), Some((s, _))) => format!(
+            "decimated: lags 0..={j} direct, then one lag in {} from lag {} ({} coarse samples), {}",
+            g.stride,
+            g.first_lag,
+            s.coefficients.len(),
+            if m.single { "in f32 (lag 0 of S in f64)" } else { "in f64" }
+        ),
+        _ => "direct: every lag".to_string(),
+    };
+    println!("history        {history}");
     match f.g_and_h_views() {
         Some((g, h)) => {
             println!("paper path     G {}x{}, H {}x{} per step", g.rows, g.cols, h.rows, h.cols)

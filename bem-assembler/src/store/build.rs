@@ -250,6 +250,14 @@ pub fn build_operators(
             t.stiffness.max_error,
             t.probes.sum_error
         ));
+        if let Some(w) = &t.single {
+            say(&format!(
+                "single precision: the window and coarse samples of S in f32 (lag 0 in f64), {:.1} MiB against {:.1} MiB in f64; rounding off by {:.2e} (measured as above)",
+                (w.window.data.len() + w.coarse.data.len()) as f64 * 4.0 / 1048576.0,
+                (w.window.data.len() + w.coarse.data.len()) as f64 * 8.0 / 1048576.0,
+                w.rounding_error
+            ));
+        }
     } else if let Some(t) = &built.ops.tails {
         say(&format!(
             "fast history: lags 0..={} direct, {} poles fitted over lags {}..={}: S off by {:.2e} (sum of the lags' largest errors over the largest weight; largest {:.2e}), P by {:.2e}",

@@ -1,4 +1,5 @@
-//! Contiguous f64 datasets, written unfiltered and read back through a memory map.
+//! Contiguous f64 (and a single-precision history's f32) datasets, written unfiltered and
+//! read back through a memory map.
 //!
 //! Large operator stacks (N+1 matrices of 2m x 2m) are streamed by the runner: it maps the file
 //! and views the dataset's bytes in place at the address HDF5 reports (`H5Dget_offset`), so
@@ -81,9 +82,35 @@ pub fn write_contiguous_f64(
     write_checked(parent, path, name, shape, data)
 }
 
-/// An f64 dataset viewed in place through a read-only memory map of its file.
+/// Writes `data` (row-major, of `shape`) as a contiguous, unfiltered f32 dataset, as
+/// [`write_contiguous_f64`] does f64.
+pub fn write_contiguous_f32(
+    parent: &Location,
+    path: &Path,
+    name: &str,
+    shape: &[usize],
+    data: &[f32],
+) -> Result<()> {
+    write_checked(parent, path, name, shape, data)
+}
+
+/// A float type the store maps: f64, or f32 for a single-precision history.
+pub trait MappedValue: hdf5::H5Type + Copy {
+    /// Its name in messages.
+    const NAME: &'static str;
+}
+
+impl MappedValue for f64 {
+    const NAME: &'static str = "f64";
+}
+
+impl MappedValue for f32 {
+    const NAME: &'static str = "f32";
+}
+
+/// A dataset viewed in place through a read-only memory map of its file.
 #[derive(Debug)]
-pub struct MappedF64 {
+pub struct Mapped<T: MappedValue> {
     // Before `map`: unregistered before the mapping goes.
     guard: super::sigbus::Guard,
     map: Mmap,
@@ -91,13 +118,20 @@ pub struct MappedF64 {
     offset: usize,
     len: usize,
     shape: Vec<usize>,
+    value: std::marker::PhantomData<T>,
 }
 
-impl MappedF64 {
+/// An f64 dataset viewed in place.
+pub type MappedF64 = Mapped<f64>;
+
+/// An f32 dataset viewed in place.
+pub type MappedF32 = Mapped<f32>;
+
+impl<T: MappedValue> Mapped<T> {
     /// Maps dataset `name` (e.g. `"/cq/H"`) of the HDF5 file at `path`.
     ///
     /// Fails with a message naming the file and dataset when the dataset is chunked, filtered,
-    /// not native f64, misaligned, or extends past the end of a (truncated) file.
+    /// not native `T`, misaligned, or extends past the end of a (truncated) file.
     pub fn open(path: &Path, name: &str) -> Result<Self> {
         let bad =
             |problem: String| Error::Dataset { path: path.to_path_buf(), dataset: name.to_owned(), problem };
@@ -120,9 +154,9 @@ impl MappedF64 {
             if !ds.filters().is_empty() {
                 return Err(bad("is filtered (compressed); the store needs raw values".into()));
             }
-            let is_f64 = ds.dtype().map(|t| t.is::<f64>()).unwrap_or(false);
-            if !is_f64 {
-                return Err(bad("is not native-endian f64".into()));
+            let is_t = ds.dtype().map(|t| t.is::<T>()).unwrap_or(false);
+            if !is_t {
+                return Err(bad(format!("is not native-endian {}", T::NAME)));
             }
             let shape = ds.shape();
             let offset = if shape.iter().product::<usize>() == 0 {
@@ -142,20 +176,22 @@ impl MappedF64 {
         // them when complete, so a mapped file is never modified in place by bemdem.
         let map = unsafe { Mmap::map(&file) }.map_err(io("memory-mapping"))?;
         let offset = usize::try_from(offset).map_err(|_| bad(format!("offset {offset} overflows")))?;
-        let end = len.checked_mul(8).and_then(|b| b.checked_add(offset));
+        let size = std::mem::size_of::<T>();
+        let end = len.checked_mul(size).and_then(|b| b.checked_add(offset));
         if end.is_none_or(|end| end > map.len()) {
             return Err(bad(format!(
                 "{len} values at byte {offset} run past the end of the file ({} bytes): truncated file",
                 map.len()
             )));
         }
-        if len > 0 && !(map.as_ptr() as usize + offset).is_multiple_of(std::mem::align_of::<f64>()) {
+        if len > 0 && !(map.as_ptr() as usize + offset).is_multiple_of(std::mem::align_of::<T>()) {
             return Err(bad(format!(
-                "data at byte {offset} is not 8-byte aligned (write with alignment {DATA_ALIGNMENT})"
+                "data at byte {offset} is not {}-byte aligned (write with alignment {DATA_ALIGNMENT})",
+                std::mem::align_of::<T>()
             )));
         }
         let guard = super::sigbus::Guard::watch(map.as_ptr(), map.len());
-        Ok(Self { guard, map, offset, len, shape })
+        Ok(Self { guard, map, offset, len, shape, value: std::marker::PhantomData })
     }
 
     /// Whether a read of the mapping faulted because the file shrank under it (the values read
@@ -166,7 +202,7 @@ impl MappedF64 {
 
     /// The values' bytes, as the file holds them.
     pub fn bytes(&self) -> &[u8] {
-        &self.map[self.offset..self.offset + 8 * self.len]
+        &self.map[self.offset..self.offset + std::mem::size_of::<T>() * self.len]
     }
 
     /// Shape of the dataset, row-major.
@@ -175,13 +211,14 @@ impl MappedF64 {
     }
 
     /// The values, row-major, straight from the mapped pages.
-    pub fn as_slice(&self) -> &[f64] {
+    pub fn as_slice(&self) -> &[T] {
         if self.len == 0 {
             return &[];
         }
-        let bytes = &self.map[self.offset..self.offset + 8 * self.len];
-        // SAFETY: `open` checked bounds and 8-byte alignment; any bit pattern is a valid f64.
-        unsafe { std::slice::from_raw_parts(bytes.as_ptr().cast::<f64>(), self.len) }
+        let bytes = self.bytes();
+        // SAFETY: `open` checked bounds and T's alignment; any bit pattern is a valid f64 or
+        // f32 (the only `MappedValue`s).
+        unsafe { std::slice::from_raw_parts(bytes.as_ptr().cast::<T>(), self.len) }
     }
 }
 

@@ -10,8 +10,8 @@ mod sigbus;
 pub mod verify;
 
 pub use mapped::{
-    CHECKSUM_ATTR, MappedF64, checksum, create_aligned, create_unlocked, open_read_only,
-    write_contiguous_f64, write_u64,
+    CHECKSUM_ATTR, Mapped, MappedF32, MappedF64, MappedValue, checksum, create_aligned, create_unlocked,
+    open_read_only, write_contiguous_f32, write_contiguous_f64, write_u64,
 };
 
 /// Byte alignment of every dataset written by bemdem, so that a memory map can view the

@@ -21,7 +21,10 @@
 //!   (M, 2n, 2n) the coarse samples S^(l_m), l_m = `history_first_lag` + `history_stride` m,
 //!   interpolated with `history_half_width` samples either side by a Kaiser sinc of
 //!   `history_beta`; `/cq/P` keeps every lag (`history_window_P` = N), `/cq/tail_poles` and
-//!   `/cq/P_tail` are empty;
+//!   `/cq/P_tail` are empty; with `history_precision` = "f32" (`bem.history_precision`),
+//!   `/cq/S` holds lag 0 alone (f64: it enters the step's system), `/cq/S_tail` is empty, and
+//!   `/cq/S32` (J+1, 2n, 2n) and `/cq/S_tail32` (M, 2n, 2n) hold the window and the coarse
+//!   samples in f32;
 //! - coupled files: `/coupling/interface`, `fixed`, `particles`, `K_perm` (indices, u64),
 //!   `masses` (one per particle), `K_lu` (f64, on the particles' DOFs), and for a
 //!   non-conforming interface `/coupling/projection` (n_B x n_D, f64: u_B = P u_D,
@@ -40,9 +43,12 @@
 //! `NAME.tmp` and renamed when complete.
 
 use super::SCHEMA_VERSION;
-use super::mapped::{MappedF64, create_aligned, write_contiguous_f64, write_u64};
+use super::mapped::{
+    MappedF32, MappedF64, create_aligned, write_contiguous_f32, write_contiguous_f64, write_u64,
+};
 use crate::coupled_problem::{CoupledProblem, CouplingData, KeptPacking};
 use crate::cq::CqScheme;
+use crate::history::StackRef;
 use crate::history_tail::{Decimation, TailView};
 use crate::linalg::DenseLu;
 use crate::march::StackView;
@@ -109,6 +115,10 @@ fn fingerprint_with(problem: &BemProblem, cond: Option<CouplingKey<'_>>) -> Stri
             h.update(b"decimated");
             h.update((stride.unwrap_or(0) as u64).to_le_bytes());
             h.update(f.tol.to_bits().to_le_bytes());
+            // Absent in double precision: those files keep their fingerprints.
+            if f.single {
+                h.update(b"single");
+            }
         }
     }
     if let Some((c, mortar, loads)) = cond {
@@ -250,6 +260,11 @@ fn write_inner(
         attr_u64(&file, path, "history_half_width", g.half_width as u64)?;
         attr_f64(&file, path, "history_beta", g.beta)?;
     }
+    let single = ops.tails.as_ref().and_then(|t| t.single.as_ref());
+    if let Some(w) = single {
+        attr_str(&file, path, "history_precision", "f32")?;
+        attr_f64(&file, path, "history_rounding_S", w.rounding_error)?;
+    }
     if let Some(t) = &ops.tails {
         attr_u64(&file, path, "history_window", t.window as u64)?;
         attr_u64(&file, path, "history_window_P", t.probe_window as u64)?;
@@ -284,13 +299,15 @@ fn write_inner(
     write_contiguous_f64(&probes_g, path, "points", &[problem.points.len(), 2], &pts)?;
     let cq = file.create_group("cq").map_err(h5err(path, "creating /cq"))?;
     let steps = ops.tails.as_ref().map_or(c.steps + 1, |t| t.window + 1);
-    write_contiguous_f64(
-        &cq,
-        path,
-        "S",
-        &[steps, ops.stiffness.rows, ops.stiffness.cols],
-        &ops.stiffness.data,
-    )?;
+    let (rows, cols) = (ops.stiffness.rows, ops.stiffness.cols);
+    match single {
+        // Lag 0 in f64, the window in f32.
+        Some(w) => {
+            write_contiguous_f64(&cq, path, "S", &[1, rows, cols], &ops.stiffness.data[..rows * cols])?;
+            write_contiguous_f32(&cq, path, "S32", &[steps, rows, cols], &w.window.data)?;
+        }
+        None => write_contiguous_f64(&cq, path, "S", &[steps, rows, cols], &ops.stiffness.data)?,
+    }
     let probe_lags = ops.tails.as_ref().map_or(c.steps + 1, |t| t.probe_window + 1);
     write_contiguous_f64(&cq, path, "P", &[probe_lags, ops.probes.rows, ops.probes.cols], &ops.probes.data)?;
     if let Some(t) = &ops.tails {
@@ -301,7 +318,13 @@ fn write_inner(
         let count = |m: &crate::operators::Stack| {
             if grid.is_some() { m.data.len().checked_div(m.rows * m.cols).unwrap_or(0) } else { r }
         };
-        write_contiguous_f64(&cq, path, "S_tail", &[count(s), s.rows, s.cols], &s.data)?;
+        match single {
+            Some(w) => {
+                write_contiguous_f64(&cq, path, "S_tail", &[0, s.rows, s.cols], &[])?;
+                write_contiguous_f32(&cq, path, "S_tail32", &[count(s), s.rows, s.cols], &w.coarse.data)?;
+            }
+            None => write_contiguous_f64(&cq, path, "S_tail", &[count(s), s.rows, s.cols], &s.data)?,
+        }
         write_contiguous_f64(&cq, path, "P_tail", &[count(p), p.rows, p.cols], &p.data)?;
     }
     if let Some(l) = &ops.loads {
@@ -385,6 +408,8 @@ pub struct Metadata {
     pub fast_history: Option<(usize, usize)>,
     /// A decimated history's grid (its tails are then coarse samples, not poles).
     pub decimation: Option<Decimation>,
+    /// Whether a decimated history's weights are in single precision (`history_precision`).
+    pub single: bool,
 }
 
 /// The scalars an operator file and a case must share.
@@ -435,6 +460,9 @@ pub struct OperatorFile {
     pub g_and_h: Option<(MappedF64, MappedF64)>,
     /// A fast history's poles and the tails of S and P, mapped.
     pub tails: Option<[MappedF64; 3]>,
+    /// A single-precision history's window of S and its coarse samples (`/cq/S32`,
+    /// `/cq/S_tail32`), mapped.
+    pub single: Option<[MappedF32; 2]>,
     /// The response L^(k), Q^(k) to the loads on the BEM side of a coupled case, mapped.
     pub loads: Option<[MappedF64; 2]>,
     /// The coupling data of a coupled file.
@@ -570,6 +598,18 @@ fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadat
     } else {
         None
     };
+    let single = match file.attr("history_precision") {
+        Err(_) => false,
+        Ok(_) => match read_attr_str(file, path, "history_precision")?.as_str() {
+            "f64" => false,
+            "f32" if decimation.is_some() => true,
+            other => {
+                return Err(bad(format!(
+                    "history_precision is \"{other}\" for a {history} history; the assembler writes \"f32\" for a decimated one only"
+                )));
+            }
+        },
+    };
     Ok(Metadata {
         schema_version: version,
         dt: read_attr_f64(file, path, "dt")?,
@@ -587,6 +627,7 @@ fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadat
         kind,
         fast_history,
         decimation,
+        single,
     })
 }
 
@@ -742,6 +783,11 @@ impl OperatorFile {
                 MappedF64::open(path, "/cq/P_tail")?,
             ]),
         };
+        let single = if meta.single {
+            Some([MappedF32::open(path, "/cq/S32")?, MappedF32::open(path, "/cq/S_tail32")?])
+        } else {
+            None
+        };
         let loads = if coupling.as_ref().is_some_and(|c| !c.load_forces.is_empty()) {
             Some([MappedF64::open(path, "/cq/L_S")?, MappedF64::open(path, "/cq/L_P")?])
         } else {
@@ -759,7 +805,12 @@ impl OperatorFile {
         {
             return Err(bad(format!("G / H shapes {:?} / {:?} do not match the mesh", g.shape(), h.shape())));
         }
-        if stiffness.shape() != [steps, dofs, dofs]
+        let stored_lags = if single.is_some() { 1 } else { steps };
+        let single_fits = single.as_ref().is_none_or(|[w, c]| {
+            w.shape() == [steps, dofs, dofs] && c.shape().get(1..) == Some(&[dofs, dofs][..])
+        });
+        if stiffness.shape() != [stored_lags, dofs, dofs]
+            || !single_fits
             || probes.shape() != [probe_steps, st * 2 * points.len(), dofs]
             || traction_to_force.len() != 2 * n * nt2
         {
@@ -809,6 +860,7 @@ impl OperatorFile {
             traction_to_force,
             g_and_h,
             tails,
+            single,
             loads,
             coupling,
             identity,
@@ -835,6 +887,7 @@ impl OperatorFile {
         if self.history_kind() != case_kind {
             return Err(self.history_mismatch(case_kind));
         }
+        self.check_precision(cp.bem.history.as_ref())?;
         let stored = self.coupling.as_ref().map_or(0, |c| c.load_forces.len());
         let same_loads = self.coupling.as_ref().is_some_and(|c| c.load_forces == cp.load_forces);
         if !same_loads {
@@ -866,6 +919,7 @@ impl OperatorFile {
         if self.history_kind() != case_kind {
             return Err(self.history_mismatch(case_kind));
         }
+        self.check_precision(problem.history.as_ref())?;
         self.check_fingerprint(fingerprint(problem), "geometry (mesh, probes or CQ options)")
     }
 
@@ -876,6 +930,21 @@ impl OperatorFile {
             (Some(_), None) => "fast",
             (Some(_), Some(_)) => "decimated",
         }
+    }
+
+    /// Refuses a file whose history weights are in another precision than the case asks.
+    fn check_precision(&self, plan: Option<&crate::history_tail::HistoryPlan>) -> Result<()> {
+        let name = |single: bool| if single { "f32" } else { "f64" };
+        let case = plan.is_some_and(|p| p.single);
+        if self.meta.single != case {
+            return Err(Error::Mismatch {
+                path: self.path.clone(),
+                field: "bem.history_precision".into(),
+                file: name(self.meta.single).into(),
+                case: name(case).into(),
+            });
+        }
+        Ok(())
     }
 
     fn history_mismatch(&self, case: &str) -> Error {
@@ -982,6 +1051,7 @@ impl OperatorFile {
             || self.probes.damaged()
             || self.g_and_h.as_ref().is_some_and(|(g, h)| g.damaged() || h.damaged())
             || self.tails.as_ref().is_some_and(|t| t.iter().any(MappedF64::damaged))
+            || self.single.as_ref().is_some_and(|t| t.iter().any(MappedF32::damaged))
             || self.loads.as_ref().is_some_and(|t| t.iter().any(MappedF64::damaged));
         match super::verify::FileIdentity::of(&self.path) {
             Ok(now) if now == self.identity && !faulted => Ok(()),
@@ -1016,6 +1086,20 @@ impl OperatorFile {
         StackView { rows: s[1], cols: s[2], data: self.stiffness.as_slice() }.first(self.steps_used + 1)
     }
 
+    /// S^(k) as the march sums it: the stack, or a single-precision history's f32 window with
+    /// lag 0 in f64 beside it.
+    pub fn history_weights(&self) -> StackRef<'_> {
+        match &self.single {
+            Some([w, _]) => {
+                let sh = w.shape();
+                let lags =
+                    StackView { rows: sh[1], cols: sh[2], data: w.as_slice() }.first(self.steps_used + 1);
+                StackRef::F32 { lags, lag0: self.stiffness_view().matrix(0) }
+            }
+            None => self.stiffness_view().into(),
+        }
+    }
+
     /// The G^(k), H^(k) stacks, when the file has them.
     pub fn g_and_h_views(&self) -> Option<(StackView<'_>, StackView<'_>)> {
         self.g_and_h.as_ref().map(|(g, h)| {
@@ -1037,9 +1121,19 @@ impl OperatorFile {
             let poles = poles.as_slice();
             {
                 let decimation = self.meta.decimation;
+                let coefficients = match &self.single {
+                    Some([_, c]) => {
+                        let sh = c.shape();
+                        StackRef::F32 {
+                            lags: StackView { rows: sh[1], cols: sh[2], data: c.as_slice() },
+                            lag0: &[],
+                        }
+                    }
+                    None => view(s).into(),
+                };
                 (
-                    TailView { poles, coefficients: view(s), decimation },
-                    TailView { poles, coefficients: view(p), decimation },
+                    TailView { poles, coefficients, decimation },
+                    TailView { poles, coefficients: view(p).into(), decimation },
                 )
             }
         })

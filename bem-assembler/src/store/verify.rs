@@ -136,15 +136,21 @@ pub fn verify_file(path: &Path) -> Result<Verified> {
             .map_err(|_| damaged(path, &name, "has no checksum: rebuild the file".into()))?;
         let count: usize = ds.shape().iter().product();
         let is_f64 = ds.dtype().map(|t| t.is::<f64>()).unwrap_or(false);
+        let is_f32 = ds.dtype().map(|t| t.is::<f32>()).unwrap_or(false);
         let is_u64 = ds.dtype().map(|t| t.is::<u64>()).unwrap_or(false);
-        let (sum, bytes) = match (is_f64, is_u64, ds.offset()) {
+        let size = if is_f32 { 4 } else { 8 };
+        let (sum, bytes) = match (is_f64 || is_f32, is_u64, ds.offset()) {
             (true, _, Some(off)) if count > 0 => {
                 let start = usize::try_from(off).unwrap_or(usize::MAX);
-                let end = count.checked_mul(8).and_then(|b| b.checked_add(start));
+                let end = count.checked_mul(size).and_then(|b| b.checked_add(start));
                 let Some(data) = end.and_then(|end| map.get(start..end)) else {
                     return Err(damaged(path, &name, "runs past the end of the file: truncated".into()));
                 };
                 (xxhash_rust::xxh3::xxh3_64(data), data.len())
+            }
+            (true, ..) if is_f32 => {
+                let v = ds.read_raw::<f32>().map_err(h5(path, format!("reading {name}")))?;
+                (checksum(&v), 4 * v.len())
             }
             (true, ..) => {
                 let v = ds.read_raw::<f64>().map_err(h5(path, format!("reading {name}")))?;
@@ -154,7 +160,7 @@ pub fn verify_file(path: &Path) -> Result<Verified> {
                 let v = ds.read_raw::<u64>().map_err(h5(path, format!("reading {name}")))?;
                 (checksum(&v), 8 * v.len())
             }
-            _ => return Err(damaged(path, &name, "is neither f64 nor u64".into())),
+            _ => return Err(damaged(path, &name, "is neither f64, f32 nor u64".into())),
         };
         if sum != stored {
             return Err(damaged(

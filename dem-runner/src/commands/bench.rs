@@ -166,11 +166,11 @@ pub(crate) struct HistoryArgs {
 }
 
 /// Time per step of the history sum of a coupled march (docs/fast-history.md), direct against
-/// fast and decimated, side by side for each N and interleaved: synthetic weights of the
+/// fast and decimated (f64 and f32), side by side for each N and interleaved: synthetic weights of the
 /// interface's size, the march's own [`History`] type, one sum and one push per step. The
 /// defaults are the 20 cm cavity's histories (J = 700 and 16 poles; J = 215 and d = 4).
 pub(crate) fn history(args: HistoryArgs) -> Result<()> {
-    use bem_assembler::history::{Decimation, History, StackView, Term};
+    use bem_assembler::history::{Decimation, History, StackRef, StackView, Term};
     use bem_assembler::history_tail::{DECIMATION_BETA, DECIMATION_HALF_WIDTH, TailView};
     let HistoryArgs { dofs, steps, window, poles, decimated_window, stride, direct_up_to, repeats } = args;
     let size = dofs * dofs;
@@ -198,6 +198,7 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
         beta: DECIMATION_BETA,
     };
     let dec_near: Vec<f64> = near.iter().copied().take((decimated_window + 1) * size).collect();
+    let dec_near32: Vec<f32> = dec_near.iter().map(|&x| x as f32).collect();
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
@@ -211,7 +212,8 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
         let coarse = (n + grid.reach()).saturating_sub(grid.first_lag) / grid.stride + 1;
         let samples: Vec<f64> =
             (0..coarse * size).map(|x| weight(grid.first_lag + grid.stride * (x / size), x % size)).collect();
-        let (mut direct, mut fast, mut decimated) = (vec![], vec![], vec![]);
+        let samples32: Vec<f32> = samples.iter().map(|&x| x as f32).collect();
+        let (mut direct, mut fast, mut decimated, mut single) = (vec![], vec![], vec![], vec![]);
         for _ in 0..repeats.max(1) {
             if !full.is_empty() {
                 let s = StackView { rows: dofs, cols: dofs, data: &full };
@@ -220,26 +222,39 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
             let s = StackView { rows: dofs, cols: dofs, data: &near };
             let tail = TailView {
                 poles: &lam,
-                coefficients: StackView { rows: dofs, cols: dofs, data: &b },
+                coefficients: StackView { rows: dofs, cols: dofs, data: &b }.into(),
                 decimation: None,
             };
-            fast.push(march(vec![Term { weights: s, sign: 1.0, tail: Some(tail) }], n).0);
+            fast.push(march(vec![Term { weights: s.into(), sign: 1.0, tail: Some(tail) }], n).0);
             let s = StackView { rows: dofs, cols: dofs, data: &dec_near };
             let tail = TailView {
                 poles: &[],
-                coefficients: StackView { rows: dofs, cols: dofs, data: &samples },
+                coefficients: StackView { rows: dofs, cols: dofs, data: &samples }.into(),
                 decimation: Some(grid),
             };
-            decimated.push(march(vec![Term { weights: s, sign: 1.0, tail: Some(tail) }], n).0);
+            decimated.push(march(vec![Term { weights: s.into(), sign: 1.0, tail: Some(tail) }], n).0);
+            let lags = StackView { rows: dofs, cols: dofs, data: &dec_near32 };
+            let tail = TailView {
+                poles: &[],
+                coefficients: StackRef::F32 {
+                    lags: StackView { rows: dofs, cols: dofs, data: &samples32 },
+                    lag0: &[],
+                },
+                decimation: Some(grid),
+            };
+            let weights = StackRef::F32 { lags, lag0: &dec_near[..size] };
+            single.push(march(vec![Term { weights, sign: 1.0, tail: Some(tail) }], n).0);
         }
         let d = if direct.is_empty() { "-".to_string() } else { format!("{:.3}", 1e3 * median(direct)) };
         println!(
-            "BENCH history dofs={dofs} N={n} window={window} poles={poles} decimated_window={decimated_window} stride={stride} direct_ms_per_step={d} fast_ms_per_step={:.3} decimated_ms_per_step={:.3} direct_weights_mib={:.1} fast_weights_mib={:.1} decimated_weights_mib={:.1}",
+            "BENCH history dofs={dofs} N={n} window={window} poles={poles} decimated_window={decimated_window} stride={stride} direct_ms_per_step={d} fast_ms_per_step={:.3} decimated_ms_per_step={:.3} decimated_f32_ms_per_step={:.3} direct_weights_mib={:.1} fast_weights_mib={:.1} decimated_weights_mib={:.1} decimated_f32_weights_mib={:.1}",
             1e3 * median(fast),
             1e3 * median(decimated),
+            1e3 * median(single),
             (full.len() * 8) as f64 / 1048576.0,
             ((near.len() + b.len()) * 8) as f64 / 1048576.0,
-            ((dec_near.len() + samples.len()) * 8) as f64 / 1048576.0
+            ((dec_near.len() + samples.len()) * 8) as f64 / 1048576.0,
+            (size * 8 + (dec_near32.len() + samples32.len()) * 4) as f64 / 1048576.0
         );
     }
     println!("peak_rss_mib={:.1}", peak_rss_mib());

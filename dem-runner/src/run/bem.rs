@@ -7,6 +7,7 @@ use super::types::OperatorFileUse;
 use super::types::{RunResult, RunStats};
 use crate::{Error, Result};
 use bem_assembler::boundary_load::unit_nodal_forces;
+use bem_assembler::history::StackRef;
 use bem_assembler::history_tail::TailView;
 use bem_assembler::march::{Levels, Prescribed, StackView, internal_history, march, stage_ends};
 use bem_assembler::mesh::BoundaryMesh;
@@ -195,8 +196,8 @@ fn low_beta_notice(problem: &BemProblem) -> Vec<String> {
 /// The operator sequences a BEM-only run reads, in memory or memory-mapped.
 #[derive(Debug, Clone, Copy)]
 pub struct OperatorViews<'a> {
-    /// S^(k).
-    pub stiffness: StackView<'a>,
+    /// S^(k), in single precision for a history built so.
+    pub stiffness: StackRef<'a>,
     /// P^(k).
     pub probes: StackView<'a>,
     /// N, row-major.
@@ -208,10 +209,10 @@ pub struct OperatorViews<'a> {
 impl<'a> From<&'a Operators> for OperatorViews<'a> {
     fn from(o: &'a Operators) -> Self {
         Self {
-            stiffness: o.stiffness.view(),
+            stiffness: o.history_weights(),
             probes: o.probes.view(),
             traction_to_force: &o.traction_to_force,
-            tails: o.tails.as_ref().map(|t| (t.stiffness.tail.view(), t.probes.tail.view())),
+            tails: o.tail_views(),
         }
     }
 }
@@ -219,7 +220,7 @@ impl<'a> From<&'a Operators> for OperatorViews<'a> {
 impl<'a> From<&'a OperatorFile> for OperatorViews<'a> {
     fn from(o: &'a OperatorFile) -> Self {
         Self {
-            stiffness: o.stiffness_view(),
+            stiffness: o.history_weights(),
             probes: o.probes_view(),
             traction_to_force: &o.traction_to_force,
             tails: o.tail_views(),

@@ -23,6 +23,7 @@ use crate::{Error, Result};
 use bem_assembler::boundary_load::load_levels;
 use bem_assembler::coupled_march::{FastCoupling, InterfaceStepper, LoadForcing, PaperCoupling};
 use bem_assembler::coupled_problem::{CoupledProblem, InterfaceSolver, dem_inertia_diagonal};
+use bem_assembler::history::StackRef;
 use bem_assembler::history_tail::TailView;
 use bem_assembler::march::{StackView, internal_history, stage_ends};
 use bem_assembler::mortar::InterfaceTransfer;
@@ -42,7 +43,8 @@ enum Source {
 
 /// Borrowed views of the operators a coupled run steps.
 struct Views<'a> {
-    s: StackView<'a>,
+    /// S^(k), in single precision for a history built so.
+    s: StackRef<'a>,
     p: StackView<'a>,
     g_and_h: Option<(StackView<'a>, StackView<'a>)>,
     n_mat: &'a [f64],
@@ -56,15 +58,15 @@ impl Source {
     fn views(&self) -> Views<'_> {
         match self {
             Self::Memory(ops) => Views {
-                s: ops.stiffness.view(),
+                s: ops.history_weights(),
                 p: ops.probes.view(),
                 g_and_h: ops.g_and_h.as_ref().map(|(g, h)| (g.view(), h.view())),
                 n_mat: &ops.traction_to_force,
-                tails: ops.tails.as_ref().map(|t| (t.stiffness.tail.view(), t.probes.tail.view())),
+                tails: ops.tail_views(),
                 loads: ops.loads.as_ref().map(|l| (l.stiffness.view(), l.probes.view())),
             },
             Self::File(f) => Views {
-                s: f.stiffness_view(),
+                s: f.history_weights(),
                 p: f.probes_view(),
                 g_and_h: f.g_and_h_views(),
                 n_mat: &f.traction_to_force,
@@ -321,7 +323,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         }
         let t_sens = Instant::now();
         let link = InterfaceTransfer(cp.mortar.as_ref());
-        let sens = sensitivity(&mut sys, iface, &kd, &sub, (link, views.s.rows / sub.stages()))?;
+        let sens = sensitivity(&mut sys, iface, &kd, &sub, (link, views.s.rows() / sub.stages()))?;
         let stats =
             BemStepStats { sensitivity_seconds: t_sens.elapsed().as_secs_f64(), ..bem_step_stats(&cp) };
         let st = sub.stages();

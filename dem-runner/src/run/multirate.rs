@@ -22,7 +22,7 @@ use super::coupled::bem_work;
 use super::types::{BemStepStats, RunOptions};
 use crate::{Error, Result};
 use bem_assembler::coupled_march::LoadForcing;
-use bem_assembler::history::{History, Levels, StackView, Term};
+use bem_assembler::history::{History, Levels, StackRef, Term};
 use bem_assembler::history_tail::TailView;
 use bem_assembler::linalg::DenseLu;
 use bem_assembler::mortar::InterfaceTransfer;
@@ -250,14 +250,14 @@ impl<'a> MultirateCoupling<'a> {
     /// The march of the stage sequence `s` (stage blocks W_j, st 2m_B square), with the DEM's
     /// sensitivity `sens` = d(P U)/dF (st 2m_B square, [`sensitivity`] through the same `link`).
     pub(crate) fn new(
-        s: StackView<'a>,
+        s: StackRef<'a>,
         tail: Option<TailView<'a>>,
         sub: Substeps,
         sens: Mat<f64>,
         stats: BemStepStats,
         link: InterfaceTransfer<'a>,
     ) -> Result<Self> {
-        let n = s.rows;
+        let n = s.rows();
         if sens.nrows() != n {
             return Err(crate::Error::case(
                 "bem",
@@ -265,7 +265,7 @@ impl<'a> MultirateCoupling<'a> {
             ));
         }
         let m = n / sub.stages();
-        let w0 = MatRef::from_row_major_slice(s.matrix(0), n, n).to_owned();
+        let w0 = MatRef::from_row_major_slice(s.lag0(), n, n).to_owned();
         let mut a = Mat::<f64>::identity(n, n);
         matmul(a.as_mut(), Accum::Add, sens.as_ref(), w0.as_ref(), -1.0, Par::Seq);
         let system = DenseLu::factor(a.as_ref())?;
