@@ -1,5 +1,5 @@
 #!/bin/sh
-# The three histories of issue 15 side by side (docs/fast-history.md, "A decimated tail"): the
+# The four histories of issue 15 side by side (docs/fast-history.md, "A decimated tail"): the
 # coupled cavity at D_ref = 20 cm over 2.4 s (N = 2400) built and run with bem.history =
 # "direct", "fast" (near window and 16 poles) and "decimated" (near window and one lag in d).
 # One line per history: the operator file's MiB, the run's BEM seconds (its summary's `bem`)
@@ -16,14 +16,21 @@ out=${OUT:-out/fast-histories}
 py=${PYTHON:-target/pyenv/bin/python}
 [ -x "$py" ] || py=python3
 mkdir -p "$out"
-for h in direct fast decimated; do
-  $bin/bem-assembler build "$case" -o "$out/$h.h5" --force --no-g-h --set time.duration=$duration \
-    --set bem.history=\"$h\" ${SET:-} 2>&1 | grep -E "^(fast|decimated) history|^assembled" || true
+# The settings of each history.
+settings() {
+  case $1 in
+    single) echo "--set bem.history=\"decimated\" --set bem.history_precision=\"f32\"" ;;
+    *) echo "--set bem.history=\"$1\"" ;;
+  esac
+}
+for h in direct fast decimated single; do
+  eval "$bin/bem-assembler build \"$case\" -o \"$out/$h.h5\" --force --no-g-h --set time.duration=$duration \
+    $(settings $h) ${SET:-}" 2>&1 | grep -E "^(fast|decimated) history|^single|^assembled" || true
 done
 for round in $(seq "${REPEAT:-3}"); do
-  for h in direct fast decimated; do
-    rss=$( { /usr/bin/time -f "%M" $bin/dem-runner run "$case" --operators "$out/$h.h5" --out "$out/run-$h" \
-      --set time.duration=$duration --set output.frames=0 --set bem.history=\"$h\" ${SET:-} >/dev/null; } 2>&1 | tail -1)
+  for h in direct fast decimated single; do
+    rss=$( { eval "/usr/bin/time -f %M $bin/dem-runner run \"$case\" --operators \"$out/$h.h5\" --out \"$out/run-$h\" \
+      --set time.duration=$duration --set output.frames=0 $(settings $h) ${SET:-}" >/dev/null; } 2>&1 | tail -1)
     "$py" - "$out" "$h" "$rss" <<'EOF'
 import json, os, sys
 import numpy as np
