@@ -1006,7 +1006,7 @@ mod tests {
     /// naive double loop over the f64 values of its f32 weights, to the rounding of its inputs
     /// and of its per-lag f32 sums (at most 1e-6 of the sum of the terms' sizes, measured 2e-8;
     /// f32's epsilon is 1.2e-7), with its grid reaching into the first block and clear of it;
-    /// and it gives the same bits on one thread as on three.
+    /// and it gives the same bits on one thread as on three, and resumed.
     #[test]
     fn a_single_precision_history_equals_the_naive_sum_of_its_rounded_weights() {
         use crate::history_tail::Tail;
@@ -1073,6 +1073,20 @@ mod tests {
                     });
                     worst = worst.max((g - want).abs() / f64::max(scale, 1.0));
                 }
+            }
+            // A resumed one continues with the same bits (its f32 inputs are rounded again).
+            let stop = 2 * BLOCK + 5;
+            let mut straight = History::new(vec![single], len);
+            for n in 0..stop {
+                straight.sum(&all);
+                straight.push(vec![x(n)]);
+            }
+            let mut resumed = History::new(vec![single], len);
+            resumed.resume(straight.saved()).unwrap();
+            for (n, want) in one.iter().enumerate().skip(stop) {
+                let got = resumed.sum(&all);
+                assert!(got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed, level {n}");
+                resumed.push(vec![x(n)]);
             }
             eprintln!("window {window}: single precision vs naive {worst:.2e} of the terms' sizes");
             assert!(worst < 1e-6 && worst > 0.0, "window {window}: single precision vs naive {worst:e}");
