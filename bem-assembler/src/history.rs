@@ -153,16 +153,16 @@ impl<'a> StackRef<'a> {
         }
     }
 
+    /// Whether its lags are in single precision.
+    pub fn is_single(&self) -> bool {
+        matches!(self, Self::F32 { .. })
+    }
+
     /// y += A^(k) x at `rows`: an f64 dot product whatever the weights' precision.
     fn gemv_rows(&self, k: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
         match self {
             Self::F64(v) => gemv_rows(v.matrix(k), v.cols, rows, x, y),
-            Self::F32 { lags, .. } => {
-                let (a, cols) = (lags.matrix(k), lags.cols);
-                for (yi, &r) in y.iter_mut().zip(rows) {
-                    *yi += dot(&a[r * cols..(r + 1) * cols], x);
-                }
-            }
+            Self::F32 { lags, .. } => gemv_rows(lags.matrix(k), lags.cols, rows, x, y),
         }
     }
 }
@@ -330,8 +330,8 @@ impl Stack {
     }
 }
 
-/// y += A x for a row-major A (`cols` columns) restricted to `rows`.
-pub(crate) fn gemv_rows(a: &[f64], cols: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
+/// y += A x for a row-major A (`cols` columns, f64 or f32) restricted to `rows`, summed in f64.
+pub(crate) fn gemv_rows<W: Copy + Into<f64>>(a: &[W], cols: usize, rows: &[usize], x: &[f64], y: &mut [f64]) {
     for (yi, &r) in y.iter_mut().zip(rows) {
         *yi += dot(&a[r * cols..(r + 1) * cols], x);
     }
@@ -383,7 +383,7 @@ impl<'a> Term<'a> {
 
     /// An empty store of its inputs, in f32 too for single-precision weights.
     fn columns(&self) -> Columns {
-        Columns::new(self.weights.cols(), matches!(self.weights, StackRef::F32 { .. }))
+        Columns::for_weights(&self.weights)
     }
 }
 
@@ -398,8 +398,9 @@ struct Columns {
 }
 
 impl Columns {
-    fn new(rows: usize, single: bool) -> Self {
-        Self { rows, f64: vec![], f32: single.then(Vec::new) }
+    /// Empty, for the inputs of `weights` (one column per level, of its columns' length).
+    fn for_weights(weights: &StackRef<'_>) -> Self {
+        Self { rows: weights.cols(), f64: vec![], f32: weights.is_single().then(Vec::new) }
     }
 
     fn len(&self) -> usize {
@@ -470,17 +471,11 @@ struct TailState {
 
 impl TailState {
     fn new(tail: &TailView<'_>) -> Self {
-        let (cols, single) = (tail.coefficients.cols(), matches!(tail.coefficients, StackRef::F32 { .. }));
-        let v = Columns::new(cols, single);
+        let (cols, v) = (tail.coefficients.cols(), Columns::for_weights(&tail.coefficients));
         match tail.decimation {
             Some(dec) => Self { z: vec![], v, folded: 0, phi: dec.kernel() },
             None => Self { z: vec![vec![0.0; cols]; tail.poles.len()], v, folded: 0, phi: vec![] },
         }
-    }
-
-    /// Filtered inputs made so far.
-    fn filtered_len(&self) -> usize {
-        self.v.len()
     }
 
     /// Folds in the inputs up to x^(n-J-1), for the tail of level n (J = `window`); for a
@@ -489,8 +484,8 @@ impl TailState {
     fn advance(&mut self, tail: &TailView<'_>, input: &[Vec<f64>], n: usize, window: usize) {
         if let Some(dec) = tail.decimation {
             let reach = dec.reach();
-            while self.filtered_len() < input.len() {
-                let t = self.filtered_len() as isize - reach as isize;
+            while self.v.len() < input.len() {
+                let t = self.v.len() as isize - reach as isize;
                 let mut v = vec![0.0; self.v.rows];
                 for (i, &f) in self.phi.iter().enumerate() {
                     let level = t - (i as isize - reach as isize);
@@ -519,7 +514,7 @@ impl TailState {
     /// -reach).
     fn filtered(&self, dec: &Decimation, n: usize, l: usize) -> Option<&[f64]> {
         (n + dec.reach()).checked_sub(l).map(|i| {
-            assert!(i < self.filtered_len(), "a decimated tail ahead of its inputs");
+            assert!(i < self.v.len(), "a decimated tail ahead of its inputs");
             self.v.column(i)
         })
     }
@@ -932,6 +927,29 @@ mod tests {
         (from..=n).map(|k| (0..cols).map(|c| weight(k)[r * cols + c] * x[n - k][c]).sum::<f64>()).sum()
     }
 
+    /// A history of `term` marched to `stop` with inputs `x(n)`, saved and resumed, gives the
+    /// `sums` of a straight march (all rows, every level) bit for bit from there on.
+    fn assert_resumes_with_the_same_bits(
+        term: Term<'_>,
+        sums: &[Vec<f64>],
+        stop: usize,
+        x: &dyn Fn(usize) -> Vec<f64>,
+    ) {
+        let (len, all): (usize, Vec<usize>) = (sums.len(), (0..term.weights.rows()).collect());
+        let mut straight = History::new(vec![term], len);
+        for n in 0..stop {
+            straight.sum(&all);
+            straight.push(vec![x(n)]);
+        }
+        let mut resumed = History::new(vec![term], len);
+        resumed.resume(straight.saved()).unwrap();
+        for (n, want) in sums.iter().enumerate().skip(stop) {
+            let got = resumed.sum(&all);
+            assert!(got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed, level {n}");
+            resumed.push(vec![x(n)]);
+        }
+    }
+
     /// The largest difference of [`full_convolution`] of `u` from the naive sum of `weight`.
     fn full_convolution_error(
         near: StackView<'_>,
@@ -1075,19 +1093,7 @@ mod tests {
                 }
             }
             // A resumed one continues with the same bits (its f32 inputs are rounded again).
-            let stop = 2 * BLOCK + 5;
-            let mut straight = History::new(vec![single], len);
-            for n in 0..stop {
-                straight.sum(&all);
-                straight.push(vec![x(n)]);
-            }
-            let mut resumed = History::new(vec![single], len);
-            resumed.resume(straight.saved()).unwrap();
-            for (n, want) in one.iter().enumerate().skip(stop) {
-                let got = resumed.sum(&all);
-                assert!(got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits()), "resumed, level {n}");
-                resumed.push(vec![x(n)]);
-            }
+            assert_resumes_with_the_same_bits(single, &one, 2 * BLOCK + 5, &x);
             eprintln!("window {window}: single precision vs naive {worst:.2e} of the terms' sizes");
             assert!(worst < 1e-6 && worst > 0.0, "window {window}: single precision vs naive {worst:e}");
         }
@@ -1207,22 +1213,7 @@ mod tests {
             assert!(worst < 1e-11, "window {window}: decimated tail vs naive {worst:e}");
             let worst = full_convolution_error(near, view, &weight, &u);
             assert!(worst < 1e-11, "window {window}: full convolution vs naive {worst:e}");
-            let stop = 2 * BLOCK + 5;
-            let mut straight = History::new(vec![term], len);
-            for n in 0..stop {
-                straight.sum(&all);
-                straight.push(vec![x(n)]);
-            }
-            let mut resumed = History::new(vec![term], len);
-            resumed.resume(straight.saved()).unwrap();
-            for (n, want) in sums.iter().enumerate().skip(stop) {
-                let got = resumed.sum(&all);
-                assert!(
-                    got.iter().zip(want).all(|(a, b)| a.to_bits() == b.to_bits()),
-                    "window {window}, level {n}"
-                );
-                resumed.push(vec![x(n)]);
-            }
+            assert_resumes_with_the_same_bits(term, &sums, 2 * BLOCK + 5, &x);
         }
     }
 

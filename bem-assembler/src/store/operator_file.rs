@@ -44,7 +44,8 @@
 
 use super::SCHEMA_VERSION;
 use super::mapped::{
-    MappedF32, MappedF64, create_aligned, write_contiguous_f32, write_contiguous_f64, write_u64,
+    Mapped, MappedF32, MappedF64, MappedValue, create_aligned, write_contiguous_f32, write_contiguous_f64,
+    write_u64,
 };
 use crate::coupled_problem::{CoupledProblem, CouplingData, KeptPacking};
 use crate::cq::CqScheme;
@@ -742,6 +743,12 @@ pub fn kept_packing(path: &Path) -> Result<Option<KeptPacking>> {
     read_packing(&file, path, &bad)
 }
 
+/// A mapped (k, rows, cols) dataset as a stack of matrices.
+fn stack<T: MappedValue>(m: &Mapped<T>) -> StackView<'_, T> {
+    let sh = m.shape();
+    StackView { rows: sh[1], cols: sh[2], data: m.as_slice() }
+}
+
 impl OperatorFile {
     /// Opens and checks an operator file: format, schema version, shapes.
     pub fn open(path: &Path) -> Result<Self> {
@@ -1082,75 +1089,51 @@ impl OperatorFile {
 
     /// The stiffness sequence.
     pub fn stiffness_view(&self) -> StackView<'_> {
-        let s = self.stiffness.shape();
-        StackView { rows: s[1], cols: s[2], data: self.stiffness.as_slice() }.first(self.steps_used + 1)
+        stack(&self.stiffness).first(self.steps_used + 1)
     }
 
     /// S^(k) as the march sums it: the stack, or a single-precision history's f32 window with
     /// lag 0 in f64 beside it.
     pub fn history_weights(&self) -> StackRef<'_> {
         match &self.single {
-            Some([w, _]) => {
-                let sh = w.shape();
-                let lags =
-                    StackView { rows: sh[1], cols: sh[2], data: w.as_slice() }.first(self.steps_used + 1);
-                StackRef::F32 { lags, lag0: self.stiffness_view().matrix(0) }
-            }
+            Some([w, _]) => StackRef::F32 {
+                lags: stack(w).first(self.steps_used + 1),
+                lag0: self.stiffness_view().matrix(0),
+            },
             None => self.stiffness_view().into(),
         }
     }
 
     /// The G^(k), H^(k) stacks, when the file has them.
     pub fn g_and_h_views(&self) -> Option<(StackView<'_>, StackView<'_>)> {
-        self.g_and_h.as_ref().map(|(g, h)| {
-            let (sg, sh) = (g.shape(), h.shape());
-            (
-                StackView { rows: sg[1], cols: sg[2], data: g.as_slice() }.first(self.steps_used + 1),
-                StackView { rows: sh[1], cols: sh[2], data: h.as_slice() }.first(self.steps_used + 1),
-            )
-        })
+        let steps = self.steps_used + 1;
+        self.g_and_h.as_ref().map(|(g, h)| (stack(g).first(steps), stack(h).first(steps)))
     }
 
-    /// The tails of S and P of a fast history.
+    /// The tails of S and P of a fast history (S's coarse samples in f32 for a
+    /// single-precision one).
     pub fn tail_views(&self) -> Option<(TailView<'_>, TailView<'_>)> {
         self.tails.as_ref().map(|[poles, s, p]| {
-            fn view(m: &MappedF64) -> StackView<'_> {
-                let sh = m.shape();
-                StackView { rows: sh[1], cols: sh[2], data: m.as_slice() }
-            }
-            let poles = poles.as_slice();
-            {
-                let decimation = self.meta.decimation;
-                let coefficients = match &self.single {
-                    Some([_, c]) => {
-                        let sh = c.shape();
-                        StackRef::F32 {
-                            lags: StackView { rows: sh[1], cols: sh[2], data: c.as_slice() },
-                            lag0: &[],
-                        }
-                    }
-                    None => view(s).into(),
-                };
-                (
-                    TailView { poles, coefficients, decimation },
-                    TailView { poles, coefficients: view(p).into(), decimation },
-                )
-            }
+            let (poles, decimation) = (poles.as_slice(), self.meta.decimation);
+            let coefficients = match &self.single {
+                Some([_, c]) => StackRef::F32 { lags: stack(c), lag0: &[] },
+                None => stack(s).into(),
+            };
+            (
+                TailView { poles, coefficients, decimation },
+                TailView { poles, coefficients: stack(p).into(), decimation },
+            )
         })
     }
 
     /// The response L^(k), Q^(k) to the loads on the BEM side, when the case has any.
     pub fn load_views(&self) -> Option<(StackView<'_>, StackView<'_>)> {
-        fn view(m: &MappedF64, steps: usize) -> StackView<'_> {
-            let sh = m.shape();
-            StackView { rows: sh[1], cols: sh[2], data: m.as_slice() }.first(steps + 1)
-        }
-        self.loads.as_ref().map(|[ls, lp]| (view(ls, self.steps_used), view(lp, self.steps_used)))
+        let steps = self.steps_used + 1;
+        self.loads.as_ref().map(|[ls, lp]| (stack(ls).first(steps), stack(lp).first(steps)))
     }
 
     /// The probe sequence.
     pub fn probes_view(&self) -> StackView<'_> {
-        let s = self.probes.shape();
-        StackView { rows: s[1], cols: s[2], data: self.probes.as_slice() }.first(self.steps_used + 1)
+        stack(&self.probes).first(self.steps_used + 1)
     }
 }
