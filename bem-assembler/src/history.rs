@@ -12,16 +12,29 @@
 //! is the same per sub-block of [`SUB_BLOCK`] levels, and only the part from inside the
 //! sub-block (the *near* part) is summed level by level. The far part's products run on the
 //! thread pool in tasks of a fixed number of lags, whose sums are added in lag order: both
-//! parts run in a fixed order, so the results do not depend on the thread count.
+//! parts run in a fixed order, so the results do not depend on the thread count. A history
+//! with a tail sums its lags of at least one block of [`FFT_BLOCK`] levels by FFT instead
+//! (module `history_fft`), and its blocks start at multiples of the block.
+
+use std::sync::Arc;
 
 use faer::linalg::matmul::matmul;
 use faer::{Accum, Mat, MatRef, Par};
+
+use crate::history_fft::{DyadicSpectra, InputSpectra, Lags};
 
 /// Levels per block of the history sums: each weight matrix is read once per block. On the
 /// 20 cm cavity (N = 2400, 2 threads, medians of 3 interleaved), BEM seconds at 64 and 128:
 /// direct 1.67 and 1.54, fast 1.01 and 0.92, decimated 0.95 and 0.88 (32 to 64, one thread,
 /// before the sub-blocks: direct 3.58 to 3.10).
 pub const BLOCK: usize = 128;
+
+/// Levels per block of a history with a tail (fast or decimated), whose lags from one block
+/// on are summed by FFT (module `history_fft`): the shorter the block, the fewer lags in the
+/// direct products of a block's earlier levels, but the more often the FFT's shortest level
+/// reads its spectra. 64 was the fastest of 32, 64 and 128 in `dem-runner bench-history` on
+/// the 20 cm cavity's decimated history (N = 2400), 32 clearly slower, 128 within noise.
+pub const FFT_BLOCK: usize = 64;
 
 /// Levels per sub-block: the sums from a block's levels to a later sub-block of it are matrix
 /// products, so the level-by-level near part covers at most this many lags.
@@ -275,9 +288,17 @@ pub struct TailView<'a> {
     pub coefficients: StackRef<'a>,
     /// Some for a decimated tail.
     pub decimation: Option<Decimation>,
+    /// Whether the history sums the window's and tail's lags of at least one block by FFT
+    /// (`bem.history_sum`; module `history_fft`), else by matrix products.
+    pub fft: bool,
 }
 
 impl TailView<'_> {
+    /// The same tail, summed by FFT or not.
+    pub fn summed_by_fft(self, fft: bool) -> Self {
+        Self { fft, ..self }
+    }
+
     /// The weight of lag k = J + 1 + m the tail stands for, row-major: sum_r lambda_r^m B_r
     /// (J = `window`), or a decimated tail's interpolation at lag k.
     pub fn weight(&self, window: usize, m: usize) -> Vec<f64> {
@@ -579,6 +600,105 @@ pub struct History<'a> {
     end: usize,
     /// The tails' running sums, one per term (none for a direct term).
     tails: Vec<Option<TailState>>,
+    /// Levels per block ([`block_for`]).
+    block: usize,
+    /// The far part by FFT of each term with a tail (none for a direct term).
+    ffts: Vec<Option<TermFft>>,
+}
+
+/// A term's far part by FFT ([`crate::history_fft`]): its window's lags of at least one
+/// block, and a decimated tail's coarse samples clear of the block (from sample `coarse.0`
+/// on), in dyadic levels, with each level's running state.
+#[derive(Debug, Clone)]
+struct TermFft {
+    window: Option<Arc<DyadicSpectra>>,
+    coarse: Option<(usize, Arc<DyadicSpectra>)>,
+    /// Per level of the window's, then the coarse samples'.
+    levels: Vec<LevelState>,
+}
+
+/// One dyadic level's sums for the levels it was last summed for (their first level and the
+/// sums), and the input spectra its partitions read.
+#[derive(Debug, Clone, Default)]
+struct LevelState {
+    sums: Option<(usize, Mat<f64>)>,
+    inputs: InputSpectra,
+}
+
+impl TermFft {
+    /// None for a direct term, and for a tail whose window and samples are all within a block.
+    fn new(term: &Term<'_>, block: usize) -> Option<Self> {
+        let tail = term.tail.filter(|t| t.fft)?;
+        let spectra = |s: StackRef<'_>, lags: Lags| {
+            let cols = s.cols();
+            let row = move |m: usize, i: usize, out: &mut [f64]| match s {
+                StackRef::F64(v) => out.copy_from_slice(&v.matrix(m)[i * cols..(i + 1) * cols]),
+                StackRef::F32 { lags, .. } => {
+                    let r = &lags.matrix(m)[i * cols..(i + 1) * cols];
+                    out.iter_mut().zip(r).for_each(|(o, &x)| *o = f64::from(x));
+                }
+            };
+            DyadicSpectra::new(row, (s.rows(), cols), s.is_single(), &lags, block).map(Arc::new)
+        };
+        let w = term.weights;
+        let window = spectra(w, Lags { first: 0, stride: 1, samples: block.min(w.len())..w.len() });
+        let c = tail.coefficients;
+        let coarse = tail.decimation.and_then(|dec| {
+            // Sample m stands at lag l_m - reach of the filtered inputs' columns.
+            let from = dec.samples_reaching_below(block, c.len());
+            let lags = Lags { first: dec.first_reached_lag(), stride: dec.stride, samples: from..c.len() };
+            spectra(c, lags).map(|s| (from, s))
+        });
+        let levels = window.iter().chain(coarse.iter().map(|c| &c.1)).map(|d| d.levels.len()).sum();
+        (levels > 0).then(|| Self { window, coarse, levels: vec![LevelState::default(); levels] })
+    }
+
+    /// The window's levels: the first of [`Self::levels`].
+    fn window_levels(&self) -> usize {
+        self.window.as_ref().map_or(0, |w| w.levels.len())
+    }
+
+    /// The first coarse sample the FFT sums (none: past every sample).
+    fn coarse_from(&self) -> usize {
+        self.coarse.as_ref().map_or(usize::MAX, |c| c.0)
+    }
+}
+
+/// far[:, n - n0] += sign y^(n) for n in [n0, n0 + far's columns) from the dyadic `levels`
+/// of a term, each level summed afresh for the S_i levels from n0 when n0 starts them
+/// (`states`, one per level), of the inputs `columns` (levels 0..n0 at least, column-major).
+fn add_levels(
+    levels: &DyadicSpectra,
+    states: &mut [LevelState],
+    columns: &[f64],
+    (n0, end): (usize, usize),
+    sign: f64,
+    far: &mut Mat<f64>,
+) {
+    for (level, state) in levels.levels.iter().zip(states) {
+        let size = level.block();
+        let start = n0 / size * size;
+        if state.sums.as_ref().is_none_or(|s| s.0 != start) {
+            let mut m = Mat::zeros(far.nrows(), size.min(end - start));
+            level.add_block(columns, &mut state.inputs, start / size, 1.0, m.as_mut());
+            state.sums = Some((start, m));
+        }
+        let (_, m) = state.sums.as_ref().expect("made above");
+        let part = m.as_ref().subcols(n0 - start, far.ncols());
+        let mut far = far.as_mut();
+        far += faer::Scale(sign) * part;
+    }
+}
+
+/// Levels per block of a history of `terms`: [`BLOCK`] without the FFT; with it
+/// [`FFT_BLOCK`], unless a decimated tail's stride d does not divide twice that; then the
+/// multiple of d / gcd(d, 2) nearest it, so that the FFT keeps a d-th of its coarse samples'
+/// spectra ([`crate::history_fft`]).
+fn block_for(terms: &[Term<'_>]) -> usize {
+    let Some(tail) = terms.iter().find_map(|t| t.tail.filter(|t| t.fft)) else { return BLOCK };
+    let stride = tail.decimation.map_or(1, |d| d.stride);
+    let h = if stride.is_multiple_of(2) { stride / 2 } else { stride };
+    if (2 * FFT_BLOCK).is_multiple_of(stride) { FFT_BLOCK } else { ((FFT_BLOCK + h / 2) / h * h).max(h) }
 }
 
 impl<'a> History<'a> {
@@ -594,7 +714,15 @@ impl<'a> History<'a> {
         let inputs = (0..terms.len()).map(|_| Vec::with_capacity(end.min(1 << 16))).collect();
         let tails = terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
         let columns = terms.iter().map(Term::columns).collect();
-        Self { terms, inputs, columns, far: Mat::zeros(rows, 0), n0: 0, sub0: 0, end, tails }
+        let block = block_for(&terms);
+        let ffts = terms.iter().map(|t| TermFft::new(t, block)).collect();
+        Self { terms, inputs, columns, far: Mat::zeros(rows, 0), n0: 0, sub0: 0, end, tails, block, ffts }
+    }
+
+    /// Bytes of the weights' spectra its FFT keeps (none for direct terms).
+    pub fn spectra_bytes(&self) -> usize {
+        let f = self.ffts.iter().flatten();
+        f.flat_map(|f| f.window.iter().chain(f.coarse.iter().map(|c| &c.1))).map(|d| d.bytes()).sum()
     }
 
     /// Levels pushed so far: the level n whose history [`Self::far`] gives next.
@@ -627,7 +755,11 @@ impl<'a> History<'a> {
     pub fn far(&mut self, rows: &[usize]) -> Vec<f64> {
         let n = self.levels();
         if n >= self.n0 + self.far.ncols() {
-            self.compute_block(n);
+            // The FFT's levels are whole blocks from level 0, so a history with them starts its
+            // blocks at multiples of the block (a march may push level 0 before it asks for
+            // level 1); a direct one where it is asked, as it always has.
+            let fft = self.ffts.iter().any(Option::is_some);
+            self.compute_block(if fft { n / self.block * self.block } else { n });
         }
         let sub = self.n0 + (n - self.n0) / SUB_BLOCK * SUB_BLOCK;
         if sub > self.sub0 {
@@ -652,23 +784,48 @@ impl<'a> History<'a> {
     fn compute_block(&mut self, n0: usize) {
         self.n0 = n0;
         self.sub0 = n0;
-        let n1 = (n0 + BLOCK).min(self.end).max(n0 + 1);
+        let n1 = (n0 + self.block).min(self.end).max(n0 + 1);
         self.far = Mat::zeros(self.far.nrows(), n1 - n0);
+        // The FFT's partitions are whole blocks from level 0 (a block starts elsewhere only when
+        // resumed from a checkpoint of a history without the FFT's blocks).
+        let aligned = n0.is_multiple_of(self.block);
         let inputs = self.inputs.iter().zip(&self.columns);
-        for ((term, (input, columns)), state) in self.terms.iter().zip(inputs).zip(&mut self.tails) {
-            add_far(term.weights, columns, 0, (n0, n1), term.sign, &mut self.far);
-            if let (Some(tail), Some(state)) = (&term.tail, state)
-                && (tail.decimation.is_some() || tail_by_block(term, n1 - n0))
+        let terms = self.terms.iter().zip(inputs).zip(&mut self.tails).zip(&mut self.ffts);
+        for (((term, (input, columns)), state), fft) in terms {
+            let mut fft = fft.as_mut().filter(|_| aligned);
+            let windows = fft.as_ref().map_or(0, |f| f.window_levels());
+            let below = if windows > 0 { self.block } else { usize::MAX };
+            add_far(term.weights, columns, 0, (n0, n1), term.sign, &mut self.far, below);
+            if let Some(f) = fft.as_deref_mut()
+                && let Some(w) = &f.window
             {
-                add_tail_block(
-                    tail,
-                    state,
-                    input,
-                    term.weights.len() - 1,
-                    (n0, n1),
+                add_levels(
+                    w,
+                    &mut f.levels[..windows],
+                    &columns.f64,
+                    (n0, self.end),
                     term.sign,
                     &mut self.far,
                 );
+            }
+            if let (Some(tail), Some(state)) = (&term.tail, state)
+                && (tail.decimation.is_some() || tail_by_block(term, n1 - n0))
+            {
+                let (window, fft_from) =
+                    (term.weights.len() - 1, fft.as_ref().map_or(usize::MAX, |f| f.coarse_from()));
+                add_tail_block(tail, state, input, window, (n0, n1), (term.sign, fft_from), &mut self.far);
+                if let Some(f) = fft
+                    && let Some((_, c)) = &f.coarse
+                {
+                    add_levels(
+                        c,
+                        &mut f.levels[windows..],
+                        &state.v.f64,
+                        (n0, self.end),
+                        term.sign,
+                        &mut self.far,
+                    );
+                }
             }
         }
     }
@@ -681,7 +838,7 @@ impl<'a> History<'a> {
         let end = (sub + SUB_BLOCK).min(self.n0 + self.far.ncols());
         let mut part = Mat::zeros(self.far.nrows(), end - sub);
         for (term, columns) in self.terms.iter().zip(&self.columns) {
-            add_far(term.weights, columns, self.n0, (sub, end), term.sign, &mut part);
+            add_far(term.weights, columns, self.n0, (sub, end), term.sign, &mut part, usize::MAX);
         }
         let mut cols = self.far.as_mut().subcols_mut(sub - self.n0, end - sub);
         cols += part;
@@ -737,6 +894,7 @@ impl<'a> History<'a> {
         self.inputs = inputs;
         // The tails' sums are folded again from the first input, in the same order.
         self.tails = self.terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
+        self.ffts.iter_mut().flatten().for_each(|f| f.levels.fill(LevelState::default()));
         self.n0 = block_start;
         self.far = Mat::zeros(self.far.nrows(), 0);
         if block_computed {
@@ -779,14 +937,15 @@ fn tail_by_level(term: &Term<'_>, block: usize) -> std::ops::Range<usize> {
 /// one matrix per pole, so that each B_r is read once per block. The state is left at level
 /// n0. A decimated tail: sign sum_m A^(l_m) [v^(n0 - l_m) .. v^(n1 - 1 - l_m)], one product
 /// per coarse sample, over the samples whose reach clears the block (the first few, which
-/// need inputs from inside it, are summed level by level: [`tail_by_level`]).
+/// need inputs from inside it, are summed level by level: [`tail_by_level`]), below sample
+/// `fft_from` (those from it on are the FFT's).
 fn add_tail_block(
     tail: &TailView<'_>,
     state: &mut TailState,
     input: &[Vec<f64>],
     window: usize,
     (n0, n1): (usize, usize),
-    sign: f64,
+    (sign, fft_from): (f64, usize),
     far: &mut Mat<f64>,
 ) {
     let b = tail.coefficients;
@@ -796,7 +955,7 @@ fn add_tail_block(
         // The samples reaching into the block are summed level by level; those whose v^(n - l_m)
         // is zero at every level of it (n - l_m < -reach) not at all.
         let by_level = dec.samples_reaching_below(n1 - n0, b.len());
-        let reached = dec.samples_reaching_below(n1, b.len());
+        let reached = dec.samples_reaching_below(n1, b.len()).min(fft_from);
         add_by_tasks(by_level..reached, far, |m, far| {
             let l = dec.first_lag + dec.stride * m;
             // Below `reached`, l - reach < n1: the sample reaches a level of the block.
@@ -829,8 +988,8 @@ fn add_tail_block(
 }
 
 /// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels `from` <= n - j < n0 and the
-/// lags j the stack holds, for n in [n0, n1): one matrix product per lag j (A^(j) read once).
-/// `past` holds x^(0..n0) as the columns of a column-major matrix.
+/// lags j the stack holds below `lags_below`, for n in [n0, n1): one matrix product per lag j
+/// (A^(j) read once). `past` holds x^(0..n0) as the columns of a column-major matrix.
 fn add_far(
     stack: StackRef<'_>,
     past: &Columns,
@@ -838,8 +997,9 @@ fn add_far(
     (n0, n1): (usize, usize),
     sign: f64,
     far: &mut Mat<f64>,
+    lags_below: usize,
 ) {
-    add_by_tasks(1..(n1 - from).min(stack.len()), far, |j, far| {
+    add_by_tasks(1..(n1 - from).min(stack.len()).min(lags_below), far, |j, far| {
         let (lo, hi) = (n0.max(from + j), n1.min(n0 + j));
         if lo < hi {
             add_product(stack, j, past, (lo - j, hi - lo), sign, far.as_mut().subcols_mut(lo - n0, hi - lo));
@@ -1060,6 +1220,7 @@ mod tests {
                     poles: &[],
                     coefficients: StackRef::F32 { lags: c32.view(), lag0: &[] },
                     decimation: Some(dec),
+                    fft: true,
                 }),
             };
             let u: Vec<Vec<f64>> = (0..len).map(x).collect();
@@ -1197,23 +1358,33 @@ mod tests {
                 }
                 w
             };
-            let term = Term { weights: near.into(), sign: -1.0, tail: Some(view) };
-            assert_eq!(tail_by_block(&term, BLOCK), first_lag > BLOCK + dec.reach() - 1, "window {window}");
-            let mut h = History::new(vec![term], len);
-            let (mut worst, mut sums) = (0.0f64, vec![]);
             let u: Vec<Vec<f64>> = (0..len).map(x).collect();
-            for n in 0..len {
-                let got = h.sum(&all);
-                for (r, g) in got.iter().enumerate() {
-                    worst = worst.max((g + naive(&weight, &u, n, 1, r)).abs());
+            // Its far lags by FFT (bem.history_sum = "fft") and by matrix products ("products").
+            for fft in [true, false] {
+                let term = Term { weights: near.into(), sign: -1.0, tail: Some(view.summed_by_fft(fft)) };
+                assert_eq!(
+                    tail_by_block(&term, BLOCK),
+                    first_lag > BLOCK + dec.reach() - 1,
+                    "window {window}"
+                );
+                let mut h = History::new(vec![term], len);
+                assert_eq!(h.spectra_bytes() > 0, fft && len > FFT_BLOCK, "window {window}, fft {fft}");
+                // Stride 3 does not divide 2 x 64: the FFT's block is 63; the products keep 128.
+                assert_eq!(h.block, if fft { 63 } else { BLOCK }, "window {window}, fft {fft}");
+                let (mut worst, mut sums) = (0.0f64, vec![]);
+                for n in 0..len {
+                    let got = h.sum(&all);
+                    for (r, g) in got.iter().enumerate() {
+                        worst = worst.max((g + naive(&weight, &u, n, 1, r)).abs());
+                    }
+                    sums.push(got);
+                    h.push(vec![x(n)]);
                 }
-                sums.push(got);
-                h.push(vec![x(n)]);
+                assert!(worst < 1e-11, "window {window}, fft {fft}: decimated tail vs naive {worst:e}");
+                assert_resumes_with_the_same_bits(term, &sums, 2 * BLOCK + 5, &x);
             }
-            assert!(worst < 1e-11, "window {window}: decimated tail vs naive {worst:e}");
             let worst = full_convolution_error(near, view, &weight, &u);
             assert!(worst < 1e-11, "window {window}: full convolution vs naive {worst:e}");
-            assert_resumes_with_the_same_bits(term, &sums, 2 * BLOCK + 5, &x);
         }
     }
 
@@ -1231,6 +1402,7 @@ mod tests {
                 poles: &poles,
                 coefficients: StackView { rows, cols, data: &b }.into(),
                 decimation: None,
+                fft: true,
             };
             let term = Term { weights: near.into(), sign: 1.0, tail: Some(tail) };
             let x = |n: usize| vec![(n as f64 * 0.2).cos(), (n as f64 * 0.3).sin()];

@@ -41,6 +41,7 @@ impl Tail {
             poles: &self.poles,
             coefficients: self.coefficients.view().into(),
             decimation: self.decimation,
+            fft: true,
         }
     }
 }

@@ -16,6 +16,7 @@ pub mod error;
 pub mod fast_history;
 pub mod half_plane;
 pub mod history;
+mod history_fft;
 pub mod history_tail;
 pub mod kernels;
 pub mod linalg;

@@ -1120,8 +1120,8 @@ impl OperatorFile {
                 None => stack(s).into(),
             };
             (
-                TailView { poles, coefficients, decimation },
-                TailView { poles, coefficients: stack(p).into(), decimation },
+                TailView { poles, coefficients, decimation, fft: true },
+                TailView { poles, coefficients: stack(p).into(), decimation, fft: true },
             )
         })
     }

@@ -167,7 +167,8 @@ pub(crate) struct HistoryArgs {
 
 /// Time per step of the history sum of a coupled march (docs/fast-history.md), direct against
 /// fast and decimated (f64 and f32), side by side for each N and interleaved: synthetic weights of the
-/// interface's size, the march's own [`History`] type, one sum and one push per step. The
+/// interface's size, the march's own [`History`] type, one sum and one push per step, from the
+/// history's making on (a history with a tail makes its FFT's spectra then). The
 /// defaults are the 20 cm cavity's histories (J = 700 and 16 poles; J = 215 and d = 4).
 pub(crate) fn history(args: HistoryArgs) -> Result<()> {
     use bem_assembler::history::{Decimation, History, StackRef, StackView, Term};
@@ -177,15 +178,15 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
     let weight = |k: usize, q: usize| ((k * 31 + q) as f64 * 0.37).sin() / (1.0 + k as f64);
     let rows: Vec<usize> = (0..dofs).collect();
     let march = |terms: Vec<Term<'_>>, n: usize| {
-        let mut h = History::new(terms, n + 1);
+        // From the history's making on: a history with a tail makes its weights' spectra then.
         let t0 = std::time::Instant::now();
-        let mut check = 0.0;
+        let mut h = History::new(terms, n + 1);
+        let spectra = h.spectra_bytes() as f64 / 1048576.0;
         for level in 0..n {
-            let y = h.sum(&rows);
-            check += y[level % dofs];
+            std::hint::black_box(h.sum(&rows));
             h.push(vec![(0..dofs).map(|i| ((level + i) as f64 * 0.1).sin() * 1e-9).collect()]);
         }
-        (t0.elapsed().as_secs_f64() / n as f64, check)
+        (t0.elapsed().as_secs_f64() / n as f64, spectra)
     };
     let near: Vec<f64> = (0..(window + 1) * size).map(|x| weight(x / size, x % size)).collect();
     let b: Vec<f64> = (0..poles * size).map(|x| weight(window + x / size, x % size)).collect();
@@ -214,6 +215,12 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
             (0..coarse * size).map(|x| weight(grid.first_lag + grid.stride * (x / size), x % size)).collect();
         let samples32: Vec<f32> = samples.iter().map(|&x| x as f32).collect();
         let (mut direct, mut fast, mut decimated, mut single) = (vec![], vec![], vec![], vec![]);
+        // The spectra the FFT keeps, MiB: fast, decimated, decimated in f32.
+        let mut spectra = [0.0; 3];
+        let mut timed = |times: &mut Vec<f64>, (t, mib): (f64, f64), kind: usize| {
+            times.push(t);
+            spectra[kind] = mib;
+        };
         for _ in 0..repeats.max(1) {
             if !full.is_empty() {
                 let s = StackView { rows: dofs, cols: dofs, data: &full };
@@ -224,15 +231,17 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
                 poles: &lam,
                 coefficients: StackView { rows: dofs, cols: dofs, data: &b }.into(),
                 decimation: None,
+                fft: true,
             };
-            fast.push(march(vec![Term { weights: s.into(), sign: 1.0, tail: Some(tail) }], n).0);
+            timed(&mut fast, march(vec![Term { weights: s.into(), sign: 1.0, tail: Some(tail) }], n), 0);
             let s = StackView { rows: dofs, cols: dofs, data: &dec_near };
             let tail = TailView {
                 poles: &[],
                 coefficients: StackView { rows: dofs, cols: dofs, data: &samples }.into(),
                 decimation: Some(grid),
+                fft: true,
             };
-            decimated.push(march(vec![Term { weights: s.into(), sign: 1.0, tail: Some(tail) }], n).0);
+            timed(&mut decimated, march(vec![Term { weights: s.into(), sign: 1.0, tail: Some(tail) }], n), 1);
             let lags = StackView { rows: dofs, cols: dofs, data: &dec_near32 };
             let tail = TailView {
                 poles: &[],
@@ -241,20 +250,24 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
                     lag0: &[],
                 },
                 decimation: Some(grid),
+                fft: true,
             };
             let weights = StackRef::F32 { lags, lag0: &dec_near[..size] };
-            single.push(march(vec![Term { weights, sign: 1.0, tail: Some(tail) }], n).0);
+            timed(&mut single, march(vec![Term { weights, sign: 1.0, tail: Some(tail) }], n), 2);
         }
         let d = if direct.is_empty() { "-".to_string() } else { format!("{:.3}", 1e3 * median(direct)) };
         println!(
-            "BENCH history dofs={dofs} N={n} window={window} poles={poles} decimated_window={decimated_window} stride={stride} direct_ms_per_step={d} fast_ms_per_step={:.3} decimated_ms_per_step={:.3} decimated_f32_ms_per_step={:.3} direct_weights_mib={:.1} fast_weights_mib={:.1} decimated_weights_mib={:.1} decimated_f32_weights_mib={:.1}",
+            "BENCH history dofs={dofs} N={n} window={window} poles={poles} decimated_window={decimated_window} stride={stride} direct_ms_per_step={d} fast_ms_per_step={:.3} decimated_ms_per_step={:.3} decimated_f32_ms_per_step={:.3} direct_weights_mib={:.1} fast_weights_mib={:.1} decimated_weights_mib={:.1} decimated_f32_weights_mib={:.1} fast_spectra_mib={:.1} decimated_spectra_mib={:.1} decimated_f32_spectra_mib={:.1}",
             1e3 * median(fast),
             1e3 * median(decimated),
             1e3 * median(single),
             (full.len() * 8) as f64 / 1048576.0,
             ((near.len() + b.len()) * 8) as f64 / 1048576.0,
             ((dec_near.len() + samples.len()) * 8) as f64 / 1048576.0,
-            (size * 8 + (dec_near32.len() + samples32.len()) * 4) as f64 / 1048576.0
+            (size * 8 + (dec_near32.len() + samples32.len()) * 4) as f64 / 1048576.0,
+            spectra[0],
+            spectra[1],
+            spectra[2],
         );
     }
     println!("peak_rss_mib={:.1}", peak_rss_mib());
