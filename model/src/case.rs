@@ -470,6 +470,24 @@ pub struct BemSection {
     /// by about 1e-6 of their largest value: docs/fast-history.md, "Single precision").
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history_precision: Option<HistoryPrecision>,
+    /// Fast or decimated history: how the runner sums its lags of at least one block, "fft"
+    /// (default: about half the history's time, spectra of about twice those weights' size in
+    /// memory) or "products" (matrix products per lag, the runner's memory the file's weights):
+    /// docs/fast-history.md, "The far part by FFT". Not an operator's setting: one file serves
+    /// both.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history_sum: Option<HistorySum>,
+}
+
+/// `bem.history_sum`: how the runner sums a fast or decimated history's far lags.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum HistorySum {
+    /// By FFT, in dyadic partitions of the lags.
+    #[default]
+    Fft,
+    /// One matrix product per lag and block of levels.
+    Products,
 }
 
 /// `bem.history_precision`: the floating-point type of a decimated history's weights.
@@ -539,6 +557,13 @@ impl BemSection {
     }
 }
 
+impl BemSection {
+    /// Whether a fast or decimated history's far lags are summed by FFT (`bem.history_sum`).
+    pub fn history_by_fft(&self) -> bool {
+        self.history_sum.unwrap_or_default() == HistorySum::Fft
+    }
+}
+
 impl Case {
     /// The fast history's keys: only with `bem.history = "fast"`, and in range.
     fn validate_history(&self) -> Result<()> {
@@ -550,6 +575,7 @@ impl Case {
             ("bem.history_tol", b.history_tol.is_some()),
             ("bem.history_stride", b.history_stride.is_some()),
             ("bem.history_precision", b.history_precision.is_some()),
+            ("bem.history_sum", b.history_sum.is_some()),
         ];
         if b.history.is_direct() {
             if let Some((key, _)) = given.iter().find(|(_, g)| *g) {
@@ -619,6 +645,7 @@ impl Default for BemSection {
             history_tol: None,
             history_stride: None,
             history_precision: None,
+            history_sum: None,
         }
     }
 }

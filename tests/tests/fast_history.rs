@@ -154,6 +154,8 @@ fn fast_history_keys_are_checked() {
     refused(&[FAST, SINGLE], "bem.history_precision");
     refused(&[SINGLE], "bem.history_precision");
     refused(&[DECIMATED, "bem.history_precision=\"f16\""], "bem.history_precision");
+    refused(&["bem.history_sum=\"products\""], "bem.history_sum");
+    refused(&[DECIMATED, "bem.history_sum=\"dft\""], "bem.history_sum");
 }
 
 #[test]

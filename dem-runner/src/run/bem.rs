@@ -257,6 +257,9 @@ pub fn run_bem_with(
     ops: OperatorViews<'_>,
     t0: Instant,
 ) -> Result<RunResult> {
+    let mut ops = ops;
+    let fft = case.bem.history_by_fft();
+    ops.tails = ops.tails.map(|(s, p)| (s.summed_by_fft(fft), p));
     let mesh = &problem.mesh;
     let setup_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();

@@ -281,7 +281,9 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let t_ops = Instant::now();
     let mut notices = super::bem::truncation_notice(case, &cp.bem);
     let (source, k) = operators(&cp, case.bem.interface_force, opts, &mut notices)?;
-    let views = source.views();
+    let mut views = source.views();
+    let fft = case.bem.history_by_fft();
+    views.tails = views.tails.map(|(s, p)| (s.summed_by_fft(fft), p));
     let mut timings = CoupledTimings { operators: t_ops.elapsed().as_secs_f64(), ..Default::default() };
     let steps = case.time.steps();
     let schedule = FrameSchedule::new(case.output.frames, steps);
