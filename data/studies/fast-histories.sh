@@ -7,11 +7,12 @@
 # each column's largest value. Runs one after the other, REPEAT times (default 3) for medians;
 # about 2 minutes per round on 2 cores. Run from the repository root after
 # `cargo build --release`; needs python3 with numpy (target/pyenv has it after `make test`).
-# CASE=..., DURATION=... and SET="--set key=value ..." change the case.
+# CASE=..., DURATION=... and SET="--set key=value ..." change the case; BIN=dir takes another
+# build's binaries (to compare two builds).
 set -eu
 case=${CASE:-data/cases/cavity-coupled-20cm.toml}
 duration=${DURATION:-2.4}
-bin=target/release
+bin=${BIN:-target/release}
 out=${OUT:-out/fast-histories}
 py=${PYTHON:-target/pyenv/bin/python}
 [ -x "$py" ] || py=python3
