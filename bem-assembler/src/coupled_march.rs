@@ -43,6 +43,11 @@ pub trait InterfaceStepper {
     fn saved(&self) -> SavedStepper;
     /// Continues from `saved` (of a stepper of the same operators), bit for bit.
     fn resume(&mut self, saved: SavedStepper) -> Result<()>;
+    /// Bytes of the weights' spectra its history's FFT keeps beside the weights (none without a
+    /// tail, or with `bem.history_sum = "products"`).
+    fn history_spectra_bytes(&self) -> usize {
+        0
+    }
 }
 
 /// An [`InterfaceStepper`] as a checkpoint keeps it.
@@ -258,6 +263,10 @@ impl InterfaceStepper for FastCoupling<'_> {
             interface: self.levels.clone(),
             forces: self.rule.saved(),
         }
+    }
+
+    fn history_spectra_bytes(&self) -> usize {
+        self.history.spectra_bytes()
     }
 
     fn resume(&mut self, saved: SavedStepper) -> Result<()> {

@@ -68,6 +68,28 @@ fn a_decimated_history_is_the_direct_one_to_a_few_millionths_from_a_smaller_file
     }
     // Stride 4 from J = 211: 558 weights of S against 1501; measured 2.57x.
     assert!(grid.stride >= 3 && smaller > 2.0, "{grid:?}, {smaller}");
+    // The far lags by FFT (default) and by matrix products, from the same file: two ways of
+    // one sum, apart by rounding only (measured 3e-14 to 1.7e-13); the summary says which ran
+    // and what the FFT kept.
+    let products_case =
+        case("cavity-coupled-35cm.toml", &[LONG[0], LONG[1], DECIMATED, "bem.history_sum=\"products\""]);
+    let p = run(&products_case, &dec_ops).unwrap();
+    for col in ["A.ur", "B.ur", "C.ux"] {
+        let diff = difference(&x, &p, col);
+        eprintln!("{col}: decimated by FFT vs by products {diff:.2e} of the largest value");
+        assert!(diff < 1e-11, "{col}: {diff:e}");
+    }
+    let history = |r: &RunResult| r.stats.history.clone().expect("a coupled run says its history");
+    let (hd, hx, hp) = (history(&d), history(&x), history(&p));
+    assert_eq!((hd.kind, hd.summed_by, hd.spectra_mib), ("direct", "products", 0.0));
+    assert_eq!((hx.kind, hx.precision, hx.summed_by), ("decimated", "f64", "fft"));
+    assert_eq!((hp.kind, hp.summed_by, hp.spectra_mib), ("decimated", "products", 0.0));
+    // Spectra of about twice the weights they stand for (lags from one block on, in memory).
+    let weights_mib = size(&dec_ops) / 1048576.0;
+    assert!(
+        hx.spectra_mib > 0.1 * weights_mib && hx.spectra_mib < 3.0 * weights_mib,
+        "{hx:?}, {weights_mib}"
+    );
     // Neither a direct nor a fast case runs from it, and the error says which history it holds.
     for c in [&direct_case, &case("cavity-coupled-35cm.toml", &[LONG[0], LONG[1], FAST])] {
         let Err(e) = run(c, &dec_ops) else { panic!("not refused") };
@@ -91,6 +113,7 @@ fn a_decimated_history_is_the_direct_one_to_a_few_millionths_from_a_smaller_file
         assert!(diff < 1e-5, "{col}: {diff:e}");
     }
     assert!(halved > 1.7, "{halved}");
+    assert_eq!(history(&s).precision, "f32");
     for (c, ops) in [(&dec_case, &single_ops), (&single_case, &dec_ops)] {
         let Err(e) = run(c, ops) else { panic!("not refused") };
         assert!(e.to_string().contains("bem.history_precision"), "{e}");

@@ -115,6 +115,14 @@ pub(crate) fn run(args: Args) -> Result<()> {
                 if b.passes > 0 { format!(", {} passes of sub-steps", b.passes) } else { String::new() }
             );
         }
+        if let Some(h) = &s.history {
+            let far = match (h.kind, h.summed_by) {
+                ("direct", _) => String::new(),
+                (_, "fft") => format!(", far lags by FFT (spectra {:.1} MiB)", h.spectra_mib),
+                (_, by) => format!(", far lags by {by}"),
+            };
+            eprintln!("BEM history {} ({}){far}", h.kind, h.precision);
+        }
         eprintln!(
             "{} particles, {} bonds ({} broken), {} steps in {:.2} s ({:.3e} particle-steps/s)",
             s.particles, s.bonds, s.broken_bonds, s.steps, s.step_seconds, s.particle_steps_per_second

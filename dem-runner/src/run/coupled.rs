@@ -16,7 +16,7 @@ use super::checks::{
 };
 use super::multirate::{MAX_CORRECTIONS, March, Marched, MultirateCoupling, Substeps, sensitivity};
 use super::types::{
-    BemStepStats, CoupledTimings, CouplingPath, OperatorFileUse, RunOptions, RunResult, RunStats,
+    BemStepStats, CoupledTimings, CouplingPath, HistoryUse, OperatorFileUse, RunOptions, RunResult, RunStats,
 };
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -349,6 +349,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         let Marched { times, mut rows, frames, start } = march.run(&mut sys, &mut bem, &sample)?;
         timings.dem = bem.dem_seconds;
         timings.bem = bem.total_seconds - bem.dem_seconds;
+        let history =
+            HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), bem.history_spectra_bytes());
         if !cp.point_probes.is_empty() {
             let t_bem = Instant::now();
             let stages = internal_history(views.p, views.tails.map(|t| t.1), bem.stage_levels());
@@ -366,6 +368,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
             RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
         stats.resumed_from = opts.resume.is_some().then_some(start);
         stats.bem_step = Some(bem.stats.clone());
+        stats.history = Some(history);
         if bem.stats.unconverged_steps > 0 {
             notices.push(format!(
                 "{} of {} BEM steps ended with the stage forces and the DEM positions apart by up to {:.1e} of the largest force after {MAX_CORRECTIONS} corrections (a strongly nonlinear interface: lower bem.dt)",
@@ -465,6 +468,10 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let mut stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
     stats.resumed_from = opts.resume.is_some().then_some(start);
     stats.bem_step = Some(bem_step_stats(&cp));
+    if opts.coupling == CouplingPath::Fast {
+        let spectra = stepper.history_spectra_bytes();
+        stats.history = Some(HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), spectra));
+    }
     finish(case, &sys, &frame, &source, stats, (columns, times, rows, frames), notices)
 }
 

@@ -12,8 +12,8 @@ pub mod types;
 
 pub use checks::errors_against;
 pub use types::{
-    ContactLine, CoupledTimings, CouplingPath, ENERGY_FIELDS, Energy, EnergyField, Frame, Monitor,
-    ProbeError, RunMonitor, RunOptions, RunResult, RunStats,
+    ContactLine, CoupledTimings, CouplingPath, ENERGY_FIELDS, Energy, EnergyField, Frame, HistoryUse,
+    Monitor, ProbeError, RunMonitor, RunOptions, RunResult, RunStats,
 };
 
 use crate::{Error, Result};

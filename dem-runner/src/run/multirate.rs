@@ -296,6 +296,11 @@ impl<'a> MultirateCoupling<'a> {
         Self { forcing, ..self }
     }
 
+    /// Bytes of the weights' spectra its history's FFT keeps.
+    pub(crate) fn history_spectra_bytes(&self) -> usize {
+        self.history.spectra_bytes()
+    }
+
     /// One BEM step: the k sub-steps of `sys` from its current state, repeated until the
     /// stage forces agree with the positions; `each` is told to forget a pass that is run
     /// again, so what it keeps is the accepted pass.

@@ -2,6 +2,7 @@
 //! what a run returns. This module imports none of the loops.
 
 use crate::{Error, Result};
+use bem_assembler::history::{StackRef, TailView};
 use bemdem_dem::{DemSystem, V2};
 
 /// Which of the two equivalent coupled algorithms of DESIGN §5 steps the BEM region.
@@ -297,6 +298,40 @@ pub struct RunStats {
     /// The BEM's step of a coupled run, and how its sub-stepping went.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub bem_step: Option<BemStepStats>,
+    /// Which interface history a coupled run marched, and the memory its sums kept.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub history: Option<HistoryUse>,
+}
+
+/// The interface history of a coupled run (docs/fast-history.md), as its operators gave it.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct HistoryUse {
+    /// "direct", "fast" or "decimated".
+    pub kind: &'static str,
+    /// The weights' type, "f64" or "f32".
+    pub precision: &'static str,
+    /// How the lags of at least one block are summed: "fft" or "products".
+    pub summed_by: &'static str,
+    /// MiB of the interface weights' spectra the FFT keeps beside the operators (0 for
+    /// products; the internal points' history, made after the march, makes its own).
+    pub spectra_mib: f64,
+}
+
+impl HistoryUse {
+    /// The history of the interface sequence `s` with `tail`, whose sums keep `spectra_bytes`.
+    pub fn of(s: StackRef<'_>, tail: Option<&TailView<'_>>, spectra_bytes: usize) -> Self {
+        let kind = match tail {
+            None => "direct",
+            Some(t) if t.decimation.is_some() => "decimated",
+            Some(_) => "fast",
+        };
+        Self {
+            kind,
+            precision: if s.is_single() { "f32" } else { "f64" },
+            summed_by: if tail.is_some_and(|t| t.fft) { "fft" } else { "products" },
+            spectra_mib: spectra_bytes as f64 / 1048576.0,
+        }
+    }
 }
 
 /// The BEM step of a coupled run (`bem.dt`) and, when the DEM sub-steps, the corrections.
@@ -378,6 +413,7 @@ impl RunStats {
             resumed_from: None,
             packing: None,
             bem_step: None,
+            history: None,
         }
     }
 
@@ -399,6 +435,7 @@ impl RunStats {
             resumed_from: None,
             packing: None,
             bem_step: None,
+            history: None,
         }
     }
 }
