@@ -51,6 +51,14 @@ impl CqScheme {
         }
     }
 
+    /// Weights a march of `steps` steps reads of a direct stack: omega_0..=omega_N for a
+    /// multistep scheme (its levels are t_0..=t_N, and a BEM-only march's level 0 may be
+    /// loaded), W_0..W_(N-1) for a Runge-Kutta one (its levels are the stage vectors of the N
+    /// steps, so W_N would only ever meet the rest before t_0). What an operator file stores.
+    pub fn lags_read(self, steps: usize) -> usize {
+        if self.stages() == 1 { steps + 1 } else { steps }
+    }
+
     /// Butcher matrix A (row-major, stages x stages) and nodes c of a Radau IIA scheme.
     pub fn butcher(self) -> (Vec<f64>, Vec<f64>) {
         match self {

@@ -53,6 +53,22 @@ pub struct Operators {
 }
 
 impl Operators {
+    /// Lags of a direct stack that a march of the contour's N steps reads
+    /// ([`crate::cq::CqScheme::lags_read`]; a fast history's window is shorter).
+    pub fn lags_read(&self) -> usize {
+        self.contour.method.lags_read(self.contour.steps)
+    }
+
+    /// S^(k), the lags a march reads.
+    pub fn stiffness_view(&self) -> crate::history::StackView<'_> {
+        self.stiffness.view().first(self.lags_read())
+    }
+
+    /// P^(k), the lags a march reads.
+    pub fn probes_view(&self) -> crate::history::StackView<'_> {
+        self.probes.view().first(self.lags_read())
+    }
+
     /// S^(k) as the march sums it: the stack, or a single-precision history's f32 window with
     /// lag 0 in f64 beside it.
     pub fn history_weights(&self) -> crate::history::StackRef<'_> {
@@ -60,7 +76,7 @@ impl Operators {
             Some(w) => {
                 crate::history::StackRef::F32 { lags: w.window.view(), lag0: self.stiffness.view().matrix(0) }
             }
-            None => self.stiffness.view().into(),
+            None => self.stiffness_view().into(),
         }
     }
 

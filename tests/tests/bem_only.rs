@@ -269,8 +269,21 @@ fn radau_iia_cavity_at_4_ms_and_its_operator_file() {
     assert!(ops.g_and_h.is_none(), "no G, H for a Runge-Kutta scheme");
     assert_eq!(ops.stiffness.rows, 2 * 2 * problem.mesh.node_count());
     write(&path, &problem, None, &ops, &c.to_toml()).unwrap();
+    // It stores W_0..W_149 of S and P, the lags the 150 steps' stage levels read (no W_150).
+    let h5 = hdf5::File::open(&path).unwrap();
+    for name in ["cq/S", "cq/P"] {
+        assert_eq!(h5.dataset(name).unwrap().shape()[0], 150, "{name}");
+    }
+    drop(h5);
     let from_file = run_bem_from_file(&c, &path).unwrap();
     assert_eq!(probes_csv(&from_file), probes_csv(&r));
+    // A file of an older build, which stored W_150 too, is refused, saying to rebuild it.
+    let mut older = ops;
+    older.contour.steps += 1;
+    let old_path = dir.path().join("old.h5");
+    write(&old_path, &problem, None, &older, &c.to_toml()).unwrap();
+    let e = run_bem_from_file(&c, &old_path).unwrap_err().to_string();
+    assert!(e.contains("[151, ") && e.contains("rebuild it"), "{e}");
     // A case with another scheme is refused, naming bem.cq.
     let bdf = case("cavity-bem.toml", &["geometry.element_length=0.1", "time.dt=4e-3"]);
     let e = run_bem_from_file(&bdf, &path).unwrap_err().to_string();

@@ -97,6 +97,27 @@ fn a_sub_stepped_run_resumes_from_its_checkpoint_bit_for_bit() {
 }
 
 #[test]
+fn a_radau_file_stores_the_lags_its_march_reads_and_runs_as_in_memory() {
+    // Radau IIA at Δt_B = 4 ms over 0.2 s: 50 BEM steps, whose stage levels U_0..U_49 read
+    // W_0..W_49 of S and P; a BDF2 file of the same steps keeps omega_0..=omega_50.
+    let dir = tempfile::tempdir().unwrap();
+    for (cq, lags) in [("radau2", 50), ("bdf2", 51)] {
+        let c = case(&["time.duration=0.2", "bem.dt=4e-3", &format!("bem.cq=\"{cq}\""), "output.frames=0"]);
+        let file = dir.path().join(format!("{cq}.h5"));
+        assemble(&c, Wanted { g_and_h: false }, &|_| {}).unwrap().write(&file, &c).unwrap();
+        let h5 = hdf5::File::open(&file).unwrap();
+        for name in ["cq/S", "cq/P"] {
+            assert_eq!(h5.dataset(name).unwrap().shape()[0], lags, "{cq} {name}");
+        }
+        drop(h5);
+        let in_memory = run_case(&c, &RunOptions::default()).unwrap();
+        let from_file = run_case(&c, &RunOptions { operators: Some(file), ..Default::default() }).unwrap();
+        assert!(in_memory.columns.iter().any(|c| c == "C.ux"), "an internal point reads P");
+        assert!(from_file.rows == in_memory.rows, "{cq}: a run from the file differs from one in memory");
+    }
+}
+
+#[test]
 fn wrong_bem_steps_and_operator_files_of_another_step_are_refused_by_name() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/cases/cavity-coupled-20cm.toml");
     for (set, key, says) in [

@@ -227,7 +227,7 @@ pub fn build_operators(
     }
     let c = &problem.contour;
     let total = problem.history.map_or(c.samples_needed(), |f| f.sampled_contour(c).samples_needed());
-    let direct_lags = c.steps + 1;
+    let direct_lags = c.method.lags_read(c.steps);
     let steps = c.steps;
     let t0 = std::time::Instant::now();
     let built = assemble_problem(problem, coupled, id.clone(), want, &|done| progress(done, total))?;

@@ -10,7 +10,9 @@
 //! - `/probes/points` (p x 2);
 //! - `/cq/S` (N+1, 2n, 2n), `/cq/P` (N+1, 2p, 2n), `/cq/G` (N+1, 2nt, 2nt),
 //!   `/cq/H` (N+1, 2nt, 2n), `/N` (2n, 2nt), nt the traction nodes
-//!   ([`crate::traction_space`]): contiguous, unfiltered, 64-byte aligned f64;
+//!   ([`crate::traction_space`]): contiguous, unfiltered, 64-byte aligned f64; a Runge-Kutta
+//!   scheme's S and P hold s x s stage blocks, W_0..W_(N-1) (N, 2sn, 2sn) and (N, 2sp, 2sn):
+//!   the N steps' stage levels read no W_N ([`CqScheme::lags_read`]);
 //! - a fast history (`history` = "fast", [`crate::history_tail`]): `/cq/S` and `/cq/P` hold
 //!   lags 0..=J only (J the attribute `history_window`), and `/cq/tail_poles` (R),
 //!   `/cq/S_tail` (R, 2n, 2n), `/cq/P_tail` (R, 2p, 2n) the rest; attributes
@@ -299,7 +301,8 @@ fn write_inner(
     let pts: Vec<f64> = problem.points.iter().flat_map(|p| [p.x, p.y]).collect();
     write_contiguous_f64(&probes_g, path, "points", &[problem.points.len(), 2], &pts)?;
     let cq = file.create_group("cq").map_err(h5err(path, "creating /cq"))?;
-    let steps = ops.tails.as_ref().map_or(c.steps + 1, |t| t.window + 1);
+    // A direct history's lags that a march reads (a Runge-Kutta stack's W_N is never read).
+    let steps = ops.tails.as_ref().map_or(ops.lags_read(), |t| t.window + 1);
     let (rows, cols) = (ops.stiffness.rows, ops.stiffness.cols);
     match single {
         // Lag 0 in f64, the window in f32.
@@ -307,10 +310,17 @@ fn write_inner(
             write_contiguous_f64(&cq, path, "S", &[1, rows, cols], &ops.stiffness.data[..rows * cols])?;
             write_contiguous_f32(&cq, path, "S32", &[steps, rows, cols], &w.window.data)?;
         }
-        None => write_contiguous_f64(&cq, path, "S", &[steps, rows, cols], &ops.stiffness.data)?,
+        None => write_contiguous_f64(
+            &cq,
+            path,
+            "S",
+            &[steps, rows, cols],
+            ops.stiffness.view().first(steps).data,
+        )?,
     }
-    let probe_lags = ops.tails.as_ref().map_or(c.steps + 1, |t| t.probe_window + 1);
-    write_contiguous_f64(&cq, path, "P", &[probe_lags, ops.probes.rows, ops.probes.cols], &ops.probes.data)?;
+    let probe_lags = ops.tails.as_ref().map_or(ops.lags_read(), |t| t.probe_window + 1);
+    let p = ops.probes.view().first(probe_lags);
+    write_contiguous_f64(&cq, path, "P", &[probe_lags, p.rows, p.cols], p.data)?;
     if let Some(t) = &ops.tails {
         let (s, p) = (&t.stiffness.tail.coefficients, &t.probes.tail.coefficients);
         let r = t.stiffness.tail.poles.len();
@@ -563,8 +573,9 @@ fn read_metadata(file: &hdf5::File, path: &Path, bad: Bad<'_>) -> Result<Metadat
         )));
     }
     let method = read_attr_str(file, path, "cq_method")?;
-    let cq_method = CqScheme::parse(&method)
-        .ok_or_else(|| bad(format!("cq_method is \"{method}\", expected \"bdf1\" or \"bdf2\"")))?;
+    let cq_method = CqScheme::parse(&method).ok_or_else(|| {
+        bad(format!("cq_method is \"{method}\", expected \"bdf1\", \"bdf2\", \"radau2\" or \"radau3\""))
+    })?;
     let kind = match read_attr_str(file, path, "kind")?.as_str() {
         "bem" => FileKind::Bem,
         "coupled" => FileKind::Coupled,
@@ -800,8 +811,8 @@ impl OperatorFile {
         } else {
             None
         };
-        let (steps, probe_steps) =
-            meta.fast_history.map_or((meta.steps + 1, meta.steps + 1), |(j, jp)| (j + 1, jp + 1));
+        let lags = meta.cq_method.lags_read(meta.steps);
+        let (steps, probe_steps) = meta.fast_history.map_or((lags, lags), |(j, jp)| (j + 1, jp + 1));
         let meta_steps = meta.steps;
         // A Runge-Kutta CQ stores stage blocks: `stages` times the DOFs each way.
         let st = meta.cq_method.stages();
@@ -821,8 +832,17 @@ impl OperatorFile {
             || probes.shape() != [probe_steps, st * 2 * points.len(), dofs]
             || traction_to_force.len() != 2 * n * nt2
         {
+            // Runge-Kutta files of builds before 2026-12-25 stored an unread W_N.
+            let older = if st > 1 && stiffness.shape().first() == Some(&(stored_lags + 1)) {
+                format!(
+                    " (a {} file stores W_0..W_(N-1); this one is of an older build: rebuild it)",
+                    meta.cq_method.name()
+                )
+            } else {
+                String::new()
+            };
             return Err(bad(format!(
-                "stack shapes {:?} / {:?} do not match {n} nodes and N = {}",
+                "stack shapes {:?} / {:?} do not match {n} nodes and N = {}{older}",
                 stiffness.shape(),
                 probes.shape(),
                 meta.steps
@@ -1070,8 +1090,8 @@ impl OperatorFile {
         }
     }
 
-    /// Limits the views to the first `n + 1` weights, for a case of `n` steps (at most the
-    /// file's N).
+    /// Limits the views to the weights a case of `n` steps reads (`n + 1`, or `n` for a
+    /// Runge-Kutta scheme), at most the file's N.
     pub fn use_steps(&mut self, n: usize) -> Result<()> {
         if n > self.meta.steps {
             return Err(Error::Case {
@@ -1087,9 +1107,15 @@ impl OperatorFile {
         Ok(())
     }
 
+    /// Lags of a direct stack that the case's N steps read ([`CqScheme::lags_read`]; a fast
+    /// history's window is shorter).
+    fn lags_used(&self) -> usize {
+        self.meta.cq_method.lags_read(self.steps_used)
+    }
+
     /// The stiffness sequence.
     pub fn stiffness_view(&self) -> StackView<'_> {
-        stack(&self.stiffness).first(self.steps_used + 1)
+        stack(&self.stiffness).first(self.lags_used())
     }
 
     /// S^(k) as the march sums it: the stack, or a single-precision history's f32 window with
@@ -1097,7 +1123,7 @@ impl OperatorFile {
     pub fn history_weights(&self) -> StackRef<'_> {
         match &self.single {
             Some([w, _]) => StackRef::F32 {
-                lags: stack(w).first(self.steps_used + 1),
+                lags: stack(w).first(self.lags_used()),
                 lag0: self.stiffness_view().matrix(0),
             },
             None => self.stiffness_view().into(),
@@ -1106,7 +1132,7 @@ impl OperatorFile {
 
     /// The G^(k), H^(k) stacks, when the file has them.
     pub fn g_and_h_views(&self) -> Option<(StackView<'_>, StackView<'_>)> {
-        let steps = self.steps_used + 1;
+        let steps = self.lags_used();
         self.g_and_h.as_ref().map(|(g, h)| (stack(g).first(steps), stack(h).first(steps)))
     }
 
@@ -1134,6 +1160,6 @@ impl OperatorFile {
 
     /// The probe sequence.
     pub fn probes_view(&self) -> StackView<'_> {
-        stack(&self.probes).first(self.steps_used + 1)
+        stack(&self.probes).first(self.lags_used())
     }
 }

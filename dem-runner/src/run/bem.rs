@@ -210,7 +210,7 @@ impl<'a> From<&'a Operators> for OperatorViews<'a> {
     fn from(o: &'a Operators) -> Self {
         Self {
             stiffness: o.history_weights(),
-            probes: o.probes.view(),
+            probes: o.probes_view(),
             traction_to_force: &o.traction_to_force,
             tails: o.tail_views(),
         }

@@ -59,7 +59,7 @@ impl Source {
         match self {
             Self::Memory(ops) => Views {
                 s: ops.history_weights(),
-                p: ops.probes.view(),
+                p: ops.probes_view(),
                 g_and_h: ops.g_and_h.as_ref().map(|(g, h)| (g.view(), h.view())),
                 n_mat: &ops.traction_to_force,
                 tails: ops.tail_views(),
