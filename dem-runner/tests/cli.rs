@@ -262,3 +262,33 @@ fn a_closed_pipe_ends_a_bench_quietly() {
     const SIGPIPE: i32 = 13; // Linux
     assert_eq!(out.status.signal(), Some(SIGPIPE), "{:?}: {stderr}", out.status);
 }
+
+#[test]
+fn bench_history_marches_only_the_kinds_asked_for() {
+    let out = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+        .args(["bench-history", "--steps", "300", "--repeats", "1", "--only", "single,direct"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let line = String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or_default().to_string();
+    let field = |key: &str| {
+        line.split(' ').find_map(|f| f.strip_prefix(&format!("{key}="))).unwrap_or_default().to_string()
+    };
+    for (key, marched) in [
+        ("direct_ms_per_step", true),
+        ("fast_ms_per_step", false),
+        ("decimated_ms_per_step", false),
+        ("decimated_f32_ms_per_step", true),
+    ] {
+        let v = field(key);
+        assert_eq!(v.parse::<f64>().is_ok_and(|t| t > 0.0), marched, "{key}={v} in {line}");
+        assert!(marched || v == "-", "{key}={v}");
+    }
+    // An unknown kind is refused, naming the option and the value.
+    let out = Command::new(env!("CARGO_BIN_EXE_dem-runner"))
+        .args(["bench-history", "--only", "decimate"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("--only") && stderr.contains("decimate"), "{stderr}");
+}

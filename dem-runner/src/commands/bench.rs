@@ -163,6 +163,10 @@ pub(crate) struct HistoryArgs {
     /// Marches of each kind per N (the median is printed).
     #[arg(long, default_value_t = 3)]
     pub(crate) repeats: usize,
+    /// Only these kinds (direct, fast, decimated, single), comma-separated: for a profile of
+    /// one; the others print "-".
+    #[arg(long, value_delimiter = ',', value_parser = ["direct", "fast", "decimated", "single"])]
+    pub(crate) only: Vec<String>,
 }
 
 /// Time per step of the history sum of a coupled march (docs/fast-history.md), direct against
@@ -173,7 +177,9 @@ pub(crate) struct HistoryArgs {
 pub(crate) fn history(args: HistoryArgs) -> Result<()> {
     use bem_assembler::history::{Decimation, History, StackRef, StackView, Term};
     use bem_assembler::history_tail::{DECIMATION_BETA, DECIMATION_HALF_WIDTH, TailView};
-    let HistoryArgs { dofs, steps, window, poles, decimated_window, stride, direct_up_to, repeats } = args;
+    let HistoryArgs { dofs, steps, window, poles, decimated_window, stride, direct_up_to, repeats, only } =
+        args;
+    let wanted = |kind: &str| only.is_empty() || only.iter().any(|k| k == kind);
     let size = dofs * dofs;
     let weight = |k: usize, q: usize| ((k * 31 + q) as f64 * 0.37).sin() / (1.0 + k as f64);
     let rows: Vec<usize> = (0..dofs).collect();
@@ -200,12 +206,13 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
     };
     let dec_near: Vec<f64> = near.iter().copied().take((decimated_window + 1) * size).collect();
     let dec_near32: Vec<f32> = dec_near.iter().map(|&x| x as f32).collect();
+    // Median ms per step, "-" for a kind not marched.
     let median = |mut v: Vec<f64>| {
         v.sort_by(f64::total_cmp);
-        v[v.len() / 2]
+        v.get(v.len() / 2).map_or("-".to_string(), |t| format!("{:.3}", 1e3 * t))
     };
     for &n in &steps {
-        let full: Vec<f64> = if n <= direct_up_to {
+        let full: Vec<f64> = if n <= direct_up_to && wanted("direct") {
             (0..(n + 1) * size).map(|x| weight(x / size, x % size)).collect()
         } else {
             vec![]
@@ -233,7 +240,9 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
                 decimation: None,
                 fft: true,
             };
-            timed(&mut fast, march(vec![Term { weights: s.into(), sign: 1.0, tail: Some(tail) }], n), 0);
+            if wanted("fast") {
+                timed(&mut fast, march(vec![Term { weights: s.into(), sign: 1.0, tail: Some(tail) }], n), 0);
+            }
             let s = StackView { rows: dofs, cols: dofs, data: &dec_near };
             let tail = TailView {
                 poles: &[],
@@ -241,7 +250,10 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
                 decimation: Some(grid),
                 fft: true,
             };
-            timed(&mut decimated, march(vec![Term { weights: s.into(), sign: 1.0, tail: Some(tail) }], n), 1);
+            if wanted("decimated") {
+                let term = Term { weights: s.into(), sign: 1.0, tail: Some(tail) };
+                timed(&mut decimated, march(vec![term], n), 1);
+            }
             let lags = StackView { rows: dofs, cols: dofs, data: &dec_near32 };
             let tail = TailView {
                 poles: &[],
@@ -253,14 +265,16 @@ pub(crate) fn history(args: HistoryArgs) -> Result<()> {
                 fft: true,
             };
             let weights = StackRef::F32 { lags, lag0: &dec_near[..size] };
-            timed(&mut single, march(vec![Term { weights, sign: 1.0, tail: Some(tail) }], n), 2);
+            if wanted("single") {
+                timed(&mut single, march(vec![Term { weights, sign: 1.0, tail: Some(tail) }], n), 2);
+            }
         }
-        let d = if direct.is_empty() { "-".to_string() } else { format!("{:.3}", 1e3 * median(direct)) };
         println!(
-            "BENCH history dofs={dofs} N={n} window={window} poles={poles} decimated_window={decimated_window} stride={stride} direct_ms_per_step={d} fast_ms_per_step={:.3} decimated_ms_per_step={:.3} decimated_f32_ms_per_step={:.3} direct_weights_mib={:.1} fast_weights_mib={:.1} decimated_weights_mib={:.1} decimated_f32_weights_mib={:.1} fast_spectra_mib={:.1} decimated_spectra_mib={:.1} decimated_f32_spectra_mib={:.1}",
-            1e3 * median(fast),
-            1e3 * median(decimated),
-            1e3 * median(single),
+            "BENCH history dofs={dofs} N={n} window={window} poles={poles} decimated_window={decimated_window} stride={stride} direct_ms_per_step={} fast_ms_per_step={} decimated_ms_per_step={} decimated_f32_ms_per_step={} direct_weights_mib={:.1} fast_weights_mib={:.1} decimated_weights_mib={:.1} decimated_f32_weights_mib={:.1} fast_spectra_mib={:.1} decimated_spectra_mib={:.1} decimated_f32_spectra_mib={:.1}",
+            median(direct),
+            median(fast),
+            median(decimated),
+            median(single),
             (full.len() * 8) as f64 / 1048576.0,
             ((near.len() + b.len()) * 8) as f64 / 1048576.0,
             ((dec_near.len() + samples.len()) * 8) as f64 / 1048576.0,
