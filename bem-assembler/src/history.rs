@@ -649,8 +649,15 @@ impl TermFft {
             let lags = Lags { first: dec.first_reached_lag(), stride: dec.stride, samples: from..c.len() };
             spectra(c, lags).map(|s| (from, s))
         });
-        let levels = window.iter().chain(coarse.iter().map(|c| &c.1)).map(|d| d.levels.len()).sum();
-        (levels > 0).then(|| Self { window, coarse, levels: vec![LevelState::default(); levels] })
+        let mut fft = Self { window, coarse, levels: vec![] };
+        let levels: usize = fft.spectra().map(|d| d.levels.len()).sum();
+        fft.levels = vec![LevelState::default(); levels];
+        (levels > 0).then_some(fft)
+    }
+
+    /// The window's spectra, then the coarse samples'.
+    fn spectra(&self) -> impl Iterator<Item = &DyadicSpectra> {
+        self.window.iter().chain(self.coarse.iter().map(|c| &c.1)).map(|d| &**d)
     }
 
     /// The window's levels: the first of [`Self::levels`].
@@ -721,8 +728,7 @@ impl<'a> History<'a> {
 
     /// Bytes of the weights' spectra its FFT keeps (none for direct terms).
     pub fn spectra_bytes(&self) -> usize {
-        let f = self.ffts.iter().flatten();
-        f.flat_map(|f| f.window.iter().chain(f.coarse.iter().map(|c| &c.1))).map(|d| d.bytes()).sum()
+        self.ffts.iter().flatten().flat_map(TermFft::spectra).map(DyadicSpectra::bytes).sum()
     }
 
     /// Levels pushed so far: the level n whose history [`Self::far`] gives next.

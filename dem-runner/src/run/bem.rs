@@ -250,16 +250,24 @@ pub fn run_bem_from_file(case: &Case, path: &std::path::Path) -> Result<RunResul
     Ok(result)
 }
 
+/// The tails of S and P with S's far lags summed as `bem.history_sum` says (P's full
+/// convolution after the march sums its own way).
+pub(super) fn summed_as_case<'a>(
+    case: &Case,
+    tails: Option<(TailView<'a>, TailView<'a>)>,
+) -> Option<(TailView<'a>, TailView<'a>)> {
+    let fft = case.bem.history_by_fft();
+    tails.map(|(s, p)| (s.summed_by_fft(fft), p))
+}
+
 /// Runs a BEM-only case on given operators.
 pub fn run_bem_with(
     case: &Case,
     problem: &BemProblem,
-    ops: OperatorViews<'_>,
+    mut ops: OperatorViews<'_>,
     t0: Instant,
 ) -> Result<RunResult> {
-    let mut ops = ops;
-    let fft = case.bem.history_by_fft();
-    ops.tails = ops.tails.map(|(s, p)| (s.summed_by_fft(fft), p));
+    ops.tails = summed_as_case(case, ops.tails);
     let mesh = &problem.mesh;
     let setup_seconds = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();

@@ -282,8 +282,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     let mut notices = super::bem::truncation_notice(case, &cp.bem);
     let (source, k) = operators(&cp, case.bem.interface_force, opts, &mut notices)?;
     let mut views = source.views();
-    let fft = case.bem.history_by_fft();
-    views.tails = views.tails.map(|(s, p)| (s.summed_by_fft(fft), p));
+    views.tails = super::bem::summed_as_case(case, views.tails);
     let mut timings = CoupledTimings { operators: t_ops.elapsed().as_secs_f64(), ..Default::default() };
     let steps = case.time.steps();
     let schedule = FrameSchedule::new(case.output.frames, steps);
