@@ -451,6 +451,7 @@ fn add_product(
     (first, count): (usize, usize),
     sign: f64,
     out: faer::MatMut<'_, f64>,
+    near: Option<&[f32]>,
 ) {
     let (rows, cols) = (a.rows(), a.cols());
     let range = first * cols..(first + count) * cols;
@@ -462,7 +463,11 @@ fn add_product(
         }
         StackRef::F32 { lags, .. } => {
             let x32 = x.f32.as_ref().expect("single-precision inputs beside single-precision weights");
-            let ak = MatRef::from_row_major_slice(lags.matrix(k), rows, cols);
+            let size = rows * cols;
+            let ak = match near.filter(|c| c.len() >= (k + 1) * size) {
+                Some(c) => MatRef::from_column_major_slice(&c[k * size..(k + 1) * size], rows, cols),
+                None => MatRef::from_row_major_slice(lags.matrix(k), rows, cols),
+            };
             let xk = MatRef::from_column_major_slice(&x32[range], cols, count);
             let mut p = Mat::<f32>::zeros(rows, count);
             matmul(p.as_mut(), Accum::Replace, ak, xk, 1.0f32, Par::Seq);
@@ -604,6 +609,8 @@ pub struct History<'a> {
     block: usize,
     /// The far part by FFT of each term with a tail (none for a direct term).
     ffts: Vec<Option<TermFft>>,
+    /// Per term with single-precision weights, its lags 0..block ([`near_columns`]).
+    near32: Vec<Option<Vec<f32>>>,
 }
 
 /// A term's far part by FFT ([`crate::history_fft`]): its window's lags of at least one
@@ -697,6 +704,23 @@ fn add_levels(
     }
 }
 
+/// The lags 0..`count` of single-precision weights as column-major matrices, one after the
+/// other (none for f64 weights): the near lags' products have few columns, and faer takes a
+/// column-major f32 matrix without packing it first (1.5..2x in its micro-benchmark with 4..8
+/// columns); their 4 MB for 126 DOFs and 64 lags are made once.
+fn near_columns(weights: &StackRef<'_>, count: usize) -> Option<Vec<f32>> {
+    let StackRef::F32 { lags, .. } = *weights else { return None };
+    let (rows, cols, count) = (lags.rows, lags.cols, lags.len().min(count));
+    let mut copy = vec![0f32; count * rows * cols];
+    for (k, out) in copy.chunks_mut(rows * cols).enumerate() {
+        let a = lags.matrix(k);
+        for (j, column) in out.chunks_mut(rows).enumerate() {
+            column.iter_mut().enumerate().for_each(|(i, v)| *v = a[i * cols + j]);
+        }
+    }
+    Some(copy)
+}
+
 /// Levels per block of a history of `terms`: [`BLOCK`] without the FFT; with it
 /// [`FFT_BLOCK`], unless a decimated tail's stride d does not divide twice that; then the
 /// multiple of d / gcd(d, 2) nearest it, so that the FFT keeps a d-th of its coarse samples'
@@ -723,7 +747,20 @@ impl<'a> History<'a> {
         let columns = terms.iter().map(Term::columns).collect();
         let block = block_for(&terms);
         let ffts = terms.iter().map(|t| TermFft::new(t, block)).collect();
-        Self { terms, inputs, columns, far: Mat::zeros(rows, 0), n0: 0, sub0: 0, end, tails, block, ffts }
+        let near32 = terms.iter().map(|t| near_columns(&t.weights, block)).collect();
+        Self {
+            terms,
+            inputs,
+            columns,
+            far: Mat::zeros(rows, 0),
+            n0: 0,
+            sub0: 0,
+            end,
+            tails,
+            block,
+            ffts,
+            near32,
+        }
     }
 
     /// Bytes of the weights' spectra its FFT keeps (none for direct terms).
@@ -796,43 +833,14 @@ impl<'a> History<'a> {
         // resumed from a checkpoint of a history without the FFT's blocks).
         let aligned = n0.is_multiple_of(self.block);
         let inputs = self.inputs.iter().zip(&self.columns);
-        let terms = self.terms.iter().zip(inputs).zip(&mut self.tails).zip(&mut self.ffts);
-        for (((term, (input, columns)), state), fft) in terms {
-            let mut fft = fft.as_mut().filter(|_| aligned);
+        let terms = self.terms.iter().zip(inputs).zip(&mut self.tails).zip(&mut self.ffts).zip(&self.near32);
+        for ((((term, (input, columns)), state), fft), near) in terms {
+            let fft = fft.as_mut().filter(|_| aligned);
             let windows = fft.as_ref().map_or(0, |f| f.window_levels());
             let below = if windows > 0 { self.block } else { usize::MAX };
-            add_far(term.weights, columns, 0, (n0, n1), term.sign, &mut self.far, below);
-            if let Some(f) = fft.as_deref_mut()
-                && let Some(w) = &f.window
-            {
-                add_levels(
-                    w,
-                    &mut f.levels[..windows],
-                    &columns.f64,
-                    (n0, self.end),
-                    term.sign,
-                    &mut self.far,
-                );
-            }
-            if let (Some(tail), Some(state)) = (&term.tail, state)
-                && (tail.decimation.is_some() || tail_by_block(term, n1 - n0))
-            {
-                let (window, fft_from) =
-                    (term.weights.len() - 1, fft.as_ref().map_or(usize::MAX, |f| f.coarse_from()));
-                add_tail_block(tail, state, input, window, (n0, n1), (term.sign, fft_from), &mut self.far);
-                if let Some(f) = fft
-                    && let Some((_, c)) = &f.coarse
-                {
-                    add_levels(
-                        c,
-                        &mut f.levels[windows..],
-                        &state.v.f64,
-                        (n0, self.end),
-                        term.sign,
-                        &mut self.far,
-                    );
-                }
-            }
+            let (far, block) = (&mut self.far, (n0, n1));
+            add_far((term.weights, near.as_deref()), columns, 0, block, term.sign, far, below);
+            add_fft_and_tail(term, (input, columns), state, fft, (block, self.end), far);
         }
     }
 
@@ -843,8 +851,9 @@ impl<'a> History<'a> {
         self.sub0 = sub;
         let end = (sub + SUB_BLOCK).min(self.n0 + self.far.ncols());
         let mut part = Mat::zeros(self.far.nrows(), end - sub);
-        for (term, columns) in self.terms.iter().zip(&self.columns) {
-            add_far(term.weights, columns, self.n0, (sub, end), term.sign, &mut part, usize::MAX);
+        for ((term, columns), near) in self.terms.iter().zip(&self.columns).zip(&self.near32) {
+            let weights = (term.weights, near.as_deref());
+            add_far(weights, columns, self.n0, (sub, end), term.sign, &mut part, usize::MAX);
         }
         let mut cols = self.far.as_mut().subcols_mut(sub - self.n0, end - sub);
         cols += part;
@@ -917,6 +926,36 @@ impl<'a> History<'a> {
     }
 }
 
+/// far += a term's far part from its FFT's levels (window, then coarse samples) and its tail
+/// summed per block, for the levels `block` = [n0, n1) of a history asked up to `end`.
+fn add_fft_and_tail(
+    term: &Term<'_>,
+    (input, columns): (&[Vec<f64>], &Columns),
+    state: &mut Option<TailState>,
+    mut fft: Option<&mut TermFft>,
+    ((n0, n1), end): ((usize, usize), usize),
+    far: &mut Mat<f64>,
+) {
+    let windows = fft.as_ref().map_or(0, |f| f.window_levels());
+    if let Some(f) = fft.as_deref_mut()
+        && let Some(w) = &f.window
+    {
+        add_levels(w, &mut f.levels[..windows], &columns.f64, (n0, end), term.sign, far);
+    }
+    if let (Some(tail), Some(state)) = (&term.tail, state)
+        && (tail.decimation.is_some() || tail_by_block(term, n1 - n0))
+    {
+        let (window, fft_from) =
+            (term.weights.len() - 1, fft.as_ref().map_or(usize::MAX, |f| f.coarse_from()));
+        add_tail_block(tail, state, input, window, (n0, n1), (term.sign, fft_from), far);
+        if let Some(f) = fft
+            && let Some((_, c)) = &f.coarse
+        {
+            add_levels(c, &mut f.levels[windows..], &state.v.f64, (n0, end), term.sign, far);
+        }
+    }
+}
+
 /// Whether a term's tail is summed per block of `block` levels: when the first lag it
 /// contributes to is at least the block's length, the tail of every level in it needs only
 /// inputs from before the block.
@@ -968,7 +1007,7 @@ fn add_tail_block(
             let lo = n0.max(l.saturating_sub(dec.reach()));
             // v^(lo - l) .. v^(n1 - 1 - l): columns lo - l + reach on, all made (advanced to n0).
             let columns = (lo + dec.reach() - l, n1 - lo);
-            add_product(b, m, &state.v, columns, sign, far.as_mut().subcols_mut(lo - n0, n1 - lo));
+            add_product(b, m, &state.v, columns, sign, far.as_mut().subcols_mut(lo - n0, n1 - lo), None);
         });
         return;
     }
@@ -995,9 +1034,10 @@ fn add_tail_block(
 
 /// far[:, n - n0] += sign * sum_j A^(j) x^(n-j) over the levels `from` <= n - j < n0 and the
 /// lags j the stack holds below `lags_below`, for n in [n0, n1): one matrix product per lag j
-/// (A^(j) read once). `past` holds x^(0..n0) as the columns of a column-major matrix.
+/// (A^(j) read once), with single-precision weights from their column-major lags where given
+/// ([`near_columns`]). `past` holds x^(0..n0) as the columns of a column-major matrix.
 fn add_far(
-    stack: StackRef<'_>,
+    (stack, near): (StackRef<'_>, Option<&[f32]>),
     past: &Columns,
     from: usize,
     (n0, n1): (usize, usize),
@@ -1008,7 +1048,15 @@ fn add_far(
     add_by_tasks(1..(n1 - from).min(stack.len()).min(lags_below), far, |j, far| {
         let (lo, hi) = (n0.max(from + j), n1.min(n0 + j));
         if lo < hi {
-            add_product(stack, j, past, (lo - j, hi - lo), sign, far.as_mut().subcols_mut(lo - n0, hi - lo));
+            add_product(
+                stack,
+                j,
+                past,
+                (lo - j, hi - lo),
+                sign,
+                far.as_mut().subcols_mut(lo - n0, hi - lo),
+                near,
+            );
         }
     });
 }
@@ -1051,6 +1099,11 @@ fn add_by_tasks(
 /// order whatever the threads.
 pub fn full_convolution(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f64>]) -> Levels {
     use rayon::prelude::*;
+    if let Some(tail) = tail.filter(|t| t.decimation.is_some())
+        && !u.is_empty()
+    {
+        return full_convolution_decimated(p, tail, u);
+    }
     let levels = u.len();
     let inputs = Mat::<f64>::from_fn(p.cols, levels, |r, c| u[c][r]);
     let starts: Vec<usize> = (0..levels).step_by(BLOCK).collect();
@@ -1081,6 +1134,36 @@ pub fn full_convolution(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f
             y
         })
         .collect()
+}
+
+/// [`full_convolution`] with a decimated tail, by FFT: the window's lags convolve the inputs,
+/// the coarse samples (at lags l_m - reach) the filtered inputs v^(t - reach) (t from 0),
+/// every level at once ([`crate::history_fft::convolve_known`]). The sum by level would cost
+/// a matrix-vector product per coarse sample and level: about 90 ms of a 2.4 s run of the
+/// 20 cm cavity's probes, against about 10 by FFT.
+fn full_convolution_decimated(p: StackView<'_>, tail: TailView<'_>, u: &[Vec<f64>]) -> Levels {
+    let dec = tail.decimation.expect("a decimated tail");
+    let (levels, cols, c) = (u.len(), p.cols, tail.coefficients);
+    let mut state = TailState::new(&tail);
+    state.advance(&tail, u, levels, p.len() - 1);
+    let x: Vec<f64> = u.iter().flatten().copied().collect();
+    let v = &state.v.f64[..levels * cols];
+    let entry = |m: usize, q: usize| match c {
+        StackRef::F64(s) => s.matrix(m)[q],
+        StackRef::F32 { lags, .. } => f64::from(lags.matrix(m)[q]),
+    };
+    let sequences = |i: usize, j: usize, w: &mut [f64], cs: &mut [f64]| {
+        for (k, wk) in w.iter_mut().enumerate().take(p.len()) {
+            *wk = p.matrix(k)[i * cols + j];
+        }
+        for m in 0..c.len() {
+            match (dec.first_lag + dec.stride * m).checked_sub(dec.reach()) {
+                Some(k) if k < levels => cs[k] = entry(m, i * cols + j),
+                _ => break,
+            }
+        }
+    };
+    crate::history_fft::convolve_known((p.rows, cols, levels), sequences, &x, v)
 }
 
 #[cfg(test)]

@@ -203,69 +203,60 @@ impl WeightSpectra {
                     bins.extend((minus..=block).step_by(period));
                 }
                 let k = bins.len();
-                let mut acc = Mat::<c64>::zeros(rows, k);
-                for (part, x) in parts.iter().zip(&x) {
-                    let take = |i: usize, t: usize| {
-                        let v = x[(i, bins[t])];
-                        if t < plus { v } else { v.conj() }
-                    };
-                    // G(c): rows i at (i classes + c) cols.
-                    let (at, stride) = (c * cols, (period / 2 + 1) * cols);
-                    let z: Mat<c64> = match &part.spectra {
-                        Spectra::F64(s) => {
+                // Partition p adds w^(f rho_p) G_p(c) X(f) to a plus bin f and
+                // w^(f rho_p) conj(G_p(c) conj(X(f))) = conj(G_p(c) conj(w^(f rho_p) X(f))) to a
+                // minus bin: the phases go into the columns the products take, so that the
+                // partitions' products add up in one matrix (conjugated for the minus bins).
+                let phases = |rho: usize| -> Vec<c64> { bins.iter().map(|&f| phase(f, rho)).collect() };
+                let column = |x: &Mat<c64>, w: &[c64], i: usize, t: usize| {
+                    let v = w[t] * x[(i, bins[t])];
+                    if t < plus { v } else { v.conj() }
+                };
+                // G(c): rows i at (i classes + c) cols.
+                let (at, stride) = (c * cols, (period / 2 + 1) * cols);
+                let z: Mat<c64> = match &parts[0].spectra {
+                    Spectra::F64(_) => {
+                        let mut z = Mat::<c64>::zeros(rows, k);
+                        for (part, x) in parts.iter().zip(&x) {
+                            let Spectra::F64(s) = &part.spectra else { unreachable!("one precision") };
                             let g = MatRef::from_row_major_slice_with_stride(&s[at..], rows, cols, stride);
-                            let xg = Mat::<c64>::from_fn(cols, k, take);
-                            let mut z = Mat::<c64>::zeros(rows, k);
-                            matmul(z.as_mut(), Accum::Replace, g, xg.as_ref(), c64::new(1.0, 0.0), Par::Seq);
-                            z
+                            let w = phases(part.offset);
+                            let xg = Mat::<c64>::from_fn(cols, k, |i, t| column(x, &w, i, t));
+                            matmul(z.as_mut(), Accum::Add, g, xg.as_ref(), c64::new(1.0, 0.0), Par::Seq);
                         }
-                        Spectra::F32(s) => {
+                        z
+                    }
+                    Spectra::F32(_) => {
+                        let mut z = Mat::<c32>::zeros(rows, k);
+                        for (part, x) in parts.iter().zip(&x) {
+                            let Spectra::F32(s) = &part.spectra else { unreachable!("one precision") };
                             let g = MatRef::from_row_major_slice_with_stride(&s[at..], rows, cols, stride);
+                            let w = phases(part.offset);
                             let xg = Mat::<c32>::from_fn(cols, k, |i, t| {
-                                let v = take(i, t);
+                                let v = column(x, &w, i, t);
                                 c32::new(v.re as f32, v.im as f32)
                             });
-                            let mut z = Mat::<c32>::zeros(rows, k);
-                            matmul(z.as_mut(), Accum::Replace, g, xg.as_ref(), c32::new(1.0, 0.0), Par::Seq);
-                            Mat::from_fn(rows, k, |i, t| {
-                                c64::new(f64::from(z[(i, t)].re), f64::from(z[(i, t)].im))
-                            })
+                            matmul(z.as_mut(), Accum::Add, g, xg.as_ref(), c32::new(1.0, 0.0), Par::Seq);
                         }
-                    };
-                    for (t, &f) in bins.iter().enumerate() {
-                        let w = phase(f, part.offset);
-                        for i in 0..rows {
-                            let v = if t < plus { z[(i, t)] } else { z[(i, t)].conj() };
-                            acc[(i, t)] += w * v;
-                        }
+                        Mat::from_fn(rows, k, |i, t| {
+                            c64::new(f64::from(z[(i, t)].re), f64::from(z[(i, t)].im))
+                        })
                     }
-                }
+                };
+                let acc =
+                    Mat::<c64>::from_fn(rows, k, |i, t| if t < plus { z[(i, t)] } else { z[(i, t)].conj() });
                 (bins, acc)
             })
             .collect();
-        let mut spectrum = Mat::<c64>::zeros(rows, block + 1);
-        for (bins, acc) in &per_class {
-            for (t, &f) in bins.iter().enumerate() {
-                for i in 0..rows {
-                    spectrum[(i, f)] = acc[(i, t)];
-                }
-            }
-        }
         let levels = far.ncols();
         let scale = sign / (2 * block) as f64;
-        let sums: Vec<Vec<f64>> = (0..rows)
-            .into_par_iter()
-            .map(|i| {
-                let mut buf: Vec<c64> = (0..2 * block)
-                    .map(|f| if f <= block { spectrum[(i, f)] } else { spectrum[(i, 2 * block - f)].conj() })
-                    .collect();
-                self.inverse.0.process(&mut buf);
-                buf[block..block + levels].iter().map(|z| z.re).collect()
-            })
-            .collect();
-        for (i, row) in sums.iter().enumerate() {
-            for (t, &y) in row.iter().enumerate() {
-                far[(i, t)] += scale * y;
+        let sums = inverse_rows(&self.inverse, &per_class, (rows, block));
+        for (r, pair) in sums.chunks(2 * block).enumerate() {
+            for (t, z) in pair[block..block + levels].iter().enumerate() {
+                far[(2 * r, t)] += scale * z.re;
+                if 2 * r + 1 < rows {
+                    far[(2 * r + 1, t)] += scale * z.im;
+                }
             }
         }
     }
@@ -287,8 +278,10 @@ fn partition_spectra<T: rustfft::FftNum>(
     let t = |x: f64| T::from_f64(x).expect("a float");
     let zero = Complex::new(t(0.0), t(0.0));
     let (half, minus_half_i) = (t(0.5), Complex::new(t(0.0), t(-0.5)));
-    let mut g = vec![zero; rows * classes * cols];
-    g.par_chunks_mut(classes * cols).enumerate().for_each_init(
+    // Not vec![zero; ..]: its zeroing would touch every page on this thread; the rows' tasks
+    // write every entry, so each page is first touched (and faulted in) by one worker.
+    let mut g: Vec<Complex<T>> = Vec::with_capacity(rows * classes * cols);
+    g.spare_capacity_mut()[..rows * classes * cols].par_chunks_mut(classes * cols).enumerate().for_each_init(
         || (Vec::new(), vec![0.0; cols]),
         |(buf, values), (i, out)| {
             buf.clear();
@@ -301,18 +294,20 @@ fn partition_spectra<T: rustfft::FftNum>(
             }
             fft.process(buf);
             // Z = A + i B of real a, b: A(f) = (Z(f) + conj Z(-f)) / 2, B(f) = (Z(f) - conj Z(-f)) / 2i.
-            for q in 0..pairs {
-                let z = &buf[q * period..(q + 1) * period];
-                for f in 0..classes {
-                    let (a, b) = (z[f], z[(period - f) % period].conj());
-                    out[f * cols + 2 * q] = (a + b) * half;
-                    if 2 * q + 1 < cols {
-                        out[f * cols + 2 * q + 1] = minus_half_i * (a - b);
+            for (f, out) in out.chunks_mut(cols).enumerate() {
+                for (q, pair) in out.chunks_mut(2).enumerate() {
+                    let (a, b) = (buf[q * period + f], buf[q * period + (period - f) % period].conj());
+                    pair[0].write((a + b) * half);
+                    if let Some(imag) = pair.get_mut(1) {
+                        imag.write(minus_half_i * (a - b));
                     }
                 }
             }
         },
     );
+    // SAFETY: the tasks above wrote every one of the rows * classes * cols entries (each row's
+    // classes * cols, as (f, pair) chunks of cols and 2 with the odd last one).
+    unsafe { g.set_len(rows * classes * cols) };
     g
 }
 
@@ -346,18 +341,59 @@ impl InputSpectra {
 
 /// X_q: the 2B-point DFT (bins 0..=B, a row per component) of the inputs of levels
 /// [(q-1)B, (q+1)B) (`inputs` column-major, `dim` per level; those below level 0 are zero).
+/// The components are real, so two of them are transformed as the real and imaginary parts of
+/// one complex sequence and told apart by symmetry, as [`partition_spectra`] does.
 fn input_spectrum(forward: &Plan, inputs: &[f64], dim: usize, block: usize, q: usize) -> Mat<c64> {
     assert!(inputs.len() >= (q + 1) * block * dim, "the inputs of the window");
-    let mut buf = vec![c64::new(0.0, 0.0); dim * 2 * block];
-    for t in 0..2 * block {
+    let len = 2 * block;
+    let pairs = dim.div_ceil(2);
+    let mut buf = vec![c64::new(0.0, 0.0); pairs * len];
+    for t in 0..len {
         if let Some(level) = (q * block + t).checked_sub(block) {
-            for (i, &x) in inputs[level * dim..(level + 1) * dim].iter().enumerate() {
-                buf[i * 2 * block + t] = c64::new(x, 0.0);
+            let x = &inputs[level * dim..(level + 1) * dim];
+            for (r, pair) in x.chunks(2).enumerate() {
+                buf[r * len + t] = c64::new(pair[0], pair.get(1).copied().unwrap_or(0.0));
             }
         }
     }
     forward.0.process(&mut buf);
-    Mat::from_fn(dim, block + 1, |i, f| buf[i * 2 * block + f])
+    // Z = A + i B of real a, b: A(f) = (Z(f) + conj Z(-f)) / 2, B(f) = (Z(f) - conj Z(-f)) / 2i.
+    Mat::from_fn(dim, block + 1, |i, f| {
+        let z = &buf[(i / 2) * len..(i / 2 + 1) * len];
+        let (a, b) = (z[f], z[(len - f) % len].conj());
+        if i % 2 == 0 { (a + b) * 0.5 } else { c64::new(0.0, -0.5) * (a - b) }
+    })
+}
+
+/// The inverse 2B-point DFTs of real sequences, `rows` of them, whose bins 0..=B are
+/// `per_class` (each class's bins and their values, a row per sequence; the bins above B are
+/// their conjugates): two sequences at a time as the real and imaginary parts of one inverse
+/// transform (pair r at `r 2B..(r + 1) 2B`), the pairs on the thread pool. Bins 0 and B of a
+/// real sequence are real: their imaginary parts (rounding) are dropped, as a transform of the
+/// sequence alone would drop them from its real part.
+fn inverse_rows(
+    inverse: &Plan,
+    per_class: &[(Vec<usize>, Mat<c64>)],
+    (rows, block): (usize, usize),
+) -> Vec<c64> {
+    let len = 2 * block;
+    let mut buf = vec![c64::new(0.0, 0.0); rows.div_ceil(2) * len];
+    for (bins, acc) in per_class {
+        for (t, &f) in bins.iter().enumerate() {
+            for (r, pair) in buf.chunks_mut(len).enumerate() {
+                let a = acc[(2 * r, t)];
+                let b = if 2 * r + 1 < rows { acc[(2 * r + 1, t)] } else { c64::new(0.0, 0.0) };
+                if f == 0 || f == block {
+                    pair[f] = c64::new(a.re, b.re);
+                } else {
+                    pair[f] = a + c64::new(-b.im, b.re);
+                    pair[len - f] = a.conj() + c64::new(b.im, b.re);
+                }
+            }
+        }
+    }
+    buf.par_chunks_mut(len).for_each(|pair| inverse.0.process(pair));
+    buf
 }
 
 /// The largest level of [`DyadicSpectra`]: the lags from it on are its partitions. Levels of
@@ -409,6 +445,64 @@ impl DyadicSpectra {
     pub(crate) fn bytes(&self) -> usize {
         self.levels.iter().map(WeightSpectra::bytes).sum()
     }
+}
+
+/// y_i^(n) = sum_j sum_k (w_ij^(k) x_j^(n-k) + c_ij^(k) v_j^(n-k)) for every level n below
+/// `levels` at once, all inputs known: one FFT convolution of length L >= 2 `levels` per
+/// entry (i, j), the inputs' and the entries' real sequences two at a time in one complex
+/// transform (module docs). `sequences(i, j, w, c)` fills the two weight sequences of entry
+/// (i, j) over lags 0..levels (zero where it has none); `x` and `v` hold `levels` columns of
+/// `cols`, column-major. The rows run on the thread pool, each summing its entries in
+/// ascending j: the bits do not depend on the thread count. Returns y^(n) by level.
+pub(crate) fn convolve_known(
+    (rows, cols, levels): (usize, usize, usize),
+    sequences: impl Fn(usize, usize, &mut [f64], &mut [f64]) + Sync,
+    x: &[f64],
+    v: &[f64],
+) -> Vec<Vec<f64>> {
+    let len = (2 * levels).next_power_of_two().max(2);
+    let half = len / 2 + 1;
+    let (forward, inverse) = (Plan::forward(len), Plan::inverse(len));
+    // The spectra of a and b from that of a + i b.
+    let split = |z: &[c64], f: usize| {
+        let (p, q) = (z[f], z[(len - f) % len].conj());
+        ((p + q) * 0.5, c64::new(0.0, -0.5) * (p - q))
+    };
+    let pair = |a: &dyn Fn(usize) -> f64, b: &dyn Fn(usize) -> f64| {
+        let mut z: Vec<c64> =
+            (0..len).map(|t| if t < levels { c64::new(a(t), b(t)) } else { c64::new(0.0, 0.0) }).collect();
+        forward.0.process(&mut z);
+        z
+    };
+    let inputs: Vec<(Vec<c64>, Vec<c64>)> = (0..cols)
+        .into_par_iter()
+        .map(|j| {
+            let z = pair(&|t| x[t * cols + j], &|t| v[t * cols + j]);
+            (0..half).map(|f| split(&z, f)).unzip()
+        })
+        .collect();
+    let outputs: Vec<Vec<f64>> = (0..rows)
+        .into_par_iter()
+        .map(|i| {
+            let mut acc = vec![c64::new(0.0, 0.0); half];
+            let (mut w, mut c) = (vec![0.0; levels], vec![0.0; levels]);
+            for (j, (xj, vj)) in inputs.iter().enumerate() {
+                w.fill(0.0);
+                c.fill(0.0);
+                sequences(i, j, &mut w, &mut c);
+                let z = pair(&|t| w[t], &|t| c[t]);
+                for (f, a) in acc.iter_mut().enumerate() {
+                    let (wf, cf) = split(&z, f);
+                    *a += wf * xj[f] + cf * vj[f];
+                }
+            }
+            let mut y: Vec<c64> =
+                (0..len).map(|f| if f < half { acc[f] } else { acc[len - f].conj() }).collect();
+            inverse.0.process(&mut y);
+            y[..levels].iter().map(|z| z.re / len as f64).collect()
+        })
+        .collect();
+    (0..levels).map(|n| outputs.iter().map(|y| y[n]).collect()).collect()
 }
 
 #[cfg(test)]
