@@ -460,7 +460,7 @@ pub(crate) fn convolve_known(
     x: &[f64],
     v: &[f64],
 ) -> Vec<Vec<f64>> {
-    let len = (2 * levels).next_power_of_two().max(2);
+    let len = smooth_length(2 * levels);
     let half = len / 2 + 1;
     let (forward, inverse) = (Plan::forward(len), Plan::inverse(len));
     // The spectra of a and b from that of a + i b.
@@ -468,16 +468,19 @@ pub(crate) fn convolve_known(
         let (p, q) = (z[f], z[(len - f) % len].conj());
         ((p + q) * 0.5, c64::new(0.0, -0.5) * (p - q))
     };
-    let pair = |a: &dyn Fn(usize) -> f64, b: &dyn Fn(usize) -> f64| {
-        let mut z: Vec<c64> =
-            (0..len).map(|t| if t < levels { c64::new(a(t), b(t)) } else { c64::new(0.0, 0.0) }).collect();
-        forward.0.process(&mut z);
-        z
+    // The DFT of a + i b (their first `levels` values, zero-padded) into `z`.
+    let pair = |a: &[f64], b: &[f64], z: &mut Vec<c64>| {
+        z.clear();
+        z.extend(a.iter().zip(b).map(|(&a, &b)| c64::new(a, b)));
+        z.resize(len, c64::new(0.0, 0.0));
+        forward.0.process(z);
     };
     let inputs: Vec<(Vec<c64>, Vec<c64>)> = (0..cols)
         .into_par_iter()
         .map(|j| {
-            let z = pair(&|t| x[t * cols + j], &|t| v[t * cols + j]);
+            let column = |s: &[f64]| -> Vec<f64> { (0..levels).map(|t| s[t * cols + j]).collect() };
+            let mut z = vec![];
+            pair(&column(x), &column(v), &mut z);
             (0..half).map(|f| split(&z, f)).unzip()
         })
         .collect();
@@ -485,24 +488,40 @@ pub(crate) fn convolve_known(
         .into_par_iter()
         .map(|i| {
             let mut acc = vec![c64::new(0.0, 0.0); half];
-            let (mut w, mut c) = (vec![0.0; levels], vec![0.0; levels]);
+            let (mut w, mut c, mut z) = (vec![0.0; levels], vec![0.0; levels], Vec::with_capacity(len));
             for (j, (xj, vj)) in inputs.iter().enumerate() {
                 w.fill(0.0);
                 c.fill(0.0);
                 sequences(i, j, &mut w, &mut c);
-                let z = pair(&|t| w[t], &|t| c[t]);
+                pair(&w, &c, &mut z);
                 for (f, a) in acc.iter_mut().enumerate() {
                     let (wf, cf) = split(&z, f);
                     *a += wf * xj[f] + cf * vj[f];
                 }
             }
-            let mut y: Vec<c64> =
-                (0..len).map(|f| if f < half { acc[f] } else { acc[len - f].conj() }).collect();
-            inverse.0.process(&mut y);
-            y[..levels].iter().map(|z| z.re / len as f64).collect()
+            z.clear();
+            z.extend((0..len).map(|f| if f < half { acc[f] } else { acc[len - f].conj() }));
+            inverse.0.process(&mut z);
+            z[..levels].iter().map(|z| z.re / len as f64).collect()
         })
         .collect();
     (0..levels).map(|n| outputs.iter().map(|y| y[n]).collect()).collect()
+}
+
+/// The least 2^a 3^b 5^c at least `n` (and at least 2): a length the FFT takes at full speed,
+/// without a power of two's up to twofold padding.
+fn smooth_length(n: usize) -> usize {
+    (n.max(2)..)
+        .find(|&m| {
+            let mut r = m;
+            for p in [2, 3, 5] {
+                while r.is_multiple_of(p) {
+                    r /= p;
+                }
+            }
+            r == 1
+        })
+        .expect("a 5-smooth number")
 }
 
 #[cfg(test)]
