@@ -1096,7 +1096,8 @@ fn add_by_tasks(
 ///
 /// The inputs are all known, so the direct lags are one matrix product per lag and block of
 /// [`BLOCK`] levels, the blocks on the thread pool; each level sums its lags in ascending
-/// order whatever the threads.
+/// order whatever the threads. With a decimated tail, everything is one FFT convolution
+/// instead (docs/fast-history.md, "Where the time went").
 pub fn full_convolution(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f64>]) -> Levels {
     use rayon::prelude::*;
     if let Some(tail) = tail.filter(|t| t.decimation.is_some())
@@ -1138,9 +1139,9 @@ pub fn full_convolution(p: StackView<'_>, tail: Option<TailView<'_>>, u: &[Vec<f
 
 /// [`full_convolution`] with a decimated tail, by FFT: the window's lags convolve the inputs,
 /// the coarse samples (at lags l_m - reach) the filtered inputs v^(t - reach) (t from 0),
-/// every level at once ([`crate::history_fft::convolve_known`]). The sum by level would cost
-/// a matrix-vector product per coarse sample and level: about 90 ms of a 2.4 s run of the
-/// 20 cm cavity's probes, against about 10 by FFT.
+/// every level at once ([`crate::history_fft::convolve_known`]). Summed by level it cost a
+/// matrix-vector product per coarse sample and level: 87 ms of the 20 cm cavity's 2.4 s run,
+/// against 22 to 34 by FFT.
 fn full_convolution_decimated(p: StackView<'_>, tail: TailView<'_>, u: &[Vec<f64>]) -> Levels {
     let dec = tail.decimation.expect("a decimated tail");
     let (levels, cols, c) = (u.len(), p.cols, tail.coefficients);

@@ -655,4 +655,13 @@ mod tests {
             assert!(worst < bound, "base {base}, stride {stride}, single {single}: {worst:e}");
         }
     }
+
+    /// The FFT length of a one-shot convolution is the least 5-smooth number at least the one
+    /// asked for.
+    #[test]
+    fn the_smooth_length_is_the_least_2_3_5_number_at_least_n() {
+        for (n, want) in [(0, 2), (2, 2), (7, 8), (11, 12), (4802, 4860), (1025, 1080)] {
+            assert_eq!(smooth_length(n), want, "n = {n}");
+        }
+    }
 }
