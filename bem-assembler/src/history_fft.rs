@@ -262,6 +262,16 @@ impl WeightSpectra {
     }
 }
 
+/// Bin f of the DFTs A and B of two real sequences a and b, from the DFT Z of a + i b (`z`,
+/// every bin): A(f) = (Z(f) + conj Z(-f)) / 2, B(f) = (Z(f) - conj Z(-f)) / 2i. So two real
+/// sequences take one complex transform.
+fn split_pair<T: rustfft::FftNum>(z: &[Complex<T>], f: usize) -> (Complex<T>, Complex<T>) {
+    let len = z.len();
+    let half = T::from_f64(0.5).expect("a float");
+    let (p, q) = (z[f], z[(len - f) % len].conj());
+    ((p + q) * half, Complex::new(T::zero(), -half) * (p - q))
+}
+
 /// G_p(f') for f' = 0..=L/2 of one partition's matrices `members` (slot s, matrix m; `row`
 /// as for [`WeightSpectra::new`]), laid out row by row: entry (i, f', j) at
 /// (i (L/2 + 1) + f') cols + j, L the FFT's length. Every row's entries two at a time are the
@@ -277,7 +287,6 @@ fn partition_spectra<T: rustfft::FftNum>(
     let (classes, pairs) = (period / 2 + 1, cols.div_ceil(2));
     let t = |x: f64| T::from_f64(x).expect("a float");
     let zero = Complex::new(t(0.0), t(0.0));
-    let (half, minus_half_i) = (t(0.5), Complex::new(t(0.0), t(-0.5)));
     // Not vec![zero; ..]: its zeroing would touch every page on this thread; the rows' tasks
     // write every entry, so each page is first touched (and faulted in) by one worker.
     let mut g: Vec<Complex<T>> = Vec::with_capacity(rows * classes * cols);
@@ -293,13 +302,12 @@ fn partition_spectra<T: rustfft::FftNum>(
                 }
             }
             fft.process(buf);
-            // Z = A + i B of real a, b: A(f) = (Z(f) + conj Z(-f)) / 2, B(f) = (Z(f) - conj Z(-f)) / 2i.
             for (f, out) in out.chunks_mut(cols).enumerate() {
                 for (q, pair) in out.chunks_mut(2).enumerate() {
-                    let (a, b) = (buf[q * period + f], buf[q * period + (period - f) % period].conj());
-                    pair[0].write((a + b) * half);
+                    let (a, b) = split_pair(&buf[q * period..(q + 1) * period], f);
+                    pair[0].write(a);
                     if let Some(imag) = pair.get_mut(1) {
-                        imag.write(minus_half_i * (a - b));
+                        imag.write(b);
                     }
                 }
             }
@@ -357,11 +365,9 @@ fn input_spectrum(forward: &Plan, inputs: &[f64], dim: usize, block: usize, q: u
         }
     }
     forward.0.process(&mut buf);
-    // Z = A + i B of real a, b: A(f) = (Z(f) + conj Z(-f)) / 2, B(f) = (Z(f) - conj Z(-f)) / 2i.
     Mat::from_fn(dim, block + 1, |i, f| {
-        let z = &buf[(i / 2) * len..(i / 2 + 1) * len];
-        let (a, b) = (z[f], z[(len - f) % len].conj());
-        if i % 2 == 0 { (a + b) * 0.5 } else { c64::new(0.0, -0.5) * (a - b) }
+        let (a, b) = split_pair(&buf[(i / 2) * len..(i / 2 + 1) * len], f);
+        if i % 2 == 0 { a } else { b }
     })
 }
 
@@ -463,11 +469,6 @@ pub(crate) fn convolve_known(
     let len = smooth_length(2 * levels);
     let half = len / 2 + 1;
     let (forward, inverse) = (Plan::forward(len), Plan::inverse(len));
-    // The spectra of a and b from that of a + i b.
-    let split = |z: &[c64], f: usize| {
-        let (p, q) = (z[f], z[(len - f) % len].conj());
-        ((p + q) * 0.5, c64::new(0.0, -0.5) * (p - q))
-    };
     // The DFT of a + i b (their first `levels` values, zero-padded) into `z`.
     let pair = |a: &[f64], b: &[f64], z: &mut Vec<c64>| {
         z.clear();
@@ -481,7 +482,7 @@ pub(crate) fn convolve_known(
             let column = |s: &[f64]| -> Vec<f64> { (0..levels).map(|t| s[t * cols + j]).collect() };
             let mut z = vec![];
             pair(&column(x), &column(v), &mut z);
-            (0..half).map(|f| split(&z, f)).unzip()
+            (0..half).map(|f| split_pair(&z, f)).unzip()
         })
         .collect();
     let outputs: Vec<Vec<f64>> = (0..rows)
@@ -495,7 +496,7 @@ pub(crate) fn convolve_known(
                 sequences(i, j, &mut w, &mut c);
                 pair(&w, &c, &mut z);
                 for (f, a) in acc.iter_mut().enumerate() {
-                    let (wf, cf) = split(&z, f);
+                    let (wf, cf) = split_pair(&z, f);
                     *a += wf * xj[f] + cf * vj[f];
                 }
             }
