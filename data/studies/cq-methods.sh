@@ -2,7 +2,8 @@
 # Issue 13: the error table of a BEM-only case over CQ schemes and time steps, with assembly
 # time, store size and run time, so that users can choose.
 # usage: data/studies/cq-methods.sh [CASE] [DT...]   (default rod-bem.toml at 2.5e-6 ... 2e-5 s)
-#        SET="--set key=value ..." changes the case, e.g. SET="--set geometry.element_length=0.03125".
+#        SET="--set key=value ..." changes the case, e.g. SET="--set geometry.element_length=0.03125";
+#        METHODS="bdf2 radau2" picks the schemes (default all three).
 # Binaries: target/release. Prints one row per (scheme, dt): errors of every probe column.
 set -eu
 cd "$(dirname "$0")/../.."
@@ -11,7 +12,7 @@ DTS=${*:-2.5e-6 5e-6 1e-5 2e-5}
 W=$(mktemp -d); trap 'rm -rf "$W"' EXIT
 B=target/release
 printf "%-7s %-8s %-9s %-9s %-8s %s\n" scheme dt build_s MiB run_s "errors (RMS / max of the static displacement)"
-for m in bdf2 radau2 radau3; do
+for m in ${METHODS:-bdf2 radau2 radau3}; do
   for dt in $DTS; do
     t0=$(date +%s.%N)
     if ! $B/bem-assembler build "$CASE" ${SET:-} --set bem.cq=$m --set time.dt=$dt -o "$W/ops.h5" >/dev/null 2>"$W/b.log"; then

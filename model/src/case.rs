@@ -766,7 +766,7 @@ impl CqMethod {
     /// The smallest β = c_p Δt_B / h_I that `bem.dt = "auto"` aims at (docs/multirate.md
     /// gives the measurements): BDF 0.2, the β of the paper's own rod runs (the 1.25 cm
     /// irregular rod at k = 1: damped at 0.21, growing slowly at 0.17, diverging at 0.10);
-    /// Radau IIA 0.4 (2 stages) and 0.8 (3 stages), the floors seen stable on rod-bem.
+    /// Radau IIA 0.4 (2 stages) and 0.8 (3 stages), the floors seen stable on rod-bem (0.0625 m elements).
     pub fn beta_floor(self) -> f64 {
         match self {
             Self::Bdf1 | Self::Bdf2 => 0.2,

@@ -82,6 +82,8 @@ fn cavity_error_in_element_length_is_second_order() {
 
 #[test]
 fn bem_rod_end_matches_the_exact_1d_solution() {
+    // The committed case: BDF2 at 2.5e-6 s on 1/24 m elements, measured 0.687 / 4.377 %
+    // (0.735 / 4.870 % on the 0.0625 m elements it had before stop 36).
     let r = run_bem(&case("rod-bem.toml", &[])).unwrap();
     let e = error_of(&r, "tip.ux");
     eprintln!("BEM rod tip: RMS {:.3} %, max {:.3} %", 100.0 * e.rms, 100.0 * e.max);
@@ -223,20 +225,35 @@ fn cq_weights_of_g_h_and_g_inv_h_obey_the_product_rule_to_the_contour_error() {
 /// Runge-Kutta CQ (issue 13, BEM-only part): Radau IIA at four times BDF2's step.
 #[test]
 fn radau_iia_at_a_four_times_larger_step_beats_bdf2() {
-    // The rod over three periods at Δt = 1e-5 s (β = 0.83): BDF2 there is 2.39 / 10.5 %.
-    let run = |cq: &str, dt: &str| {
-        let r = run_bem(&case("rod-bem.toml", &[&format!("bem.cq={cq}"), &format!("time.dt={dt}")])).unwrap();
+    // The rod over three periods at Δt = 1e-5 s. Issue 13's line on the committed case (1/24 m
+    // elements, β = 1.24): max <= 4 %, RMS <= 0.45 %. Measured 0.438 / 3.810 %; CQ of the exact
+    // transfer function gives 0.33 / 3.15 %: the mesh's part is 0.11 of the 0.12 % left.
+    let run = |cq: &str, dt: &str, sets: &[&str]| {
+        let (cq_set, dt_set) = (format!("bem.cq={cq}"), format!("time.dt={dt}"));
+        let sets: Vec<&str> =
+            [cq_set.as_str(), dt_set.as_str()].into_iter().chain(sets.iter().copied()).collect();
+        let r = run_bem(&case("rod-bem.toml", &sets)).unwrap();
         let e = error_of(&r, "tip.ux").clone();
-        eprintln!("rod {cq} at {dt} s: RMS {:.3} %, max {:.3} %", 100.0 * e.rms, 100.0 * e.max);
+        eprintln!("rod {cq} at {dt} s {sets:?}: RMS {:.3} %, max {:.3} %", 100.0 * e.rms, 100.0 * e.max);
         e
     };
-    let (r2, r3, b2) = (run("radau2", "1e-5"), run("radau3", "1e-5"), run("bdf2", "1e-5"));
+    let committed = run("radau2", "1e-5", &[]);
+    assert!(committed.rms <= 0.0045 && committed.max <= 0.04, "radau2 on the committed mesh: {committed:?}");
+    // The schemes side by side on 0.0625 m elements (β = 0.83), where BDF2 is 2.39 / 10.5 %.
+    let coarse_mesh = "geometry.element_length=0.0625";
+    let (r2, r3, b2) = (
+        run("radau2", "1e-5", &[coarse_mesh]),
+        run("radau3", "1e-5", &[coarse_mesh]),
+        run("bdf2", "1e-5", &[coarse_mesh]),
+    );
     assert!(r2.rms <= 0.006 && r2.max <= 0.047, "radau2: {r2:?}");
     assert!(r3.rms <= 0.005 && r3.max <= 0.03, "radau3: {r3:?}");
     assert!(r2.rms < b2.rms / 4.0 && r2.max < b2.max / 2.0, "radau2 {r2:?} vs bdf2 {b2:?}");
+    // The finer mesh is what took radau2 under the line: the error falls with the element.
+    assert!(committed.rms < r2.rms - 0.0008, "{committed:?} vs {r2:?}");
     // Time convergence, loosely (the spatial error floors it near 0.45 %).
-    let coarse = run("radau2", "4e-5");
-    let mid = run("radau2", "2e-5");
+    let coarse = run("radau2", "4e-5", &[coarse_mesh]);
+    let mid = run("radau2", "2e-5", &[coarse_mesh]);
     assert!(coarse.rms / mid.rms > 1.7, "{coarse:?} {mid:?}");
 }
 

@@ -169,8 +169,9 @@ fn march_stages(
 }
 
 /// The smallest β = c_p Δt / element length at which each Radau IIA scheme was seen stable on
-/// rod-bem.toml (radau2 fine at 0.41, a growing mode at 0.21; radau3 fine at 0.83, growing at
-/// 0.41): below, the collocation BEM's spurious high-frequency modes are not damped enough.
+/// rod-bem.toml on 0.0625 m elements (radau2 fine at 0.41, a growing mode at 0.21; radau3 fine
+/// at 0.83, growing at 0.41): below, the collocation BEM's spurious high-frequency modes are not
+/// damped enough.
 fn radau_beta_floor(scheme: bem_assembler::cq::CqScheme) -> f64 {
     match scheme {
         bem_assembler::cq::CqScheme::Radau2 => 0.4,
