@@ -84,6 +84,9 @@ fn a_decimated_history_is_the_direct_one_to_a_few_millionths_from_a_smaller_file
     assert_eq!((hd.kind, hd.summed_by, hd.spectra_mib), ("direct", "products", 0.0));
     assert_eq!((hx.kind, hx.precision, hx.summed_by), ("decimated", "f64", "fft"));
     assert_eq!((hp.kind, hp.summed_by, hp.spectra_mib), ("decimated", "products", 0.0));
+    // Making the spectra is part of the history's time: the run's BEM seconds hold it.
+    let bem_seconds = x.stats.coupled.expect("a coupled run's timings").bem;
+    assert!(hx.made_seconds > 0.0 && hx.made_seconds < bem_seconds, "{hx:?}, BEM {bem_seconds} s");
     // Spectra of about twice the weights they stand for (lags from one block on, in memory).
     let weights_mib = size(&dec_ops) / 1048576.0;
     assert!(

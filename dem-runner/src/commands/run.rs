@@ -118,7 +118,10 @@ pub(crate) fn run(args: Args) -> Result<()> {
         if let Some(h) = &s.history {
             let far = match (h.kind, h.summed_by) {
                 ("direct", _) => String::new(),
-                (_, "fft") => format!(", far lags by FFT (spectra {:.1} MiB)", h.spectra_mib),
+                (_, "fft") => format!(
+                    ", far lags by FFT (spectra {:.1} MiB, made in {:.3} s)",
+                    h.spectra_mib, h.made_seconds
+                ),
                 (_, by) => format!(", far lags by {by}"),
             };
             eprintln!("BEM history {} ({}){far}", h.kind, h.precision);

@@ -332,8 +332,11 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         let offset = usize::from(st == 1);
         let p_levels = bem_load_levels(case, &cp)?;
         let forcing = views.loads.map(|(l, _)| LoadForcing::new(l, &p_levels, offset)).unwrap_or_default();
+        // The history's making (an FFT history makes its spectra then) counts as BEM time.
+        let t_make = Instant::now();
         let mut bem = MultirateCoupling::new(views.s, views.tails.map(|t| t.0), sub, sens, stats, link)?
             .with_loads(forcing);
+        let make_seconds = t_make.elapsed().as_secs_f64();
         let march = March {
             opts,
             iface,
@@ -344,12 +347,14 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
             dt_ratio: dt / dt_cr,
             fingerprint: &fingerprint,
         };
-        let setup_seconds = t0.elapsed().as_secs_f64();
+        let setup_seconds = t0.elapsed().as_secs_f64() - make_seconds;
         let Marched { times, mut rows, frames, start } = march.run(&mut sys, &mut bem, &sample)?;
         timings.dem = bem.dem_seconds;
-        timings.bem = bem.total_seconds - bem.dem_seconds;
-        let history =
-            HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), bem.history_spectra_bytes());
+        timings.bem = make_seconds + bem.total_seconds - bem.dem_seconds;
+        let history = HistoryUse {
+            made_seconds: make_seconds,
+            ..HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), bem.history_spectra_bytes())
+        };
         if !cp.point_probes.is_empty() {
             let t_bem = Instant::now();
             let stages = internal_history(views.p, views.tails.map(|t| t.1), bem.stage_levels());
@@ -380,6 +385,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     }
     let k = k.expect("the paper's step has its K");
     let p_levels = bem_load_levels(case, &cp)?;
+    // The history's making (an FFT history makes its spectra then) counts as BEM time.
+    let t_make = Instant::now();
     let mut stepper: Box<dyn InterfaceStepper + '_> = match (opts.coupling, views.g_and_h) {
         (CouplingPath::Fast, _) => {
             let tail = views.tails.map(|t| t.0);
@@ -398,6 +405,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         )?),
         (CouplingPath::Paper, None) => unreachable!("checked when the operators were loaded"),
     };
+    let make_seconds = t_make.elapsed().as_secs_f64();
+    timings.bem += make_seconds;
     let mut frames = vec![];
     let (start, mut work, mut into_bem, mut u_prev) = match &opts.resume {
         Some(path) => {
@@ -469,7 +478,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     stats.bem_step = Some(bem_step_stats(&cp));
     if opts.coupling == CouplingPath::Fast {
         let spectra = stepper.history_spectra_bytes();
-        stats.history = Some(HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), spectra));
+        let of = HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), spectra);
+        stats.history = Some(HistoryUse { made_seconds: make_seconds, ..of });
     }
     finish(case, &sys, &frame, &source, stats, (columns, times, rows, frames), notices)
 }

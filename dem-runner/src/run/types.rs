@@ -315,6 +315,9 @@ pub struct HistoryUse {
     /// MiB of the interface weights' spectra the FFT keeps beside the operators (0 for
     /// products; the internal points' history, made after the march, makes its own).
     pub spectra_mib: f64,
+    /// Seconds the history took to make before the march (an FFT history's spectra), part
+    /// of the run's BEM seconds.
+    pub made_seconds: f64,
 }
 
 impl HistoryUse {
@@ -330,6 +333,7 @@ impl HistoryUse {
             precision: if s.is_single() { "f32" } else { "f64" },
             summed_by: if tail.is_some_and(|t| t.fft) { "fft" } else { "products" },
             spectra_mib: spectra_bytes as f64 / 1048576.0,
+            made_seconds: 0.0,
         }
     }
 }
@@ -447,6 +451,7 @@ pub struct CoupledTimings {
     pub operators: f64,
     /// DEM steps (contacts, leapfrog) of all particles.
     pub dem: f64,
-    /// BEM history sums and the eq. (49) solves.
+    /// The BEM: its history (made, with an FFT history's spectra, then summed each step), the
+    /// eq. (49) solves and the internal points.
     pub bem: f64,
 }
