@@ -611,6 +611,8 @@ pub struct History<'a> {
     ffts: Vec<Option<TermFft>>,
     /// Per term with single-precision weights, its lags 0..block ([`near_columns`]).
     near32: Vec<Option<Vec<f32>>>,
+    /// Lags or coarse samples per task of the products ([`items_per_task`]).
+    per_task: usize,
 }
 
 /// A term's far part by FFT ([`crate::history_fft`]): its window's lags of at least one
@@ -746,8 +748,9 @@ impl<'a> History<'a> {
         let tails = terms.iter().map(|t| t.tail.as_ref().map(TailState::new)).collect();
         let columns = terms.iter().map(Term::columns).collect();
         let block = block_for(&terms);
-        let ffts = terms.iter().map(|t| TermFft::new(t, block)).collect();
+        let ffts: Vec<_> = terms.iter().map(|t| TermFft::new(t, block)).collect();
         let near32 = terms.iter().map(|t| near_columns(&t.weights, block)).collect();
+        let per_task = items_per_task(&ffts);
         Self {
             terms,
             inputs,
@@ -760,6 +763,7 @@ impl<'a> History<'a> {
             block,
             ffts,
             near32,
+            per_task,
         }
     }
 
@@ -838,9 +842,9 @@ impl<'a> History<'a> {
             let fft = fft.as_mut().filter(|_| aligned);
             let windows = fft.as_ref().map_or(0, |f| f.window_levels());
             let below = if windows > 0 { self.block } else { usize::MAX };
-            let (far, block) = (&mut self.far, (n0, n1));
-            add_far((term.weights, near.as_deref()), columns, 0, block, term.sign, far, below);
-            add_fft_and_tail(term, (input, columns), state, fft, (block, self.end), far);
+            let (far, block, tasks) = (&mut self.far, (n0, n1), self.per_task);
+            add_far((term.weights, near.as_deref()), columns, 0, block, (term.sign, tasks), far, below);
+            add_fft_and_tail(term, (input, columns), state, fft, (block, self.end), tasks, far);
         }
     }
 
@@ -853,7 +857,8 @@ impl<'a> History<'a> {
         let mut part = Mat::zeros(self.far.nrows(), end - sub);
         for ((term, columns), near) in self.terms.iter().zip(&self.columns).zip(&self.near32) {
             let weights = (term.weights, near.as_deref());
-            add_far(weights, columns, self.n0, (sub, end), term.sign, &mut part, usize::MAX);
+            let how = (term.sign, self.per_task);
+            add_far(weights, columns, self.n0, (sub, end), how, &mut part, usize::MAX);
         }
         let mut cols = self.far.as_mut().subcols_mut(sub - self.n0, end - sub);
         cols += part;
@@ -934,6 +939,7 @@ fn add_fft_and_tail(
     state: &mut Option<TailState>,
     mut fft: Option<&mut TermFft>,
     ((n0, n1), end): ((usize, usize), usize),
+    per_task: usize,
     far: &mut Mat<f64>,
 ) {
     let windows = fft.as_ref().map_or(0, |f| f.window_levels());
@@ -947,7 +953,8 @@ fn add_fft_and_tail(
     {
         let (window, fft_from) =
             (term.weights.len() - 1, fft.as_ref().map_or(usize::MAX, |f| f.coarse_from()));
-        add_tail_block(tail, state, input, window, (n0, n1), (term.sign, fft_from), far);
+        let how = (term.sign, per_task);
+        add_tail_block(tail, state, input, window, (n0, n1), (how, fft_from), far);
         if let Some(f) = fft
             && let Some((_, c)) = &f.coarse
         {
@@ -990,7 +997,7 @@ fn add_tail_block(
     input: &[Vec<f64>],
     window: usize,
     (n0, n1): (usize, usize),
-    (sign, fft_from): (f64, usize),
+    ((sign, per_task), fft_from): ((f64, usize), usize),
     far: &mut Mat<f64>,
 ) {
     let b = tail.coefficients;
@@ -1001,7 +1008,7 @@ fn add_tail_block(
         // is zero at every level of it (n - l_m < -reach) not at all.
         let by_level = dec.samples_reaching_below(n1 - n0, b.len());
         let reached = dec.samples_reaching_below(n1, b.len()).min(fft_from);
-        add_by_tasks(by_level..reached, far, |m, far| {
+        add_by_tasks(by_level..reached, per_task, far, |m, far| {
             let l = dec.first_lag + dec.stride * m;
             // Below `reached`, l - reach < n1: the sample reaches a level of the block.
             let lo = n0.max(l.saturating_sub(dec.reach()));
@@ -1041,11 +1048,11 @@ fn add_far(
     past: &Columns,
     from: usize,
     (n0, n1): (usize, usize),
-    sign: f64,
+    (sign, per_task): (f64, usize),
     far: &mut Mat<f64>,
     lags_below: usize,
 ) {
-    add_by_tasks(1..(n1 - from).min(stack.len()).min(lags_below), far, |j, far| {
+    add_by_tasks(1..(n1 - from).min(stack.len()).min(lags_below), per_task, far, |j, far| {
         let (lo, hi) = (n0.max(from + j), n1.min(n0 + j));
         if lo < hi {
             add_product(
@@ -1061,25 +1068,39 @@ fn add_far(
     });
 }
 
-/// Items (lags or coarse samples) per task of [`add_by_tasks`].
+/// Items (lags or coarse samples) per task of [`add_by_tasks`] in a history without the FFT:
+/// its blocks' far parts have hundreds of lags.
 const ITEMS_PER_TASK: usize = 64;
 
+/// Items per task of [`add_by_tasks`] in a history whose far lags go by FFT: its products are
+/// the 63 lags below one block, which one task of [`ITEMS_PER_TASK`] would leave to one thread
+/// (rayon runs a single task on the calling thread).
+const NEAR_ITEMS_PER_TASK: usize = 8;
+
+/// The task size of a history's products: fixed by its terms, never by the thread count, so
+/// that the bits do not depend on it. A history without FFT keeps [`ITEMS_PER_TASK`] and the
+/// bits it has always had.
+fn items_per_task(ffts: &[Option<TermFft>]) -> usize {
+    if ffts.iter().any(Option::is_some) { NEAR_ITEMS_PER_TASK } else { ITEMS_PER_TASK }
+}
+
 /// far += the sum over `items` of what `add(item, part)` adds to a zero matrix `part`: the
-/// items in fixed tasks of [`ITEMS_PER_TASK`] on the thread pool, each task's part added to
-/// `far` in the items' order, so the bits depend on the items only, not on the thread count.
+/// items in fixed tasks of `per_task` on the thread pool, each task's part added to `far` in
+/// the items' order, so the bits depend on the items only, not on the thread count.
 fn add_by_tasks(
     items: std::ops::Range<usize>,
+    per_task: usize,
     far: &mut Mat<f64>,
     add: impl Fn(usize, &mut Mat<f64>) + Sync,
 ) {
     use rayon::prelude::*;
     let (rows, cols) = (far.nrows(), far.ncols());
-    let starts: Vec<usize> = items.clone().step_by(ITEMS_PER_TASK).collect();
+    let starts: Vec<usize> = items.clone().step_by(per_task).collect();
     let parts: Vec<Mat<f64>> = starts
         .into_par_iter()
         .map(|a| {
             let mut part = Mat::zeros(rows, cols);
-            for item in a..(a + ITEMS_PER_TASK).min(items.end) {
+            for item in a..(a + per_task).min(items.end) {
                 add(item, &mut part);
             }
             part

@@ -354,22 +354,31 @@ impl InputSpectra {
 fn input_spectrum(forward: &Plan, inputs: &[f64], dim: usize, block: usize, q: usize) -> Mat<c64> {
     assert!(inputs.len() >= (q + 1) * block * dim, "the inputs of the window");
     let len = 2 * block;
-    let pairs = dim.div_ceil(2);
-    let mut buf = vec![c64::new(0.0, 0.0); pairs * len];
-    for t in 0..len {
-        if let Some(level) = (q * block + t).checked_sub(block) {
-            let x = &inputs[level * dim..(level + 1) * dim];
-            for (r, pair) in x.chunks(2).enumerate() {
-                buf[r * len + t] = c64::new(pair[0], pair.get(1).copied().unwrap_or(0.0));
+    // One transform per pair of components, the pairs on the thread pool (each is the same
+    // transform whatever the threads).
+    let pairs: Vec<Vec<c64>> = (0..dim.div_ceil(2))
+        .into_par_iter()
+        .with_min_len(PAIRS_PER_TASK)
+        .map(|r| {
+            let mut buf = vec![c64::new(0.0, 0.0); len];
+            for (t, z) in buf.iter_mut().enumerate() {
+                if let Some(level) = (q * block + t).checked_sub(block) {
+                    let x = &inputs[level * dim + 2 * r..];
+                    *z = c64::new(x[0], if 2 * r + 1 < dim { x[1] } else { 0.0 });
+                }
             }
-        }
-    }
-    forward.0.process(&mut buf);
+            forward.0.process(&mut buf);
+            buf
+        })
+        .collect();
     Mat::from_fn(dim, block + 1, |i, f| {
-        let (a, b) = split_pair(&buf[(i / 2) * len..(i / 2 + 1) * len], f);
+        let (a, b) = split_pair(&pairs[i / 2], f);
         if i % 2 == 0 { a } else { b }
     })
 }
+
+/// Pairs of input components per task of [`input_spectrum`].
+const PAIRS_PER_TASK: usize = 8;
 
 /// The inverse 2B-point DFTs of real sequences, `rows` of them, whose bins 0..=B are
 /// `per_class` (each class's bins and their values, a row per sequence; the bins above B are
