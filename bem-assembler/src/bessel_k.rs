@@ -85,24 +85,31 @@ impl RayBessel {
         let u0 = 1.0 / self.x0;
         let (half, a) = if u < 0.5 * u0 { (0, 0.0) } else { (1, 0.5 * u0) };
         let t = 4.0 * (u - a) / u0 - 1.0;
-        let [g0, g1] = [clenshaw(&self.coef[half][0], t), clenshaw(&self.coef[half][1], t)];
+        let [g0, g1] = clenshaw_pair(&self.coef[half], t);
         // sqrt(π / 2z) e^-z, with e^-z = e^{-x cos φ} (cos(x sin φ) - i sin(x sin φ)).
         let (sin, cos) = (x * self.dir.im).sin_cos();
         let front = self.root * (u.sqrt() * (-x * self.dir.re).exp()) * C64::new(cos, -sin);
         let (k0, k1) = (g0 * front, g1 * front);
-        (k0, k1, k1 / z - (z * z).inv())
+        // 1 / z = e^{-iφ} / x: no complex division.
+        let w = self.dir.conj() * u;
+        (k0, k1, k1 * w - w * w)
     }
 }
 
-/// Σ_j c_j T_j(t).
-fn clenshaw(c: &[C64; NODES], t: f64) -> C64 {
-    let (mut b1, mut b2) = (C64::new(0.0, 0.0), C64::new(0.0, 0.0));
-    for &cj in c[1..].iter().rev() {
-        let b0 = b1 * (2.0 * t) - b2 + cj;
-        b2 = b1;
-        b1 = b0;
+/// Σ_j c_j T_j(t) for the two series `c` at once: each is the same recurrence, with the same
+/// rounding, as alone, and the two interleaved chains of dependent steps keep the core busy
+/// (one chain left it waiting on each step's latency: a fifth of a Radau assembly).
+fn clenshaw_pair(c: &[[C64; NODES]; 2], t: f64) -> [C64; 2] {
+    let zero = C64::new(0.0, 0.0);
+    let (mut b1, mut b2) = ([zero; 2], [zero; 2]);
+    for j in (1..NODES).rev() {
+        for nu in 0..2 {
+            let b0 = b1[nu] * (2.0 * t) - b2[nu] + c[nu][j];
+            b2[nu] = b1[nu];
+            b1[nu] = b0;
+        }
     }
-    b1 * t - b2 + c[0]
+    [0, 1].map(|nu| b1[nu] * t - b2[nu] + c[nu][0])
 }
 
 /// The ascending series of K0, K1 and f for |z| + Re z <= [`SERIES_REACH`] (|z²/4| <= 4, so
