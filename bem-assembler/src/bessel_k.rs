@@ -77,9 +77,8 @@ impl RayBessel {
 
     /// K0(z), K1(z) and f(z) at z = x e^{iφ}, x > 0. Values whose e^-z underflows are zero.
     pub fn k0_k1_f(&self, x: f64) -> (C64, C64, C64) {
-        let z = self.dir * x;
         if x <= self.x0 {
-            return series(z);
+            return series(self.dir * x);
         }
         let u = 1.0 / x;
         let u0 = 1.0 / self.x0;

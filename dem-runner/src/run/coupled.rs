@@ -351,10 +351,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         let Marched { times, mut rows, frames, start } = march.run(&mut sys, &mut bem, &sample)?;
         timings.dem = bem.dem_seconds;
         timings.bem = make_seconds + bem.total_seconds - bem.dem_seconds;
-        let history = HistoryUse {
-            made_seconds: make_seconds,
-            ..HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), bem.history_spectra_bytes())
-        };
+        let tail = views.tails.as_ref().map(|t| &t.0);
+        let history = HistoryUse::of(views.s, tail, bem.history_spectra_bytes(), make_seconds);
         if !cp.point_probes.is_empty() {
             let t_bem = Instant::now();
             let stages = internal_history(views.p, views.tails.map(|t| t.1), bem.stage_levels());
@@ -478,8 +476,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     stats.bem_step = Some(bem_step_stats(&cp));
     if opts.coupling == CouplingPath::Fast {
         let spectra = stepper.history_spectra_bytes();
-        let of = HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), spectra);
-        stats.history = Some(HistoryUse { made_seconds: make_seconds, ..of });
+        stats.history =
+            Some(HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), spectra, make_seconds));
     }
     finish(case, &sys, &frame, &source, stats, (columns, times, rows, frames), notices)
 }

@@ -321,8 +321,9 @@ pub struct HistoryUse {
 }
 
 impl HistoryUse {
-    /// The history of the interface sequence `s` with `tail`, whose sums keep `spectra_bytes`.
-    pub fn of(s: StackRef<'_>, tail: Option<&TailView<'_>>, spectra_bytes: usize) -> Self {
+    /// The history of the interface sequence `s` with `tail`, whose sums keep `spectra_bytes`
+    /// and which took `made_seconds` to make.
+    pub fn of(s: StackRef<'_>, tail: Option<&TailView<'_>>, spectra_bytes: usize, made_seconds: f64) -> Self {
         let kind = match tail {
             None => "direct",
             Some(t) if t.decimation.is_some() => "decimated",
@@ -333,7 +334,7 @@ impl HistoryUse {
             precision: if s.is_single() { "f32" } else { "f64" },
             summed_by: if tail.is_some_and(|t| t.fft) { "fft" } else { "products" },
             spectra_mib: spectra_bytes as f64 / 1048576.0,
-            made_seconds: 0.0,
+            made_seconds,
         }
     }
 }
