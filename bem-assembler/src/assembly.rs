@@ -13,8 +13,10 @@
 //! (sum_j H_ij = 0 for a bounded domain, I for an exterior one, I / 2 less the surface beyond
 //! the mesh for a half-plane, [`crate::half_plane`]) plus, inside an element, the
 //! analytic principal value of its linear part. Gauss orders grow as the element comes closer
-//! to the collocation point and with |k2| L, where k2 is the largest wave number the pair meets
-//! on the whole CQ contour ([`WaveBound`]): the orders must not change from one s to the next.
+//! to the collocation point and with |k| L, where k is the largest wave number whose part of the
+//! kernels the pair still meets, over the whole CQ contour ([`WaveBound`]): the orders must not
+//! change from one s to the next. Each pair's terms are summed over its Gauss points before they
+//! are added to G and H (`PairSums`).
 
 use crate::Result;
 use crate::cq::Contour;
@@ -79,23 +81,26 @@ impl Element {
 /// An entry of G or H: `f64` for the static operators, `c64` in the Laplace domain, with the
 /// scalar type of its kernel blocks.
 trait Entry: Copy {
-    type Block: nalgebra::Scalar + Copy;
-    /// `self += b * w`.
-    fn add(&mut self, b: Self::Block, w: f64);
+    type Block: Term;
+    /// The block scalar 0.
+    const ZERO: Self::Block;
+    /// `self += b`.
+    fn add(&mut self, b: Self::Block);
 }
 
 impl Entry for f64 {
     type Block = f64;
-    fn add(&mut self, b: f64, w: f64) {
-        *self += b * w;
+    const ZERO: f64 = 0.0;
+    fn add(&mut self, b: f64) {
+        *self += b;
     }
 }
 
 impl Entry for c64 {
     type Block = C64;
-    fn add(&mut self, b: C64, w: f64) {
-        let v = b * w;
-        *self += c64::new(v.re, v.im);
+    const ZERO: C64 = C64::new(0.0, 0.0);
+    fn add(&mut self, b: C64) {
+        *self += c64::new(b.re, b.im);
     }
 }
 
@@ -103,7 +108,52 @@ impl Entry for c64 {
 fn add_block<E: Entry>(m: &mut Mat<E>, row: usize, col: usize, b: &Matrix2<E::Block>, w: f64) {
     for l in 0..2 {
         for c in 0..2 {
-            m[(2 * row + l, 2 * col + c)].add(b[(l, c)], w);
+            m[(2 * row + l, 2 * col + c)].add(b[(l, c)] * w);
+        }
+    }
+}
+
+/// A scalar of the kernel blocks: summed, and scaled by real weights.
+trait Term: nalgebra::Scalar + Copy + std::ops::AddAssign + std::ops::Mul<f64, Output = Self> {}
+
+impl<T: nalgebra::Scalar + Copy + std::ops::AddAssign + std::ops::Mul<f64, Output = T>> Term for T {}
+
+/// The terms of one collocation point and one element summed over the element's Gauss
+/// points, then added to G and H once ([`Self::add_to`]): the blocks of G's columns of the
+/// element's two traction nodes and of H's columns of its two displacement nodes. Summing
+/// here first writes each matrix entry once per element, not once per Gauss point (in the
+/// Laplace domain the writes cost as much as the kernels' Bessel functions did).
+#[derive(Clone, Copy)]
+struct PairSums<B: nalgebra::Scalar> {
+    g: [Matrix2<B>; 2],
+    h: [Matrix2<B>; 2],
+}
+
+impl<B: Term> PairSums<B> {
+    fn zero(zero: B) -> Self {
+        let z = Matrix2::from_element(zero);
+        Self { g: [z; 2], h: [z; 2] }
+    }
+
+    /// One Gauss point (q, weight w) of `el`: the kernel blocks `u`, `t` there, times the
+    /// shapes 1 - q and q and the element's length.
+    fn add_point(&mut self, el: &Element, (q, w): (f64, f64), (u, t): (&Matrix2<B>, &Matrix2<B>)) {
+        let shape = [(1.0 - q) * w * el.len, q * w * el.len];
+        for ((g, h), &f) in self.g.iter_mut().zip(&mut self.h).zip(&shape) {
+            for (sum, &x) in g.iter_mut().zip(u.iter()) {
+                *sum += x * f;
+            }
+            for (sum, &x) in h.iter_mut().zip(t.iter()) {
+                *sum += x * f;
+            }
+        }
+    }
+
+    /// Adds the sums to block row `row` of G and H.
+    fn add_to<E: Entry<Block = B>>(&self, el: &Element, row: usize, (g, h): (&mut Mat<E>, &mut Mat<E>)) {
+        for k in 0..2 {
+            add_block(g, row, el.traction[k], &self.g[k], 1.0);
+            add_block(h, row, el.nodes[k], &self.h[k], 1.0);
         }
     }
 }
@@ -118,56 +168,55 @@ fn integrate_element<E: Entry, Fail>(
     xi: P2,
     rule: &[(f64, f64)],
     row: usize,
-    (g, h): (&mut Mat<E>, &mut Mat<E>),
+    gh: (&mut Mat<E>, &mut Mat<E>),
     mut kernel: impl FnMut(P2, P2) -> std::result::Result<(Matrix2<E::Block>, Matrix2<E::Block>), Fail>,
 ) -> std::result::Result<(), Fail> {
+    let mut sums = PairSums::zero(E::ZERO);
     for &(q, w) in rule {
         let (u, t) = kernel(el.pa + (el.pb - el.pa) * q - xi, el.normal)?;
-        add_at_point(el, (q, w), row, (&mut *g, &mut *h), (&u, &t));
+        sums.add_point(el, (q, w), (&u, &t));
     }
+    sums.add_to(el, row, gh);
     Ok(())
 }
 
-/// One Gauss point (q, weight w) of [`integrate_element`]: the blocks `u`, `t` of the kernel
-/// there, times the shapes 1 - q and q, added to G's columns of the element's traction nodes
-/// and H's columns of its displacement nodes, block row `row`.
-fn add_at_point<E: Entry>(
-    el: &Element,
-    (q, w): (f64, f64),
-    row: usize,
-    (g, h): (&mut Mat<E>, &mut Mat<E>),
-    (u, t): (&Matrix2<E::Block>, &Matrix2<E::Block>),
-) {
-    let shape = [(1.0 - q) * w * el.len, q * w * el.len];
-    for (&node, &w) in el.traction.iter().zip(&shape) {
-        add_block(g, row, node, u, w);
-    }
-    for (&node, &w) in el.nodes.iter().zip(&shape) {
-        add_block(h, row, node, t, w);
-    }
-}
-
-/// The largest S-wave number |k2| = |s| / c_s that each element pair meets over a set of
-/// Laplace parameters (a CQ contour); it fixes the pair's Gauss orders for all of them.
+/// The largest wave number |k| that each element pair must resolve over a set of Laplace
+/// parameters (a CQ contour); it fixes the pair's Gauss orders for all of them.
 ///
 /// Why one order for all s: a rule that gains points as |s| grows makes G(s) and H(s)
 /// piecewise in s, with jumps of the size of the quadrature error (about 1e-6 here). The CQ
 /// weights of such a function are not those of an analytic one: measured on the 35 cm cavity,
 /// sum_i G^(i) X^(k-i) = H^(k) (X the weights of G^-1 H) then fails by 1e-6 |H^(0)| at every k
 /// whatever eps, while with orders fixed per pair it fails by sqrt(eps) / 10, as the
-/// contour's aliasing predicts. A pair only needs the wave numbers at which its kernels have
-/// not decayed over the pair's distance (`kernels::decayed`).
+/// contour's aliasing predicts.
+///
+/// Which waves a pair must resolve: the kernels are a P part (k1 = s / c_p) and an S part
+/// (k2 = s / c_s), each of size e^{-Re k r} at distance r. A part that has fallen below
+/// e^{-[`RESOLVED_DECAY`]} over the pair's distance is integrated with the points the other
+/// waves need: its quadrature error is then at most its own size, far below the rule's own
+/// error, and the rule is still fixed per pair. This matters for Radau IIA contours, whose
+/// largest |s| have small real parts (s Δt = 1 ± i sqrt(11) for radau2 at zeta = -1): with
+/// the bound taken at every s that has not decayed to e^-50 (the kernels' own cut-off,
+/// `kernels::decayed`), nearly every pair got the points of the largest |k2|.
 #[derive(Debug, Clone)]
 pub struct WaveBound {
-    /// (Re k1, largest |k2| among the parameters with Re k1 up to this one), by Re k1.
+    /// (Re k, largest |k| among the waves with Re k up to this one), by Re k, for the P and
+    /// the S wave of every parameter.
     by_decay: Vec<(f64, f64)>,
 }
+
+/// Re(k r) beyond which a wave's part of the kernels (of size e^{-Re k r}) no longer sets a
+/// pair's Gauss order: e^-23 = 1e-10, four orders below the rule's own error.
+pub const RESOLVED_DECAY: f64 = 23.0;
 
 impl WaveBound {
     /// The bound over `frequencies` for `mat`.
     pub fn new(mat: &Elastic, frequencies: impl IntoIterator<Item = C64>) -> Self {
-        let mut by_decay: Vec<(f64, f64)> =
-            frequencies.into_iter().map(|s| (s.re / mat.c_p(), s.norm() / mat.c_s())).collect();
+        let (cp, cs) = (mat.c_p(), mat.c_s());
+        let mut by_decay: Vec<(f64, f64)> = frequencies
+            .into_iter()
+            .flat_map(|s| [(s.re / cp, s.norm() / cp), (s.re / cs, s.norm() / cs)])
+            .collect();
         by_decay.sort_by(|a, b| a.0.total_cmp(&b.0));
         let mut largest: f64 = 0.0;
         for entry in &mut by_decay {
@@ -182,10 +231,10 @@ impl WaveBound {
         Self::new(mat, (0..contour.samples_needed()).flat_map(|l| contour.stage_frequencies(l).s))
     }
 
-    /// Largest |k2| among the parameters whose P wave has not decayed over `near`
-    /// (`kernels::decayed`); 0 when it has at all of them.
-    pub fn k2_within(&self, near: f64) -> f64 {
-        let alive = self.by_decay.partition_point(|&(re_k1, _)| !decayed(re_k1, near));
+    /// Largest |k| among the waves (P or S, at any of the parameters) whose part of the kernels
+    /// has not fallen below e^{-RESOLVED_DECAY} over `near`; 0 when none is left.
+    pub fn k_within(&self, near: f64) -> f64 {
+        let alive = self.by_decay.partition_point(|&(re_k, _)| re_k * near <= RESOLVED_DECAY);
         if alive == 0 { 0.0 } else { self.by_decay[alive - 1].1 }
     }
 }
@@ -383,18 +432,20 @@ pub fn assemble_many(
     let complex = |m: &Mat<f64>| Mat::<c64>::from_fn(m.nrows(), m.ncols(), |r, c| c64::new(m[(r, c)], 0.0));
     let mut out: Vec<Influence> =
         s.iter().map(|_| Influence { g: complex(&stat.g), h: complex(&stat.h) }).collect();
+    let mut sums = vec![PairSums::zero(C64::new(0.0, 0.0)); s.len()];
     for i in 0..ts.len() {
         let xi = ts.point(mesh, i);
         for e in 0..mesh.elements.len() {
             let el = Element::of(mesh, ts, e);
             let rel = relation(ts, mesh, i, e);
             let near = mesh.distance_to_element(e, xi);
-            let pair_rule = rule(rel, near / el.len, waves.k2_within(near) * el.len);
+            let pair_rule = rule(rel, near / el.len, waves.k_within(near) * el.len);
+            sums.fill(PairSums::zero(C64::new(0.0, 0.0)));
             for &(q, w) in &pair_rule {
                 let d = el.pa + (el.pb - el.pa) * q - xi;
                 let (us, tst) = kelvin(mat, d, el.normal);
                 let (us, tst) = (to_c(&us), to_c(&tst));
-                for ((kernel, re_k1), inf) in kernels.iter().zip(&mut out) {
+                for ((kernel, re_k1), sum) in kernels.iter().zip(&mut sums) {
                     // Where the dynamic kernels vanish G, H = static + (0 - static), the static
                     // part integrated as in the other branch, so that nothing jumps at the switch.
                     let (u, t) = if rel == Relation::Regular && decayed(*re_k1, near) {
@@ -403,8 +454,11 @@ pub fn assemble_many(
                         let kp = kernel.eval(d, el.normal)?;
                         (kp.u - us, kp.t - tst)
                     };
-                    add_at_point(&el, (q, w), i, (&mut inf.g, &mut inf.h), (&u, &t));
+                    sum.add_point(&el, (q, w), (&u, &t));
                 }
+            }
+            for (sum, inf) in sums.iter().zip(&mut out) {
+                sum.add_to(&el, i, (&mut inf.g, &mut inf.h));
             }
         }
     }
@@ -428,7 +482,7 @@ pub fn internal(
         for e in 0..mesh.elements.len() {
             let el = Element::of(mesh, ts, e);
             let near = mesh.distance_to_element(e, xi);
-            let pair_rule = rule(Relation::Regular, near / el.len, waves.k2_within(near) * el.len);
+            let pair_rule = rule(Relation::Regular, near / el.len, waves.k_within(near) * el.len);
             let laplace = |d, n| kernel.eval(d, n).map(|kp| (kp.u, kp.t));
             integrate_element(&el, xi, &pair_rule, p, (&mut g, &mut h), laplace)?;
         }
@@ -570,19 +624,26 @@ mod tests {
     }
 
     #[test]
-    fn wave_bound_is_the_largest_wave_number_not_yet_decayed_over_the_distance() {
+    fn wave_bound_is_the_largest_wave_number_whose_part_has_not_decayed_over_the_distance() {
         let mat = Elastic::from_young(1.0e5, 0.0, 1000.0);
         let (cp, cs) = (mat.c_p(), mat.c_s());
-        let freqs = [C64::new(100.0, 0.0), C64::new(1000.0, 0.0), C64::new(10.0, 500.0)];
+        // A damped high s, an oscillating one with a small real part (a Radau IIA stage), a
+        // small one.
+        let freqs = [C64::new(1000.0, 0.0), C64::new(10.0, 500.0), C64::new(2.0, 1.0)];
         let w = WaveBound::new(&mat, freqs);
-        let k2 = |s: C64| s.norm() / cs;
-        assert_eq!(w.k2_within(0.0), k2(freqs[1]));
-        // Re k1 r = 50 between the first two: the 1000 s^-1 wave has decayed.
-        let r = 50.0 * cp / 500.0;
-        assert_eq!(w.k2_within(r), k2(freqs[2]));
-        // Only the Re s = 10 one is left, then none.
-        assert_eq!(w.k2_within(50.0 * cp / 50.0), k2(freqs[2]));
-        assert_eq!(w.k2_within(50.0 * cp / 5.0), 0.0);
+        let at = |re: f64, cut: f64| RESOLVED_DECAY / (re / cut);
+        // Close by, every wave counts: the S wave of the largest |s|.
+        assert_eq!(w.k_within(0.0), 1000.0 / cs);
+        // Beyond the S wave of s = 1000, its P wave; beyond that, the oscillating s's S wave
+        // (Re k2 r = 0.14 there), although s = 1000's P part is still above e^-50.
+        assert_eq!(w.k_within(0.99 * at(1000.0, cp)), 1000.0 / cp);
+        assert_eq!(w.k_within(1.01 * at(1000.0, cp)), freqs[1].norm() / cs);
+        assert!(!decayed(1000.0 / cp, 1.01 * at(1000.0, cp)));
+        // Then its P wave, then the small s's S and P waves, then nothing.
+        assert_eq!(w.k_within(1.01 * at(10.0, cs)), freqs[1].norm() / cp);
+        assert_eq!(w.k_within(1.01 * at(10.0, cp)), freqs[2].norm() / cs);
+        assert_eq!(w.k_within(1.01 * at(2.0, cs)), freqs[2].norm() / cp);
+        assert_eq!(w.k_within(1.01 * at(2.0, cp)), 0.0);
     }
 
     #[test]

@@ -27,8 +27,10 @@ use std::f64::consts::PI;
 const DECAYED: f64 = 50.0;
 
 /// Whether the kernels are taken as zero at distance `r` for Re k1 = `re_k1` (k1 = s / c_p,
-/// the slower-decaying wave). The kernels, the assembly's shortcut and the Gauss orders of
-/// [`WaveBound`](crate::assembly::WaveBound) all use this one test, so they switch together.
+/// the slower-decaying wave). The kernels and the assembly's shortcut use this one test, so
+/// they switch together. The Gauss orders of [`WaveBound`](crate::assembly::WaveBound) stop
+/// following a wave earlier, at e^-23 ([`RESOLVED_DECAY`](crate::assembly::RESOLVED_DECAY)):
+/// they are fixed per pair, so nothing jumps where this test switches.
 pub(crate) fn decayed(re_k1: f64, r: f64) -> bool {
     re_k1 * r > DECAYED
 }
