@@ -20,7 +20,9 @@ use crate::mesh::{BoundaryMesh, P2};
 use crate::traction_space::TractionSpace;
 use faer::{Mat, c64};
 use num_complex::Complex64 as C64;
-use rayon::prelude::{IndexedParallelIterator, ParallelIterator, ParallelSlice, ParallelSliceMut};
+use rayon::prelude::{
+    IndexedParallelIterator, IntoParallelRefMutIterator, ParallelIterator, ParallelSlice, ParallelSliceMut,
+};
 use rustfft::FftPlanner;
 use std::ops::Range;
 
@@ -214,45 +216,115 @@ fn probe_transfer(geo: &Geometry<'_>, mat: &Elastic, s: C64, g_inv_h: &Mat<c64>)
 }
 
 /// Weights of every entry of a matrix-valued function from its samples (l = 0..=L/2): one FFT
-/// per pair of entries ([`Contour::weights_of_two_into`]), in parallel, into a buffer entry by
-/// entry, then transposed to the stack's lag-major layout eight lags at a time (so each entry's
-/// weights are read a cache line at a time).
+/// per pair of entries ([`Contour::weights_of_two_into`]), in parallel over tiles of entries,
+/// then moved to the stack's lag-major layout in parallel over lags.
+///
+/// Memory order, which sets the speed (samples and stack are up to GBs): a tile is
+/// [`TILE_ROWS`] x [`TILE_COLS`] entries, so that its samples are read a cache line of a
+/// column (faer is column-major) at a time; its weights are kept lag by lag, each lag's
+/// entries row by row, so that the second pass reads a tile's lags as one contiguous run and
+/// writes whole runs of a stack row. (An entry-by-entry buffer made the second pass read each
+/// entry's few lags a page apart: on the 2.5 cm rod's G and H, 5001 lags, that pass alone took
+/// 10 s of 49.)
 fn to_stack(contour: &Contour, samples: &[&Mat<c64>]) -> Stack {
     const LAGS_PER_PASS: usize = 8;
     let (rows, cols) = (samples[0].nrows(), samples[0].ncols());
     let (steps, entries) = (contour.steps + 1, rows * cols);
-    let mut by_entry = vec![0.0; entries * steps];
-    let values = |idx: usize, out: &mut Vec<C64>| {
-        out.clear();
-        if idx < entries {
-            let (i, j) = (idx / cols, idx % cols);
-            out.extend(samples.iter().map(|m| C64::new(m[(i, j)].re, m[(i, j)].im)));
-        } else {
-            out.resize(samples.len(), C64::new(0.0, 0.0));
-        }
-    };
-    by_entry.par_chunks_mut(2 * steps).enumerate().for_each_init(
-        || (FftPlanner::new(), Vec::new(), Vec::new(), Vec::new(), vec![0.0; steps]),
-        |(planner, scratch, a, b, spare), (pair, out)| {
-            values(2 * pair, a);
-            values(2 * pair + 1, b);
-            let (out_a, out_b) = out.split_at_mut(steps);
-            let out_b = if out_b.is_empty() { &mut spare[..] } else { out_b };
-            contour.weights_of_two_into((a, b), planner, scratch, (out_a, out_b));
+    let tiles = Tile::cover(rows, cols);
+    let mut by_tile = vec![0.0; entries * steps];
+    let mut parts: Vec<(&Tile, &mut [f64])> = Vec::with_capacity(tiles.len());
+    let mut rest = &mut by_tile[..];
+    for tile in &tiles {
+        let (part, after) = rest.split_at_mut(tile.len() * steps);
+        parts.push((tile, part));
+        rest = after;
+    }
+    parts.par_iter_mut().for_each_init(
+        || (FftPlanner::new(), Vec::new(), Vec::new(), Vec::new(), vec![0.0; 2 * steps]),
+        |(planner, scratch, a, b, out), (tile, part)| {
+            // Entries in pairs, down each column of the tile (the last one alone if odd).
+            let cells: Vec<(usize, usize)> =
+                (tile.j0..tile.j1).flat_map(|j| (tile.i0..tile.i1).map(move |i| (i, j))).collect();
+            for pair in cells.chunks(2) {
+                let gather = |at: Option<&(usize, usize)>, v: &mut Vec<C64>| {
+                    v.clear();
+                    match at {
+                        Some(&(i, j)) => {
+                            v.extend(samples.iter().map(|m| C64::new(m[(i, j)].re, m[(i, j)].im)))
+                        }
+                        None => v.resize(samples.len(), C64::new(0.0, 0.0)),
+                    }
+                };
+                gather(pair.first(), a);
+                gather(pair.get(1), b);
+                let (out_a, out_b) = out.split_at_mut(steps);
+                contour.weights_of_two_into((a, b), planner, scratch, (out_a, out_b));
+                for (&(i, j), w) in pair.iter().zip([&*out_a, &*out_b]) {
+                    let at = tile.position(i, j);
+                    for (k, &x) in w.iter().enumerate() {
+                        part[k * tile.len() + at] = x;
+                    }
+                }
+            }
         },
     );
     let mut data = vec![0.0; steps * entries];
     if entries > 0 {
         data.par_chunks_mut(LAGS_PER_PASS * entries).enumerate().for_each(|(pass, block)| {
             let (k0, lags) = (pass * LAGS_PER_PASS, block.len() / entries);
-            for (idx, w) in by_entry.chunks_exact(steps).enumerate() {
-                for (dk, &x) in w[k0..k0 + lags].iter().enumerate() {
-                    block[dk * entries + idx] = x;
+            for (tile, part) in &parts {
+                let (n, width) = (tile.len(), tile.j1 - tile.j0);
+                for dk in 0..lags {
+                    let lag = &part[(k0 + dk) * n..][..n];
+                    for (r, run) in lag.chunks_exact(width).enumerate() {
+                        let at = dk * entries + (tile.i0 + r) * cols + tile.j0;
+                        block[at..at + width].copy_from_slice(run);
+                    }
                 }
             }
         });
     }
     Stack { rows, cols, data }
+}
+
+/// Rows of a [`to_stack`] tile: four `c64`, one cache line of a sample's column.
+const TILE_ROWS: usize = 4;
+/// Columns of a [`to_stack`] tile: sixteen `f64`, two cache lines of a stack's row.
+const TILE_COLS: usize = 16;
+
+/// Entries i0..i1 x j0..j1 of a matrix, a tile of [`to_stack`] (cut at the matrix's edges).
+#[derive(Debug, Clone, Copy)]
+struct Tile {
+    i0: usize,
+    i1: usize,
+    j0: usize,
+    j1: usize,
+}
+
+impl Tile {
+    /// The tiles of a rows x cols matrix, row of tiles by row of tiles.
+    fn cover(rows: usize, cols: usize) -> Vec<Tile> {
+        (0..rows)
+            .step_by(TILE_ROWS)
+            .flat_map(|i0| {
+                (0..cols).step_by(TILE_COLS).map(move |j0| Tile {
+                    i0,
+                    i1: (i0 + TILE_ROWS).min(rows),
+                    j0,
+                    j1: (j0 + TILE_COLS).min(cols),
+                })
+            })
+            .collect()
+    }
+
+    fn len(&self) -> usize {
+        (self.i1 - self.i0) * (self.j1 - self.j0)
+    }
+
+    /// Where entry (i, j) sits among the tile's entries of one lag (row by row).
+    fn position(&self, i: usize, j: usize) -> usize {
+        (i - self.i0) * (self.j1 - self.j0) + (j - self.j0)
+    }
 }
 
 fn g_and_h_stacks(contour: &Contour, samples: &[Sample], want: Wanted) -> Option<(Stack, Stack)> {
@@ -555,9 +627,10 @@ mod tests {
     #[test]
     fn to_stack_holds_each_entrys_weights_at_each_lag() {
         // Entries transformed in pairs agree with one at a time to round-off (amplified by the
-        // contour's R^-k, about 1e5 here), also for the unpaired last entry (15 entries).
+        // contour's R^-k, about 1e5 here), also for the unpaired last entry (407 entries:
+        // tiles whole and cut at both edges).
         let contour = Contour::new(CqScheme::Bdf2, 1e-3, 37, 1e-10);
-        let (rows, cols) = (5, 3);
+        let (rows, cols) = (11, 37);
         let mats: Vec<Mat<c64>> =
             (0..contour.samples_needed()).map(|l| sample_matrix(rows, cols, l)).collect();
         let stack = to_stack(&contour, &mats.iter().collect::<Vec<_>>());
