@@ -21,7 +21,7 @@
 use crate::Result;
 use crate::cq::Contour;
 use crate::half_plane::{surface_rays, surface_tail};
-use crate::kernels::{Elastic, LaplaceKernel, decayed, kelvin};
+use crate::kernels::{Elastic, LaplaceKernel, PointGeometry, decayed, kelvin};
 use crate::mesh::{BoundaryMesh, P2, Region};
 use crate::quadrature::{MAX_ORDER, gauss_legendre};
 use crate::traction_space::{Collocation, TractionSpace};
@@ -154,6 +154,29 @@ impl<B: Term> PairSums<B> {
         for k in 0..2 {
             add_block(g, row, el.traction[k], &self.g[k], 1.0);
             add_block(h, row, el.nodes[k], &self.h[k], 1.0);
+        }
+    }
+
+    /// [`Self::add_to`] into G and H held transposed: the same sums added to the same entries,
+    /// at block column `row` of G^T and H^T.
+    fn add_to_transposed<E: Entry<Block = B>>(
+        &self,
+        el: &Element,
+        row: usize,
+        (g_t, h_t): (&mut Mat<E>, &mut Mat<E>),
+    ) {
+        for k in 0..2 {
+            add_block_transposed(g_t, row, el.traction[k], &self.g[k]);
+            add_block_transposed(h_t, row, el.nodes[k], &self.h[k]);
+        }
+    }
+}
+
+/// Adds the 2x2 block `b` of block (row, col) of a matrix to `m_t`, its transpose.
+fn add_block_transposed<E: Entry>(m_t: &mut Mat<E>, row: usize, col: usize, b: &Matrix2<E::Block>) {
+    for l in 0..2 {
+        for c in 0..2 {
+            m_t[(2 * col + c, 2 * row + l)].add(b[(l, c)]);
         }
     }
 }
@@ -418,7 +441,14 @@ pub fn assemble(
 /// distance and Kelvin blocks do not depend on s, so they are computed once for all of them
 /// (a Runge-Kutta contour point has one s per stage; the assembler passes a chunk of contour
 /// points). Each s's entries receive their terms in the order [`assemble`] alone adds them,
-/// so the result is the same bits. Memory: one G and one H per s.
+/// so the result is the same bits. Memory: one G and one H per s, and one more of each while
+/// they are turned back from the transposes they are built as.
+///
+/// Why transposed: a collocation point's sweep over the elements fills its two rows of every
+/// s's G and H. Column-major, each 2x2 block touched a cache line of its own per s, and the
+/// chunk's matrices (tens of MB) do not stay in cache, so the adds cost as much as a fifth of
+/// the assembly (the 2.5 cm rod, radau2). In G^T those rows are two contiguous columns that
+/// the sweep writes in order.
 pub fn assemble_many(
     mesh: &BoundaryMesh,
     ts: &TractionSpace,
@@ -429,9 +459,10 @@ pub fn assemble_many(
 ) -> Result<Vec<Influence>> {
     let kernels: Vec<(LaplaceKernel, f64)> =
         s.iter().map(|&s| (LaplaceKernel::new(*mat, s), s.re / mat.c_p())).collect();
-    let complex = |m: &Mat<f64>| Mat::<c64>::from_fn(m.nrows(), m.ncols(), |r, c| c64::new(m[(r, c)], 0.0));
-    let mut out: Vec<Influence> =
-        s.iter().map(|_| Influence { g: complex(&stat.g), h: complex(&stat.h) }).collect();
+    let transposed =
+        |m: &Mat<f64>| Mat::<c64>::from_fn(m.ncols(), m.nrows(), |r, c| c64::new(m[(c, r)], 0.0));
+    let mut out: Vec<(Mat<c64>, Mat<c64>)> =
+        s.iter().map(|_| (transposed(&stat.g), transposed(&stat.h))).collect();
     let mut sums = vec![PairSums::zero(C64::new(0.0, 0.0)); s.len()];
     for i in 0..ts.len() {
         let xi = ts.point(mesh, i);
@@ -445,24 +476,28 @@ pub fn assemble_many(
                 let d = el.pa + (el.pb - el.pa) * q - xi;
                 let (us, tst) = kelvin(mat, d, el.normal);
                 let (us, tst) = (to_c(&us), to_c(&tst));
+                let geo = PointGeometry::new(mat, d, el.normal);
                 for ((kernel, re_k1), sum) in kernels.iter().zip(&mut sums) {
                     // Where the dynamic kernels vanish G, H = static + (0 - static), the static
                     // part integrated as in the other branch, so that nothing jumps at the switch.
                     let (u, t) = if rel == Relation::Regular && decayed(*re_k1, near) {
                         (-us, -tst)
                     } else {
-                        let kp = kernel.eval(d, el.normal)?;
+                        let kp = kernel.eval_at(&geo)?;
                         (kp.u - us, kp.t - tst)
                     };
                     sum.add_point(&el, (q, w), (&u, &t));
                 }
             }
-            for (sum, inf) in sums.iter().zip(&mut out) {
-                sum.add_to(&el, i, (&mut inf.g, &mut inf.h));
+            for (sum, (g_t, h_t)) in sums.iter().zip(&mut out) {
+                sum.add_to_transposed(&el, i, (g_t, h_t));
             }
         }
     }
-    Ok(out)
+    Ok(out
+        .into_iter()
+        .map(|(g_t, h_t)| Influence { g: g_t.transpose().to_owned(), h: h_t.transpose().to_owned() })
+        .collect())
 }
 
 /// G_int and H_int of eq. (35) for internal points (C = I): u(p) = G_int t - H_int u.

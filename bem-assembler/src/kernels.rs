@@ -84,6 +84,9 @@ pub struct LaplaceKernel {
     k1: C64,
     k2: C64,
     beta2: f64,
+    /// |k1|, |k2|: the distances along the ray per unit r (kept: `norm` is a hypot, and
+    /// [`Self::radial`] runs at every Gauss point and s).
+    k_abs: (f64, f64),
     /// K0, K1 along arg s, for both waves ([`RayBessel`]; None: Amos at every point).
     ray: Option<RayBessel>,
 }
@@ -101,7 +104,8 @@ impl LaplaceKernel {
     /// Kernels of `mat` at s.
     pub fn new(mat: Elastic, s: C64) -> Self {
         let (cp, cs) = (mat.c_p(), mat.c_s());
-        Self { mat, k1: s / cp, k2: s / cs, beta2: (cs / cp).powi(2), ray: RayBessel::new(s) }
+        let (k1, k2) = (s / cp, s / cs);
+        Self { mat, k1, k2, beta2: (cs / cp).powi(2), k_abs: (k1.norm(), k2.norm()), ray: RayBessel::new(s) }
     }
 
     /// psi, psi', chi, chi' at distance r. Where even the slower wave has decayed by e^-50
@@ -113,7 +117,7 @@ impl LaplaceKernel {
             return Ok((zero, zero, zero, zero));
         }
         let ((a0, a1, fa), (b0, b1, fb)) = match &self.ray {
-            Some(ray) => (ray.k0_k1_f(self.k2.norm() * r), ray.k0_k1_f(self.k1.norm() * r)),
+            Some(ray) => (ray.k0_k1_f(self.k_abs.1 * r), ray.k0_k1_f(self.k_abs.0 * r)),
             None => (k0_k1_f(self.k2 * r)?, k0_k1_f(self.k1 * r)?),
         };
         let b2 = self.beta2;
@@ -128,62 +132,79 @@ impl LaplaceKernel {
     pub fn u(&self, d: Vector2<f64>) -> Result<Matrix2<C64>> {
         let r = d.norm();
         let (psi, _, chi, _) = self.radial(r)?;
-        Ok(u_from(psi, chi, d / r, self.mat.mu))
+        let rh = d / r;
+        Ok(u_from(psi, chi, &(rh * rh.transpose()), self.mat.mu))
     }
 
     /// U* and T* for d = x - xi (d != 0) and the unit normal n at x.
     pub fn eval(&self, d: Vector2<f64>, n: Vector2<f64>) -> Result<KernelPair> {
-        let r = d.norm();
-        let (psi, dpsi, chi, dchi) = self.radial(r)?;
-        let rh = d / r;
+        self.eval_at(&PointGeometry::new(&self.mat, d, n))
+    }
+
+    /// [`Self::eval`] at a point pair's geometry, made once for every s (`geo` of this
+    /// kernel's material).
+    pub fn eval_at(&self, geo: &PointGeometry) -> Result<KernelPair> {
+        let (psi, dpsi, chi, dchi) = self.radial(geo.r)?;
+        let c = 1.0 / (2.0 * PI * self.mat.mu);
+        let (da, db, b_r) = (dpsi * c, dchi * c, chi * c / geo.r);
         Ok(KernelPair {
-            u: u_from(psi, chi, rh, self.mat.mu),
-            t: traction(&self.mat, r, rh, n, psi, dpsi, chi, dchi),
+            u: u_from(psi, chi, &geo.rh_rh, self.mat.mu),
+            t: Matrix2::from_fn(|l, m| {
+                da * geo.traction[0][(l, m)] + db * geo.traction[1][(l, m)] + b_r * geo.traction[2][(l, m)]
+            }),
         })
     }
 }
 
-fn u_from(psi: C64, chi: C64, rh: Vector2<f64>, mu: f64) -> Matrix2<C64> {
+/// U*_lm = (psi delta_lm - chi rh_l rh_m) / (2 pi mu).
+fn u_from(psi: C64, chi: C64, rh_rh: &Matrix2<f64>, mu: f64) -> Matrix2<C64> {
     let c = 1.0 / (2.0 * PI * mu);
-    Matrix2::from_fn(|l, m| (if l == m { psi } else { C64::new(0.0, 0.0) } - chi * (rh[l] * rh[m])) * c)
+    Matrix2::from_fn(|l, m| (if l == m { psi } else { C64::new(0.0, 0.0) } - chi * rh_rh[(l, m)]) * c)
 }
 
-/// Traction t_m at x, for the displacement field u_i = A delta_il - B rh_i rh_l of a unit load
-/// in direction l (A = psi / 2 pi mu, B = chi / 2 pi mu), row l of the result.
-#[allow(clippy::too_many_arguments)]
-fn traction(
-    mat: &Elastic,
+/// What U* and T* need of a point pair besides s: the distance r, rh rh^T (rh = d / r), and
+/// T* split by the radial functions it is linear in. T*_lm is the traction t_m at x with unit
+/// normal n of u_i = A delta_il - B rh_i rh_l (a unit load in direction l; A = psi / 2 pi mu,
+/// B = chi / 2 pi mu): with grad_ij = d u_i / d x_j =
+/// A' rh_j delta_il - B' rh_i rh_j rh_l - (B / r) [(delta_ij - rh_i rh_j) rh_l + rh_i (delta_lj - rh_l rh_j)]
+/// and sigma = lambda div u I + mu (grad + grad^T), T*_lm = sum_j sigma_mj n_j, so
+/// T* = A' T_0 + B' T_1 + (B / r) T_2 with real T_k of the geometry alone.
+#[derive(Debug, Clone, Copy)]
+pub struct PointGeometry {
     r: f64,
-    rh: Vector2<f64>,
-    n: Vector2<f64>,
-    psi: C64,
-    dpsi: C64,
-    chi: C64,
-    dchi: C64,
-) -> Matrix2<C64> {
-    let _ = psi;
-    let c = 1.0 / (2.0 * PI * mat.mu);
-    let (da, b, db) = (dpsi * c, chi * c, dchi * c);
-    let delta = |a: usize, b: usize| if a == b { 1.0 } else { 0.0 };
-    let mut t = Matrix2::zeros();
-    for l in 0..2 {
-        // grad[i][j] = d u_i / d x_j.
-        let grad = Matrix2::from_fn(|i, j| {
-            da * (rh[j] * delta(i, l))
-                - db * (rh[j] * rh[i] * rh[l])
-                - b / r * ((delta(i, j) - rh[i] * rh[j]) * rh[l] + rh[i] * (delta(l, j) - rh[l] * rh[j]))
-        });
-        let div = grad[(0, 0)] + grad[(1, 1)];
-        for m in 0..2 {
-            let mut tm = C64::new(0.0, 0.0);
-            for j in 0..2 {
-                let sigma = div * (mat.lambda * delta(m, j)) + (grad[(m, j)] + grad[(j, m)]) * mat.mu;
-                tm += sigma * n[j];
-            }
-            t[(l, m)] = tm;
+    rh_rh: Matrix2<f64>,
+    /// T_0, T_1, T_2.
+    traction: [Matrix2<f64>; 3],
+}
+
+impl PointGeometry {
+    /// The geometry of d = x - xi (d != 0) and the unit normal n at x, for `mat`.
+    pub fn new(mat: &Elastic, d: Vector2<f64>, n: Vector2<f64>) -> Self {
+        let r = d.norm();
+        let rh = d / r;
+        fn delta(a: usize, b: usize) -> f64 {
+            if a == b { 1.0 } else { 0.0 }
         }
+        /// The part of grad_ij for load direction l that multiplies A', B' or B / r: (i, j, l, rh).
+        type GradPart = fn(usize, usize, usize, &Vector2<f64>) -> f64;
+        let parts: [GradPart; 3] = [
+            |i: usize, j: usize, l: usize, rh: &Vector2<f64>| rh[j] * delta(i, l),
+            |i: usize, j: usize, l: usize, rh: &Vector2<f64>| -(rh[j] * rh[i] * rh[l]),
+            |i: usize, j: usize, l: usize, rh: &Vector2<f64>| {
+                -((delta(i, j) - rh[i] * rh[j]) * rh[l] + rh[i] * (delta(l, j) - rh[l] * rh[j]))
+            },
+        ];
+        let traction = parts.map(|part| {
+            Matrix2::from_fn(|l, m| {
+                let grad = Matrix2::from_fn(|i, j| part(i, j, l, &rh));
+                let div = grad[(0, 0)] + grad[(1, 1)];
+                (0..2)
+                    .map(|j| (div * mat.lambda * delta(m, j) + (grad[(m, j)] + grad[(j, m)]) * mat.mu) * n[j])
+                    .sum()
+            })
+        });
+        Self { r, rh_rh: rh * rh.transpose(), traction }
     }
-    t
 }
 
 /// Static Kelvin solution (plane strain): U_lm = [-(3 - 4 nu) ln r delta + rh_l rh_m] / (8 pi mu (1 - nu)),
@@ -287,6 +308,51 @@ mod tests {
         let (a, b) = (k.u(d).unwrap(), k.u(-d).unwrap());
         assert!(max_abs(&(a - b)) < 1e-15 * max_abs(&a));
         assert!(max_abs(&(a - a.transpose())) < 1e-15 * max_abs(&a));
+    }
+
+    #[test]
+    fn traction_split_by_the_radial_functions_is_the_stress_of_the_gradient() {
+        // T* from PointGeometry's T_k against sigma(grad u*) n formed per s, entry by entry,
+        // at s on and off the real axis, near and far, nu = 0 and 0.3.
+        for nu in [0.0, 0.3] {
+            let mat = mat(nu);
+            let delta = |a: usize, b: usize| if a == b { 1.0 } else { 0.0 };
+            for s in [C64::new(50.0, 0.0), C64::new(3.0, 400.0), C64::new(800.0, -900.0)] {
+                let k = LaplaceKernel::new(mat, s);
+                for (d, n) in [((0.03, -0.02), (0.6, 0.8)), ((1.7, 0.4), (-1.0, 0.0))] {
+                    let (d, n) = (Vector2::new(d.0, d.1), Vector2::new(n.0, n.1));
+                    let got = k.eval(d, n).unwrap().t;
+                    let r = d.norm();
+                    let rh = d / r;
+                    let (_, dpsi, chi, dchi) = k.radial(r).unwrap();
+                    let c = 1.0 / (2.0 * PI * mat.mu);
+                    let (da, b, db) = (dpsi * c, chi * c, dchi * c);
+                    let mut want = Matrix2::zeros();
+                    for l in 0..2 {
+                        let grad = Matrix2::from_fn(|i, j| {
+                            da * (rh[j] * delta(i, l))
+                                - db * (rh[j] * rh[i] * rh[l])
+                                - b / r
+                                    * ((delta(i, j) - rh[i] * rh[j]) * rh[l]
+                                        + rh[i] * (delta(l, j) - rh[l] * rh[j]))
+                        });
+                        let div = grad[(0, 0)] + grad[(1, 1)];
+                        for m in 0..2 {
+                            want[(l, m)] = (0..2)
+                                .map(|j| {
+                                    (div * (mat.lambda * delta(m, j))
+                                        + (grad[(m, j)] + grad[(j, m)]) * mat.mu)
+                                        * n[j]
+                                })
+                                .sum::<C64>();
+                        }
+                    }
+                    // (Decayed beyond e^-50, both are zero.)
+                    let err = max_abs(&(got - want)) / max_abs(&want).max(f64::MIN_POSITIVE);
+                    assert!(err < 1e-14, "nu {nu}, s {s}, d {d:?}: {err:e}");
+                }
+            }
+        }
     }
 
     #[test]
