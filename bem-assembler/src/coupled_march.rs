@@ -48,6 +48,8 @@ pub trait InterfaceStepper {
     fn history_spectra_bytes(&self) -> usize {
         0
     }
+    /// Wall seconds its history's sums took so far ([`History::summing_seconds`]).
+    fn history_seconds(&self) -> f64;
 }
 
 /// An [`InterfaceStepper`] as a checkpoint keeps it.
@@ -269,6 +271,10 @@ impl InterfaceStepper for FastCoupling<'_> {
         self.history.spectra_bytes()
     }
 
+    fn history_seconds(&self) -> f64 {
+        self.history.summing_seconds()
+    }
+
     fn resume(&mut self, saved: SavedStepper) -> Result<()> {
         let levels_fit = match self.link.0 {
             Some(_) => saved.interface.len() == saved.history.inputs.first().map_or(0, Vec::len),
@@ -431,6 +437,10 @@ impl InterfaceStepper for PaperCoupling<'_> {
 
     fn interface_levels(&self) -> &Levels {
         &self.ui
+    }
+
+    fn history_seconds(&self) -> f64 {
+        self.history.summing_seconds()
     }
 
     fn saved(&self) -> SavedStepper {

@@ -613,6 +613,8 @@ pub struct History<'a> {
     near32: Vec<Option<Vec<f32>>>,
     /// Lags or coarse samples per task of the products ([`items_per_task`]).
     per_task: usize,
+    /// Wall time spent in [`Self::sum`] so far, for the run's report (nothing reads it back).
+    summing: std::time::Duration,
 }
 
 /// A term's far part by FFT ([`crate::history_fft`]): its window's lags of at least one
@@ -764,12 +766,19 @@ impl<'a> History<'a> {
             ffts,
             near32,
             per_task,
+            summing: std::time::Duration::ZERO,
         }
     }
 
     /// Bytes of the weights' spectra its FFT keeps (none for direct terms).
     pub fn spectra_bytes(&self) -> usize {
         self.ffts.iter().flatten().flat_map(TermFft::spectra).map(DyadicSpectra::bytes).sum()
+    }
+
+    /// Wall seconds spent in [`Self::sum`] so far (the march's share of the history's time;
+    /// its making is timed by whoever makes it).
+    pub fn summing_seconds(&self) -> f64 {
+        self.summing.as_secs_f64()
     }
 
     /// Levels pushed so far: the level n whose history [`Self::far`] gives next.
@@ -925,8 +934,10 @@ impl<'a> History<'a> {
 
     /// y^(n) at `rows`: far part, then near part.
     pub fn sum(&mut self, rows: &[usize]) -> Vec<f64> {
+        let start = std::time::Instant::now();
         let mut y = self.far(rows);
         self.add_near(rows, &mut y);
+        self.summing += start.elapsed();
         y
     }
 }

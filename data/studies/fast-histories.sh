@@ -3,7 +3,8 @@
 # coupled cavity at D_ref = 20 cm over 2.4 s (N = 2400) built and run with bem.history =
 # "direct", "fast" (near window and 16 poles) and "decimated" (near window and one lag in d).
 # One line per history: the operator file's MiB, the run's BEM seconds (its summary's `bem`)
-# and peak RSS, and the largest difference of A.ur, B.ur and C.ux from the direct run's, over
+# and of them the history's (`run.history.seconds`: its making, sums and internal points),
+# peak RSS, and the largest difference of A.ur, B.ur and C.ux from the direct run's, over
 # each column's largest value. Runs one after the other, REPEAT times (default 3) for medians;
 # about 2 minutes per round on 2 cores. Run from the repository root after
 # `cargo build --release`; needs python3 with numpy (target/pyenv has it after `make test`).
@@ -37,8 +38,9 @@ import json, os, sys
 import numpy as np
 out, h, rss = sys.argv[1:]
 mib = os.path.getsize(f"{out}/{h}.h5") / 2**20
-bem = json.load(open(f"{out}/run-{h}/summary.json"))["run"]["coupled"]["bem"]
-line = f"{h}: file {mib:.1f} MiB, BEM {bem:.2f} s, peak RSS {int(rss) / 1024:.0f} MB"
+run = json.load(open(f"{out}/run-{h}/summary.json"))["run"]
+bem, hist = run["coupled"]["bem"], run["history"]
+line = f"{h}: file {mib:.1f} MiB, BEM {bem:.3f} s (history {hist['seconds']:.3f}: made {hist['made_seconds']:.3f}, sums {hist['sums_seconds']:.3f}, internal points {hist['internal_seconds']:.3f}), peak RSS {int(rss) / 1024:.0f} MB"
 if h != "direct":
     a = np.genfromtxt(f"{out}/run-direct/probes.csv", delimiter=",", names=True)
     b = np.genfromtxt(f"{out}/run-{h}/probes.csv", delimiter=",", names=True)

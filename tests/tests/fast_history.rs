@@ -87,6 +87,12 @@ fn a_decimated_history_is_the_direct_one_to_a_few_millionths_from_a_smaller_file
     // Making the spectra is part of the history's time: the run's BEM seconds hold it.
     let bem_seconds = x.stats.coupled.expect("a coupled run's timings").bem;
     assert!(hx.made_seconds > 0.0 && hx.made_seconds < bem_seconds, "{hx:?}, BEM {bem_seconds} s");
+    // So are its sums and the internal points' convolutions, and they add up to its seconds.
+    for h in [&hd, &hx, &hp] {
+        assert!(h.sums_seconds > 0.0 && h.internal_seconds > 0.0, "{h:?}");
+        assert_eq!(h.seconds, h.made_seconds + h.sums_seconds + h.internal_seconds, "{h:?}");
+    }
+    assert!(hx.seconds < bem_seconds, "{hx:?}, BEM {bem_seconds} s");
     // Spectra of about twice the weights they stand for (lags from one block on, in memory).
     let weights_mib = size(&dec_ops) / 1048576.0;
     assert!(

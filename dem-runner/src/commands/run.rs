@@ -130,6 +130,12 @@ pub(crate) fn run(args: Args) -> Result<()> {
             "{} particles, {} bonds ({} broken), {} steps in {:.2} s ({:.3e} particle-steps/s)",
             s.particles, s.bonds, s.broken_bonds, s.steps, s.step_seconds, s.particle_steps_per_second
         );
+        if let (Some(h), Some(t)) = (&s.history, &s.coupled) {
+            eprintln!(
+                "BEM {:.3} s, of it the history {:.3} s (made {:.3}, sums {:.3}, internal points {:.3})",
+                t.bem, h.seconds, h.made_seconds, h.sums_seconds, h.internal_seconds
+            );
+        }
     } else {
         eprintln!(
             "BEM only: operators in {:.2} s, {} steps in {:.2} s",

@@ -16,7 +16,8 @@ use super::checks::{
 };
 use super::multirate::{MAX_CORRECTIONS, March, Marched, MultirateCoupling, Substeps, sensitivity};
 use super::types::{
-    BemStepStats, CoupledTimings, CouplingPath, HistoryUse, OperatorFileUse, RunOptions, RunResult, RunStats,
+    BemStepStats, CoupledTimings, CouplingPath, HistoryTimes, HistoryUse, OperatorFileUse, RunOptions,
+    RunResult, RunStats,
 };
 use crate::probe::{Probe, particle_probes};
 use crate::{Error, Result};
@@ -351,8 +352,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         let Marched { times, mut rows, frames, start } = march.run(&mut sys, &mut bem, &sample)?;
         timings.dem = bem.dem_seconds;
         timings.bem = make_seconds + bem.total_seconds - bem.dem_seconds;
-        let tail = views.tails.as_ref().map(|t| &t.0);
-        let history = HistoryUse::of(views.s, tail, bem.history_spectra_bytes(), make_seconds);
+        let mut spent = HistoryTimes { made: make_seconds, sums: bem.history_seconds(), internal: 0.0 };
         if !cp.point_probes.is_empty() {
             let t_bem = Instant::now();
             let stages = internal_history(views.p, views.tails.map(|t| t.1), bem.stage_levels());
@@ -363,14 +363,16 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
                 add_levels(&mut u_int, &from_loads);
             }
             fill_internal_points(&probes, &mut rows, &u_int);
-            timings.bem += t_bem.elapsed().as_secs_f64();
+            spent.internal = t_bem.elapsed().as_secs_f64();
+            timings.bem += spent.internal;
         }
         let step_seconds = timings.dem + timings.bem;
         let mut stats =
             RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
         stats.resumed_from = opts.resume.is_some().then_some(start);
         stats.bem_step = Some(bem.stats.clone());
-        stats.history = Some(history);
+        let tail = views.tails.as_ref().map(|t| &t.0);
+        stats.history = Some(HistoryUse::of(views.s, tail, bem.history_spectra_bytes(), spent));
         if bem.stats.unconverged_steps > 0 {
             notices.push(format!(
                 "{} of {} BEM steps ended with the stage forces and the DEM positions apart by up to {:.1e} of the largest force after {MAX_CORRECTIONS} corrections (a strongly nonlinear interface: lower bem.dt)",
@@ -461,6 +463,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
         }
     }
     // Internal points of the BEM region: u_int^(n) = sum_k P^(n-k) u_I^(k) (eq. 35).
+    let mut spent = HistoryTimes { made: make_seconds, sums: stepper.history_seconds(), internal: 0.0 };
     if !cp.point_probes.is_empty() {
         let t_bem = Instant::now();
         let mut u_int = internal_history(views.p, views.tails.map(|t| t.1), stepper.bem_levels());
@@ -468,7 +471,8 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
             add_levels(&mut u_int, &internal_history(q, None, &p_levels));
         }
         fill_internal_points(&probes, &mut rows, &u_int);
-        timings.bem += t_bem.elapsed().as_secs_f64();
+        spent.internal = t_bem.elapsed().as_secs_f64();
+        timings.bem += spent.internal;
     }
     let step_seconds = timings.dem + timings.bem;
     let mut stats = RunStats::of(&sys, steps, dt_cr, setup_seconds, step_seconds, timings.dem, Some(timings));
@@ -476,8 +480,7 @@ pub fn run_coupled(case: &Case, packing: &Packing, opts: &RunOptions, t0: Instan
     stats.bem_step = Some(bem_step_stats(&cp));
     if opts.coupling == CouplingPath::Fast {
         let spectra = stepper.history_spectra_bytes();
-        stats.history =
-            Some(HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), spectra, make_seconds));
+        stats.history = Some(HistoryUse::of(views.s, views.tails.as_ref().map(|t| &t.0), spectra, spent));
     }
     finish(case, &sys, &frame, &source, stats, (columns, times, rows, frames), notices)
 }

@@ -301,6 +301,11 @@ impl<'a> MultirateCoupling<'a> {
         self.history.spectra_bytes()
     }
 
+    /// Wall seconds its history's sums took so far.
+    pub(crate) fn history_seconds(&self) -> f64 {
+        self.history.summing_seconds()
+    }
+
     /// One BEM step: the k sub-steps of `sys` from its current state, repeated until the
     /// stage forces agree with the positions; `each` is told to forget a pass that is run
     /// again, so what it keeps is the accepted pass.

@@ -318,12 +318,37 @@ pub struct HistoryUse {
     /// Seconds the history took to make before the march (an FFT history's spectra), part
     /// of the run's BEM seconds.
     pub made_seconds: f64,
+    /// Seconds of the history's sums during the march, part of the run's BEM seconds.
+    pub sums_seconds: f64,
+    /// Seconds of the internal points' convolutions after the march (eq. 35; 0 without point
+    /// probes), part of the run's BEM seconds.
+    pub internal_seconds: f64,
+    /// The history's time, `made_seconds + sums_seconds + internal_seconds`. The rest of the
+    /// run's BEM seconds is the solves of eq. (49), the loads' terms and the interface's
+    /// bookkeeping, which do not depend on the history's kind.
+    pub seconds: f64,
+}
+
+/// The seconds a run's history took, by part ([`HistoryUse`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct HistoryTimes {
+    /// Its making, before the march (a sub-stepped march's: the whole BEM stepper's).
+    pub made: f64,
+    /// Its sums, during the march.
+    pub sums: f64,
+    /// The internal points' convolutions, after the march.
+    pub internal: f64,
 }
 
 impl HistoryUse {
     /// The history of the interface sequence `s` with `tail`, whose sums keep `spectra_bytes`
-    /// and which took `made_seconds` to make.
-    pub fn of(s: StackRef<'_>, tail: Option<&TailView<'_>>, spectra_bytes: usize, made_seconds: f64) -> Self {
+    /// and which took `times`.
+    pub fn of(
+        s: StackRef<'_>,
+        tail: Option<&TailView<'_>>,
+        spectra_bytes: usize,
+        times: HistoryTimes,
+    ) -> Self {
         let kind = match tail {
             None => "direct",
             Some(t) if t.decimation.is_some() => "decimated",
@@ -334,7 +359,10 @@ impl HistoryUse {
             precision: if s.is_single() { "f32" } else { "f64" },
             summed_by: if tail.is_some_and(|t| t.fft) { "fft" } else { "products" },
             spectra_mib: spectra_bytes as f64 / 1048576.0,
-            made_seconds,
+            made_seconds: times.made,
+            sums_seconds: times.sums,
+            internal_seconds: times.internal,
+            seconds: times.made + times.sums + times.internal,
         }
     }
 }
